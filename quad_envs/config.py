@@ -1,0 +1,160 @@
+"""Frozen configuration of the QuadTrack task.
+
+Physical constants of the vehicle are not here: they are read from the MJCF model once
+(see :class:`quad_envs.model.VehicleParams`). Everything here is a choice of the task.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Mapping
+
+ACTION_MODES = ("ctbr", "rotor_thrust", "body_torque")
+REWARD_VARIANTS = ("report", "reference_code", "shaped")
+CORRIDOR_MODES = ("segment", "first_target")
+
+
+def _frozen(d: Mapping[str, float]) -> Mapping[str, float]:
+    return MappingProxyType(dict(d))
+
+
+# Weights of each reward variant's unweighted terms: reward = sum(scales[k] * term[k]).
+REWARD_SCALES = {
+    # Report, eqs. 3-7: R1 + R2 + R3 + 10 * [within 5 cm] + (R1 + R2 + R3) * |v|.
+    "report": {"proximity": 1.0, "approach": 1.0, "approach_axes": 1.0, "access": 10.0, "speed": 1.0},
+    # Reference code: sum 1/(1 + 10 d_i) / 6 + uprightness + spin.
+    "reference_code": {"proximity_linear": 1.0, "upright": 1.0, "spin": 1.0},
+    # QuadTrack's shaped variant for fast tracking: report terms with a bounded speed bonus,
+    # a cross-track penalty and a termination penalty (see docs/reward.md).
+    "shaped": {
+        "proximity": 1.0,
+        "approach": 0.5,
+        "access": 2.0,
+        "progress": 20.0,
+        "cross_track": -10.0,
+        "rate_penalty": -0.02,
+        "crash": -20.0,
+    },
+}
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Policy and physics timing. ``sim_dt`` None takes the MJCF's ``<option timestep>``."""
+
+    n_substeps: int = 2
+    """Physics steps per policy step; the CTBR rate loop runs at every one."""
+    sim_dt: float | None = None
+    """Physics step in seconds (None: the model's timestep, 0.005 s)."""
+    max_steps: int = 1600
+    """Policy steps before an episode is truncated (1600 x 0.01 s = 16 s)."""
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """CTBR rate controller: tau = J Kp (w_des - w) + w x (J w), then the airmode mixer."""
+
+    kp: tuple[float, float, float] = (5.0, 5.0, 5.0)
+    """Proportional gain on the body-rate error, per axis (1/s)."""
+    max_body_rate: tuple[float, float, float] = (10.0, 10.0, 5.0)
+    """Body rate (rad/s) commanded by an action of +-1 on roll, pitch, yaw.
+
+    The reference leaves actions unscaled (+-1 rad/s), which caps roll and pitch at
+    about 57 deg/s; 10 rad/s roll/pitch (Crazyflie firmware allows ~12.5) lets the drone
+    bank into 2-3 m/s turns within 0.1-0.2 s, yaw needs less."""
+    body_torque_limit: float = 0.005
+    """``body_torque`` mode: torque in N m for an action of +-1 (reference code)."""
+    body_thrust_limit: float = 2.0
+    """``body_torque`` mode: collective thrust in N for an action of +1 (reference code)."""
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Targets, observation, termination and disturbances."""
+
+    n_targets: int = 3
+    """Future target points in the observation (3 x 3 + 10 = 19 numbers by default)."""
+    capture_radius: float = 0.05
+    """Targets advance by one point when the drone is this close to the first target (m)."""
+    corridor_radius: float = 0.5
+    """Terminate when farther than this from the corridor (m)."""
+    corridor_mode: str = "segment"
+    """'segment': distance to the segment previous -> first target (QuadTrack default);
+    'first_target': distance to the first target (the reference rule, ends line_fold at once)."""
+    floor_height: float = 0.8
+    """Terminate below this height (m)."""
+    drag_coefficient: float = 0.001
+    """Air drag f = -k sign(v) v^2 per world axis (N s^2 / m^2)."""
+    obs_pos_scale: float = 1.0 / 3.0
+    obs_vel_scale: float = 0.5
+    obs_ang_vel_scale: float = 1.0 / math.pi
+    reset_noise: float = 0.0
+    """Std of a uniform start-position perturbation (m) and proportional velocity/attitude noise.
+    0 gives the reference start: at the first point, level, at rest."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    variant: str = "report"
+    scales: Mapping[str, float] | None = None
+    """Weight per term; None takes ``REWARD_SCALES[variant]``."""
+
+    def resolved_scales(self) -> Mapping[str, float]:
+        return _frozen(self.scales if self.scales is not None else REWARD_SCALES[self.variant])
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    action_mode: str = "ctbr"
+    timing: Timing = field(default_factory=Timing)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self):
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
+        if self.reward.variant not in REWARD_VARIANTS:
+            raise ValueError(f"reward variant must be one of {REWARD_VARIANTS}, got {self.reward.variant!r}")
+        if self.task.corridor_mode not in CORRIDOR_MODES:
+            raise ValueError(f"corridor_mode must be one of {CORRIDOR_MODES}, got {self.task.corridor_mode!r}")
+        if self.timing.n_substeps < 1 or self.timing.max_steps < 1:
+            raise ValueError("n_substeps and max_steps must be >= 1")
+        if self.task.n_targets < 1:
+            raise ValueError("n_targets must be >= 1")
+        unknown = set(self.reward.resolved_scales()) - set(REWARD_SCALES[self.reward.variant])
+        if unknown:
+            raise ValueError(f"unknown reward terms {sorted(unknown)} for variant {self.reward.variant!r}")
+
+    def replace(self, **changes) -> "EnvConfig":
+        return dataclasses.replace(self, **changes)
+
+
+def make_config(
+    config: EnvConfig | None = None,
+    *,
+    action_mode: str | None = None,
+    reward_variant: str | None = None,
+    max_steps: int | None = None,
+    n_targets: int | None = None,
+    reset_noise: float | None = None,
+) -> EnvConfig:
+    """An EnvConfig from a base config and the env constructors' keyword shortcuts."""
+    cfg = config or EnvConfig()
+    if action_mode is not None:
+        cfg = dataclasses.replace(cfg, action_mode=action_mode)
+    if reward_variant is not None:
+        cfg = dataclasses.replace(cfg, reward=RewardConfig(variant=reward_variant))
+    if max_steps is not None:
+        cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, max_steps=int(max_steps)))
+    task_changes = {}
+    if n_targets is not None:
+        task_changes["n_targets"] = int(n_targets)
+    if reset_noise is not None:
+        task_changes["reset_noise"] = float(reset_noise)
+    if task_changes:
+        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task_changes))
+    return cfg

@@ -1,0 +1,218 @@
+"""QuadTrack-v0: the trajectory-tracking task stepped in CPU MuJoCo, as a Gymnasium env.
+
+Safe behaviour on bad actions: entries are clipped to [-1, 1]; NaN becomes 0 and +-inf
+becomes +-1 (see :func:`quad_envs.control.sanitize_action`), and ``info["nonfinite_action"]``
+is True for that step. A non-finite physics state terminates the episode with
+``info["nonfinite_state"]`` True and a zeroed observation.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from quad_envs import trajectories as trajectory_data
+from quad_envs.config import EnvConfig, make_config
+from quad_envs.control import make_actuation, sanitize_action
+from quad_envs.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
+from quad_envs.task import initial_task_state, make_task_step, obs_size, reset_observation
+
+
+def resolve_trajectories(spec: str | Sequence[str] | None) -> list[str]:
+    """A tag ("all", "common", "train", ...), a name, a CSV path, or a list of those -> entries."""
+    if spec is None:
+        return trajectory_data.names()
+    if isinstance(spec, str):
+        if spec == "all":
+            return trajectory_data.names()
+        try:
+            tagged = trajectory_data.names(spec)
+        except ValueError:
+            tagged = None
+        if tagged:
+            return tagged
+        return [spec]
+    out = [s for item in spec for s in resolve_trajectories(item)]
+    if not out:
+        raise ValueError("no trajectories selected")
+    return out
+
+
+def start_state(start_pos: np.ndarray, noise: float, rng: np.random.Generator) -> QuadState:
+    """At the first waypoint, level, at rest; optionally perturbed by uniform noise."""
+    pos = np.array(start_pos, dtype=np.float64)
+    quat = np.array([1.0, 0.0, 0.0, 0.0])
+    vel = np.zeros(3)
+    ang_vel = np.zeros(3)
+    if noise > 0:
+        pos = pos + rng.uniform(-noise, noise, 3)
+        vel = rng.uniform(-noise, noise, 3)
+        ang_vel = rng.uniform(-noise, noise, 3)
+        tilt = rng.uniform(-noise, noise, 2)
+        quat = np.array([1.0, tilt[0], tilt[1], 0.0])
+        quat /= np.linalg.norm(quat)
+    return QuadState(pos, quat, vel, ang_vel)
+
+
+class QuadTrackEnv(gym.Env):
+    """Follow a 3D waypoint trajectory with a Crazyflie-class quadrotor.
+
+    Args:
+        trajectory: fix one trajectory (dataset name or CSV path) for every episode.
+        trajectories: otherwise the pool to draw from at each reset: a tag ("all",
+            "common", "train", "held_out", a family), a name, a path, or a list.
+        config: an :class:`EnvConfig`; the keywords below override parts of it.
+        action_mode: "ctbr" (default), "rotor_thrust" or "body_torque".
+        reward_variant: "report" (default), "reference_code" or "shaped".
+        render_mode: None, "rgb_array" (off-screen) or "human" (MuJoCo viewer).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100}
+
+    def __init__(
+        self,
+        trajectory: str | None = None,
+        trajectories: str | Sequence[str] | None = "all",
+        config: EnvConfig | None = None,
+        *,
+        action_mode: str | None = None,
+        reward_variant: str | None = None,
+        max_steps: int | None = None,
+        n_targets: int | None = None,
+        reset_noise: float | None = None,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+    ):
+        self.config = make_config(
+            config,
+            action_mode=action_mode,
+            reward_variant=reward_variant,
+            max_steps=max_steps,
+            n_targets=n_targets,
+            reset_noise=reset_noise,
+        )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        self.model = load_model(self.config.timing.sim_dt)
+        self.data = mujoco.MjData(self.model)
+        self.vehicle = VehicleParams.from_model(self.model)
+        self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.ctrl_dt)))
+        self._actuate = make_actuation(self.config, self.vehicle)
+        self._task_step = make_task_step(self.config)
+        self._n_substeps = self.config.timing.n_substeps
+        self._body = self.vehicle.body_id
+
+        self._fixed = trajectory_data.load(trajectory) if trajectory is not None else None
+        self._pool = [self._fixed.name] if self._fixed is not None else resolve_trajectories(trajectories)
+        for entry in self._pool:  # fail at construction on a bad name or file
+            trajectory_data.load(entry)
+
+        n_obs = obs_size(self.config.task.n_targets)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+
+        self.trajectory = self._fixed or trajectory_data.load(self._pool[0])
+        self._points = np.asarray(self.trajectory.points)
+        self._task = None
+        self._renderer = None
+        self._viewer = None
+        self._width, self._height = width, height
+
+    # ---------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "trajectory" in options and options["trajectory"] is not None:
+            self.trajectory = trajectory_data.load(options["trajectory"])
+        elif self._fixed is not None:
+            self.trajectory = self._fixed
+        else:
+            self.trajectory = trajectory_data.load(self._pool[self.np_random.integers(len(self._pool))])
+        self._points = np.asarray(self.trajectory.points)
+        state = start_state(self._points[0], self.config.task.reset_noise, self.np_random)
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[0:3] = state.pos
+        self.data.qpos[3:7] = state.quat
+        self.data.qvel[0:3] = state.vel
+        self.data.qvel[3:6] = state.ang_vel
+        mujoco.mj_forward(self.model, self.data)
+        self._task = initial_task_state(state.pos.copy(), np)
+        obs = reset_observation(self._points, len(self._points), state, self.config, np)
+        info = {"trajectory": self.trajectory.name, "target_index": 1, "tracking_error": 0.0}
+        return obs.astype(np.float32), info
+
+    def step(self, action):
+        if self._task is None:
+            raise RuntimeError("call reset() before step()")
+        action, nonfinite_action = sanitize_action(np.asarray(action, dtype=np.float64).reshape(4), np)
+        finite = self._simulate(action)
+        state = self.state()
+        res = self._task_step(self._points, len(self._points), self._task, state, finite, np)
+        self._task = res.task
+        info = {f"reward_{k}": float(v) for k, v in res.terms.items()}
+        info.update({k: (bool(v) if v.dtype == bool else float(v)) for k, v in res.metrics.items()})
+        info.update(
+            trajectory=self.trajectory.name,
+            target_index=int(res.task.target_idx),
+            completed=bool(res.task.completed),
+            nonfinite_action=bool(nonfinite_action),
+            nonfinite_state=not finite,
+        )
+        if self.render_mode == "human":
+            self.render()
+        return res.obs.astype(np.float32), float(res.reward), bool(res.terminated), bool(res.truncated), info
+
+    def _simulate(self, action) -> bool:
+        """The physics boundary: n_substeps of (controller, drag) -> mj_step."""
+        model, data = self.model, self.data
+        xfrc = data.xfrc_applied[self._body]
+        for _ in range(self._n_substeps):
+            inputs = self._actuate(action, self.state(), np)
+            data.ctrl[:] = inputs.ctrl
+            xfrc[:3] = inputs.force
+            if inputs.torque is not None:
+                xfrc[3:] = inputs.torque
+            mujoco.mj_step(model, data)
+        return bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
+
+    def state(self) -> QuadState:
+        return state_from_qpos_qvel(self.data.qpos, self.data.qvel)
+
+    # ------------------------------------------------------------- rendering
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._render_rgb()
+        if self.render_mode == "human":
+            return self._render_human()
+        return None
+
+    def _render_rgb(self):
+        from quad_envs.rendering import PathRenderer
+
+        if self._renderer is None:
+            self._renderer = PathRenderer(self.model, self._width, self._height)
+        return self._renderer.render(self.data, self._points, int(self._task.target_idx) if self._task else 1)
+
+    def _render_human(self):
+        from quad_envs.rendering import open_viewer, draw_path
+
+        if self._viewer is None:
+            self._viewer = open_viewer(self.model, self.data)
+        with self._viewer.lock():
+            self._viewer.user_scn.ngeom = 0
+            draw_path(self._viewer.user_scn, self._points, int(self._task.target_idx) if self._task else 1)
+        self._viewer.sync()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None

@@ -1,0 +1,204 @@
+"""The tracking task as pure functions: targets, observation, reward terms, termination,
+tracking error. Written once; the CPU env calls them with numpy, the MJX env with JAX
+(per env, under ``vmap``). Choices (reward variant, corridor rule) are made when
+:func:`make_task_step` builds the step, not at every step.
+
+Observation layout (``n_targets`` = 3 gives 19 numbers)::
+
+    [0 : 3k]      target_i - position for the k future targets, times obs_pos_scale (1/3)
+    [3k : 3k+4]   orientation quaternion w, x, y, z
+    [3k+4 : 3k+7] world linear velocity times obs_vel_scale (1/2)
+    [3k+7 : 3k+10] body angular velocity times obs_ang_vel_scale (1/pi)
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from quad_envs.config import REWARD_SCALES, EnvConfig
+from quad_envs.control import body_z_up
+from quad_envs.model import QuadState
+from quad_envs.xp import namespace
+
+
+class TaskState(NamedTuple):
+    target_idx: object  # index of the first target point (starts at 1)
+    prev_pos: object  # (3,) position at the previous policy step
+    step: object  # policy steps taken this episode
+    completed: object  # the last waypoint has been reached
+
+
+class StepResult(NamedTuple):
+    task: TaskState
+    obs: object
+    reward: object
+    terms: dict  # weighted reward terms, reward == sum(terms.values())
+    terminated: object
+    truncated: object
+    metrics: dict
+
+
+APPROACH_EPS = 1e-5
+"""A distance "decreased" when it fell by more than this (m): 1 mm/s at 100 Hz."""
+
+
+def obs_size(n_targets: int) -> int:
+    return 3 * n_targets + 10
+
+
+def target_points(points, n_points, target_idx, n_targets, xp):
+    """(n_targets, 3) future targets; indices clamp at the last point."""
+    return points[xp.minimum(target_idx + np.arange(n_targets), n_points - 1)]
+
+
+def line_and_segment_distance(pos, a, b, xp):
+    """Distances from ``pos`` to the line through a and b, and to the segment a-b.
+
+    If a == b both are the distance to a.
+    """
+    ab = b - a
+    ap = pos - a
+    t = (ap @ ab) / xp.maximum(ab @ ab, 1e-12)
+    line = ap - t * ab
+    seg = ap - xp.minimum(xp.maximum(t, 0.0), 1.0) * ab
+    return xp.sqrt(line @ line), xp.sqrt(seg @ seg)
+
+
+def tracking_error(pos, previous_target, first_target, xp=None):
+    """Table II's metric: perpendicular distance to the line previous -> first target (m)."""
+    if xp is None:
+        xp = namespace(pos, previous_target, first_target)
+    pos, a, b = (xp.asarray(v, dtype=float) for v in (pos, previous_target, first_target))
+    return line_and_segment_distance(pos, a, b, xp)[0]
+
+
+def observation(targets, state: QuadState, config: EnvConfig, xp):
+    t = config.task
+    rel = (targets - state.pos).reshape(-1) * t.obs_pos_scale
+    obs = xp.concatenate([rel, state.quat, state.vel * t.obs_vel_scale, state.ang_vel * t.obs_ang_vel_scale])
+    return xp.where(xp.isfinite(obs), obs, 0.0)
+
+
+def initial_task_state(start_pos, xp) -> TaskState:
+    return TaskState(
+        target_idx=xp.asarray(1, dtype=xp.int32),
+        prev_pos=start_pos,
+        step=xp.asarray(0, dtype=xp.int32),
+        completed=xp.asarray(False),
+    )
+
+
+def reset_observation(points, n_points, state: QuadState, config: EnvConfig, xp):
+    targets = target_points(points, n_points, 1, config.task.n_targets, xp)
+    return observation(targets, state, config, xp)
+
+
+def _make_reward_terms(config: EnvConfig) -> Callable:
+    """Unweighted terms of the configured variant, as a dict of scalars."""
+    variant = config.reward.variant
+    radius = config.task.capture_radius
+
+    def report_core(d, first, pos, prev_pos, xp):
+        # "Decreased" means by more than APPROACH_EPS, so float32 noise cannot flip the term.
+        proximity = (1.0 / (1.0 + d * d)).sum()
+        prev_offset = first - prev_pos
+        approach = xp.where(d[0] < xp.sqrt(prev_offset @ prev_offset) - APPROACH_EPS, proximity, 0.0)
+        closer_each_axis = (abs(first - pos) < abs(prev_offset) - APPROACH_EPS).all()
+        return proximity, approach, xp.where(closer_each_axis, proximity, 0.0)
+
+    if variant == "report":
+
+        def terms(d, first, state, prev_pos, err, terminated, xp):
+            proximity, approach, approach_axes = report_core(d, first, state.pos, prev_pos, xp)
+            speed = xp.sqrt(state.vel @ state.vel)
+            return {
+                "proximity": proximity,
+                "approach": approach,
+                "approach_axes": approach_axes,
+                "access": xp.where(d[0] < radius, 1.0, 0.0),
+                "speed": (proximity + approach + approach_axes) * speed,
+            }
+
+    elif variant == "reference_code":
+
+        def terms(d, first, state, prev_pos, err, terminated, xp):
+            up = body_z_up(state.quat)
+            return {
+                "proximity_linear": (1.0 / (1.0 + 10.0 * d)).sum() / 6.0,
+                "upright": 1.0 / (1.0 + (1.0 - up) ** 2),
+                "spin": 1.0 / (1.0 + state.ang_vel[2] ** 2),
+            }
+
+    else:  # shaped
+
+        def terms(d, first, state, prev_pos, err, terminated, xp):
+            proximity, approach, _ = report_core(d, first, state.pos, prev_pos, xp)
+            prev_offset = first - prev_pos
+            d_prev = xp.sqrt(prev_offset @ prev_offset)
+            return {
+                "proximity": proximity,
+                "approach": approach,
+                "access": xp.where(d[0] < radius, 1.0, 0.0),
+                "progress": xp.clip(d_prev - d[0], -0.2, 0.2),
+                "cross_track": err,
+                "rate_penalty": state.ang_vel @ state.ang_vel,
+                "crash": xp.where(terminated, 1.0, 0.0),
+            }
+
+    return terms
+
+
+def make_task_step(config: EnvConfig) -> Callable:
+    """Build ``task_step(points, n_points, task, state, finite, xp) -> StepResult``.
+
+    Called after the physics of one policy step. ``finite`` says whether the physics state
+    is finite. Reward, tracking error and termination refer to the targets the step flew
+    towards; the targets then advance if the first one was reached, and the observation
+    shows the new ones.
+    """
+    t = config.task
+    n_targets = t.n_targets
+    max_steps = config.timing.max_steps
+    scales = config.reward.resolved_scales()
+    term_names = tuple(REWARD_SCALES[config.reward.variant])
+    reward_terms = _make_reward_terms(config)
+    segment_corridor = t.corridor_mode == "segment"
+
+    def task_step(points, n_points, task: TaskState, state: QuadState, finite, xp) -> StepResult:
+        idx = task.target_idx
+        targets = target_points(points, n_points, idx, n_targets, xp)
+        previous = points[idx - 1]
+        first = targets[0]
+        offsets = targets - state.pos
+        d = xp.sqrt((offsets * offsets).sum(-1))
+        err, seg = line_and_segment_distance(state.pos, previous, first, xp)
+        corridor = seg if segment_corridor else d[0]
+        below_floor = state.pos[2] < t.floor_height
+        terminated = (corridor > t.corridor_radius) | below_floor | xp.logical_not(finite)
+
+        raw = reward_terms(d, first, state, task.prev_pos, err, terminated, xp)
+        terms = {k: xp.where(finite, scales[k] * raw[k], 0.0) for k in term_names}
+        reward = sum(terms.values())
+
+        captured = d[0] < t.capture_radius
+        last = n_points - 1
+        completed = task.completed | (captured & (idx >= last))
+        new_idx = xp.where(captured, xp.minimum(idx + 1, last), idx).astype(xp.int32)
+        step = task.step + 1
+        truncated = (step >= max_steps) & ~terminated
+
+        new_task = TaskState(new_idx, state.pos, step, completed)
+        obs = observation(target_points(points, n_points, new_idx, n_targets, xp), state, config, xp)
+        metrics = {
+            "tracking_error": xp.where(finite, err, 0.0),
+            "distance_to_target": xp.where(finite, d[0], 0.0),
+            "speed": xp.where(finite, xp.sqrt(state.vel @ state.vel), 0.0),
+            "captured": captured & finite,
+            "below_floor": below_floor,
+            "out_of_corridor": corridor > t.corridor_radius,
+        }
+        return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)
+
+    return task_step
