@@ -18,8 +18,9 @@
   </visual>
 
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.82 0.82 0.85" width="512" height="512"/>
-    <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.05"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.9" rgb2="0.95 0.97 1" width="256" height="256"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.85" rgb2="0.7 0.7 0.74" width="512" height="512"/>
+    <material name="grid" texture="grid" texrepeat="12 12" reflectance="0.05"/>
     <material name="frame" rgba="0.15 0.15 0.18 1"/>
     <material name="prop_cw" rgba="0.85 0.25 0.2 0.8"/>
     <material name="prop_ccw" rgba="0.2 0.45 0.85 0.8"/>

@@ -5,19 +5,24 @@ from __future__ import annotations
 import importlib.resources
 from pathlib import Path
 
-_SOURCE_ROOT = Path(__file__).resolve().parent.parent
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
 
 
-def data_dir(package: str, source_folder: str) -> Path:
-    """The folder of data package ``package`` (installed), else ``<checkout>/<source_folder>``."""
+def data_root(package: str, source_folder: str, probe: str):
+    """The folder holding ``probe``: data package ``package`` when installed (a Traversable,
+    possibly a namespace package's MultiplexedPath), else ``<checkout>/<source_folder>``."""
     try:
         root = importlib.resources.files(package)
-        path = Path(str(root))
-        if path.is_dir():
-            return path
-    except ModuleNotFoundError:
+        if root.joinpath(probe).is_file():
+            return root
+    except (ModuleNotFoundError, TypeError):
         pass
-    path = _SOURCE_ROOT / source_folder
-    if not path.is_dir():
-        raise FileNotFoundError(f"QuadTrack data folder not found: neither package {package} nor {path}")
+    return SOURCE_ROOT / source_folder
+
+
+def data_file(package: str, source_folder: str, name: str) -> Path:
+    """A real filesystem path to data file ``name`` (see :func:`data_root`)."""
+    path = Path(str(data_root(package, source_folder, name).joinpath(name)))
+    if not path.is_file():
+        raise FileNotFoundError(f"QuadTrack data file not found: {path} (package {package})")
     return path

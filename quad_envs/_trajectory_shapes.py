@@ -249,7 +249,7 @@ class VariantSpec:
 def variants(base: dict[str, np.ndarray]) -> list[VariantSpec]:
     """The derived trajectories, in dataset order. See docs/dataset.md for the rationale."""
     t = np.linspace(0, 3 * PI / 4, 100)
-    steep = np.linspace(0, 2, 50)
+    steep = np.linspace(0, 2, 41)  # steps of 0.05 / 0.025 m: exact in 3 decimals, so truly straight
     specs = [
         # lines
         VariantSpec("line_xyz_steep", "line_xyz", False, _xyz(0.5 * steep, 0.5 * steep, 1 + steep)),

@@ -8,6 +8,7 @@ is True for that step. A non-finite physics state terminates the episode with
 
 from __future__ import annotations
 
+import os
 from typing import Any, Sequence
 
 import gymnasium as gym
@@ -18,23 +19,22 @@ from quad_envs import trajectories as trajectory_data
 from quad_envs.config import EnvConfig, make_config
 from quad_envs.control import make_actuation, sanitize_action
 from quad_envs.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
-from quad_envs.task import initial_task_state, make_task_step, obs_size, reset_observation
+from quad_envs.task import OBS_BOUND, initial_task_state, make_task_step, obs_size, reset_observation
 
 
 def resolve_trajectories(spec: str | Sequence[str] | None) -> list[str]:
-    """A tag ("all", "common", "train", ...), a name, a CSV path, or a list of those -> entries."""
-    if spec is None:
+    """Entries to draw from: a dataset name or CSV path (exact names win), a tag ("all",
+    "common", "train", "held_out", a family), or a list of those."""
+    if spec is None or (isinstance(spec, str) and spec == "all"):
         return trajectory_data.names()
     if isinstance(spec, str):
-        if spec == "all":
-            return trajectory_data.names()
+        if spec in trajectory_data.names() or spec.lower().endswith(".csv") or os.path.exists(spec):
+            return [spec]
         try:
-            tagged = trajectory_data.names(spec)
+            return trajectory_data.names(spec)
         except ValueError:
-            tagged = None
-        if tagged:
-            return tagged
-        return [spec]
+            trajectory_data.load(spec)  # raises with close matches, or a file error
+            return [spec]
     out = [s for item in spec for s in resolve_trajectories(item)]
     if not out:
         raise ValueError("no trajectories selected")
@@ -114,7 +114,7 @@ class QuadTrackEnv(gym.Env):
             trajectory_data.load(entry)
 
         n_obs = obs_size(self.config.task.n_targets)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (n_obs,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
 
         self.trajectory = self._fixed or trajectory_data.load(self._pool[0])
@@ -182,7 +182,8 @@ class QuadTrackEnv(gym.Env):
         return bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
 
     def state(self) -> QuadState:
-        return state_from_qpos_qvel(self.data.qpos, self.data.qvel)
+        """A copy of the rigid-body state (never a view into MjData)."""
+        return state_from_qpos_qvel(self.data.qpos.copy(), self.data.qvel.copy())
 
     # ------------------------------------------------------------- rendering
     def render(self):

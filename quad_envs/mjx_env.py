@@ -26,6 +26,7 @@ from quad_envs.config import EnvConfig, make_config
 from quad_envs.control import make_actuation, sanitize_action
 from quad_envs.env import resolve_trajectories
 from quad_envs.model import QuadState, VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
+from quad_envs.rigid_body import rigid_body_step
 from quad_envs.task import TaskState, initial_task_state, make_task_step, obs_size, reset_observation
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
@@ -69,8 +70,14 @@ class MjxQuadTrack:
         self,
         trajectories: str | Sequence[str] | None = "all",
         config: EnvConfig | None = None,
+        physics: str = "mjx",
         **overrides,
     ):
+        """``physics="rigid_body"`` swaps mjx.step for the hand-written step of
+        :mod:`quad_envs.rigid_body` (the benchmark's ceiling); everything else is the same."""
+        if physics not in ("mjx", "rigid_body"):
+            raise ValueError(f"physics must be 'mjx' or 'rigid_body', got {physics!r}")
+        self.physics_kind = physics
         self.config = make_config(config, **overrides)
         self.model = load_model(self.config.timing.sim_dt)
         self.vehicle = VehicleParams.from_model(self.model)
@@ -132,9 +139,13 @@ class MjxQuadTrack:
         body = self.vehicle.body_id
         nbody = self.model.nbody
 
+        dt = self.vehicle.sim_dt
+
         def substep(carry, _):
             qpos, qvel = carry
             inputs = self._actuate(action, state_from_qpos_qvel(qpos, qvel), jnp)
+            if self.physics_kind == "rigid_body":
+                return rigid_body_step(qpos, qvel, inputs.ctrl, inputs.force, inputs.torque, self.vehicle, dt, jnp), None
             torque = jnp.zeros(3) if inputs.torque is None else inputs.torque
             xfrc = jnp.zeros((nbody, 6)).at[body].set(jnp.concatenate([inputs.force, torque]))
             d = self._data0.replace(qpos=qpos, qvel=qvel, ctrl=inputs.ctrl, xfrc_applied=xfrc)
@@ -161,7 +172,7 @@ class MjxQuadTrack:
             reward=jnp.asarray(res.reward, jnp.float32),
             terminated=res.terminated,
             truncated=res.truncated,
-            terms=res.terms,
+            terms={k: v.astype(jnp.float32) for k, v in res.terms.items()},
             metrics=metrics,
         )
 

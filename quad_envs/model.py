@@ -14,7 +14,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from quad_envs._resources import data_dir
+from quad_envs._resources import data_file
 
 MODEL_FILE = "quadrotor.xml"
 BODY_NAME = "quadrotor"
@@ -22,7 +22,7 @@ ROTOR_NAMES = ("rotor0", "rotor1", "rotor2", "rotor3")
 
 
 def model_path() -> Path:
-    return data_dir("quad_envs.assets", "assets") / MODEL_FILE
+    return data_file("quad_envs.assets", "assets", MODEL_FILE)
 
 
 def load_model(sim_dt: float | None = None) -> mujoco.MjModel:

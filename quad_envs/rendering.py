@@ -26,7 +26,7 @@ def draw_path(scene: mujoco.MjvScene, points: np.ndarray, target_idx: int, n_tar
         if geom is None:
             return
         mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), PATH_RGBA)
-        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.006, a, b)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.008, a, b)
     for k in range(n_targets):
         i = min(target_idx + k, len(points) - 1)
         geom = _add_geom(scene)
@@ -42,7 +42,7 @@ def framing_camera(points: np.ndarray) -> mujoco.MjvCamera:
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     lo, hi = points.min(0), points.max(0)
     cam.lookat[:] = (lo + hi) / 2
-    cam.distance = max(1.5, 1.6 * float(np.linalg.norm(hi - lo)))
+    cam.distance = max(1.2, 1.3 * float(np.linalg.norm(hi - lo)))
     cam.azimuth = 135.0
     cam.elevation = -30.0
     return cam

@@ -9,6 +9,8 @@ Observation layout (``n_targets`` = 3 gives 19 numbers)::
     [3k : 3k+4]   orientation quaternion w, x, y, z
     [3k+4 : 3k+7] world linear velocity times obs_vel_scale (1/2)
     [3k+7 : 3k+10] body angular velocity times obs_ang_vel_scale (1/pi)
+
+each clipped to [-OBS_BOUND, OBS_BOUND] (10).
 """
 
 from __future__ import annotations
@@ -40,8 +42,11 @@ class StepResult(NamedTuple):
     metrics: dict
 
 
-APPROACH_EPS = 1e-5
-"""A distance "decreased" when it fell by more than this (m): 1 mm/s at 100 Hz."""
+OBS_BOUND = 10.0
+"""Every observation entry is clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0."""
+
+APPROACH_EPS = 1e-4
+"""A distance "decreased" when it fell by more than this in one step (m): 1 cm/s at 100 Hz."""
 
 
 def obs_size(n_targets: int) -> int:
@@ -78,7 +83,7 @@ def observation(targets, state: QuadState, config: EnvConfig, xp):
     t = config.task
     rel = (targets - state.pos).reshape(-1) * t.obs_pos_scale
     obs = xp.concatenate([rel, state.quat, state.vel * t.obs_vel_scale, state.ang_vel * t.obs_ang_vel_scale])
-    return xp.where(xp.isfinite(obs), obs, 0.0)
+    return xp.minimum(xp.maximum(xp.where(xp.isfinite(obs), obs, 0.0), -OBS_BOUND), OBS_BOUND)
 
 
 def initial_task_state(start_pos, xp) -> TaskState:

@@ -1,0 +1,113 @@
+"""Throughput of the MJX batch (substeps, CTBR, reward, auto-reset) against a hand-written
+JAX rigid-body step of the same dynamics, and of the SB3 adapter. Prints a table, writes JSON.
+
+    python benchmarks/bench_mjx.py --num-envs 1024 4096 16384 65536 262144 --json mjx.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quad_envs.control import CTBRController
+from quad_envs.mjx_env import MjxQuadTrack, batched
+
+
+def rollout_fn(env: MjxQuadTrack, steps: int):
+    reset, step = batched(env)
+    hover = jnp.asarray(CTBRController(env.vehicle, env.config.controller).hover_action(), jnp.float32)
+
+    def run(b, key):
+        def body(carry, k):
+            b, acc = carry
+            a = hover + 0.1 * jax.random.normal(k, (b.env.obs.shape[0], 4))
+            b = step(b, a)
+            return (b, acc + b.env.reward.sum()), None
+
+        (b, acc), _ = jax.lax.scan(body, (b, 0.0), jax.random.split(key, steps))
+        return b, acc
+
+    return reset, jax.jit(run)
+
+
+def measure(env: MjxQuadTrack, n: int, steps: int, repeats: int) -> dict:
+    reset, run = rollout_fn(env, steps)
+    b = reset(jax.random.PRNGKey(0), n)
+    t0 = time.perf_counter()
+    compiled = run.lower(b, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t0
+    b, acc = compiled(b, jax.random.PRNGKey(1))
+    jax.block_until_ready(acc)
+    times = []
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        b, acc = compiled(b, jax.random.PRNGKey(2 + r))
+        jax.block_until_ready(acc)
+        times.append(time.perf_counter() - t0)
+    best = min(times)
+    return {"num_envs": n, "steps": steps, "compile_s": round(compile_s, 3), "best_s": best,
+            "steps_per_s": n * steps / best, "finite": bool(np.isfinite(float(acc)))}
+
+
+def measure_adapter(n: int, steps: int, trajectories) -> dict:
+    from quad_envs.mjx_vector import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(n, trajectories=trajectories)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    acts = (np.array([0, 0, 0, -0.08]) + 0.1 * rng.standard_normal((n, 4))).astype(np.float32)
+    venv.step(acts)  # compile
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        venv.step(acts)
+    dt = time.perf_counter() - t0
+    return {"num_envs": n, "steps": steps, "steps_per_s": n * steps / dt}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--num-envs", type=int, nargs="+", default=[1024, 4096, 16384])
+    p.add_argument("--steps", type=int, default=100, help="policy steps per timed rollout (in one lax.scan)")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--trajectories", default="all")
+    p.add_argument("--physics", nargs="+", default=["mjx", "rigid_body"], choices=["mjx", "rigid_body"])
+    p.add_argument("--adapter-envs", type=int, nargs="*", default=[4096], help="SB3 adapter batch sizes (none to skip)")
+    p.add_argument("--adapter-steps", type=int, default=50)
+    p.add_argument("--json", default=None, help="write results here")
+    args = p.parse_args(argv)
+    if any(n < 1 for n in args.num_envs) or args.steps < 1:
+        p.error("--num-envs and --steps must be positive")
+
+    dev = jax.devices()[0]
+    result = {"device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}", "jax": jax.__version__,
+              "host": platform.node(), "cpu": platform.processor(), "runs": [], "adapter": []}
+    print(f"device {result['device']}  jax {jax.__version__}")
+    for physics in args.physics:
+        env = MjxQuadTrack(args.trajectories, physics=physics)
+        for n in args.num_envs:
+            r = measure(env, n, args.steps, args.repeats)
+            r["physics"] = physics
+            result["runs"].append(r)
+            print(f"{physics:>10}  N={n:>7}  {r['steps_per_s']:>14,.0f} env steps/s  compile {r['compile_s']:.1f} s")
+    for n in args.adapter_envs or []:
+        r = measure_adapter(n, args.adapter_steps, args.trajectories)
+        result["adapter"].append(r)
+        print(f"  sb3 adapter  N={n:>7}  {r['steps_per_s']:>14,.0f} env steps/s (host round trip per step)")
+    by = {(r["physics"], r["num_envs"]): r["steps_per_s"] for r in result["runs"]}
+    for n in args.num_envs:
+        if ("mjx", n) in by and ("rigid_body", n) in by:
+            print(f"  N={n:>7}: MJX at {by[('mjx', n)] / by[('rigid_body', n)]:.2f} of the hand-written ceiling")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

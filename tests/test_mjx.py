@@ -1,0 +1,218 @@
+"""The MJX batch against the CPU env: same seed, trajectory and actions -> same episode.
+
+Tolerances (float32 MJX vs float64 CPU MuJoCo). After one physics step the two agree to
+~1e-7 m; over 300 policy steps of closed-loop flight the float32 rounding of ~1e-7 per step
+grows to ~1e-5 in positions and velocities, so observations are compared at atol 2e-4 and
+rewards at rtol 1e-3 + atol 1e-3 (a reward is a sum of up to five O(1) terms). Discrete
+outputs (terminated, truncated, target index) must match exactly. The report's approach
+terms switch on when a distance falls by more than APPROACH_EPS in a step; where the CPU's
+fall is within GATE_RESOLUTION (1e-5 m, 100x the float32 position noise) of that threshold
+the two may legitimately switch differently, and those steps (asserted < 3%) skip the reward
+comparison.
+"""
+
+import os
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+jax = pytest.importorskip("jax")
+import jax.numpy as jnp  # noqa: E402
+import mujoco  # noqa: E402
+
+import quad_envs  # noqa: E402, F401
+from quad_envs.control import CTBRController  # noqa: E402
+from quad_envs.env import QuadTrackEnv  # noqa: E402
+from quad_envs.mjx_env import MjxQuadTrack, batched, mjx  # noqa: E402
+from quad_envs.model import VehicleParams, load_model  # noqa: E402
+from quad_envs.rigid_body import rigid_body_step  # noqa: E402
+from quad_envs.task import APPROACH_EPS  # noqa: E402
+
+
+def gate_margin(prev_pos, pos, first):
+    """Smallest distance of the approach gates' decrease from their threshold (m)."""
+    total = np.linalg.norm(first - prev_pos) - np.linalg.norm(first - pos) - APPROACH_EPS
+    per_axis = np.abs(first - prev_pos) - np.abs(first - pos) - APPROACH_EPS
+    return min(abs(total), np.abs(per_axis).min())
+
+OBS_ATOL = 2e-4
+REWARD_RTOL = 1e-3
+REWARD_ATOL = 1e-3
+GATE_RESOLUTION = 1e-5
+MAX_STEPS = 100  # short episodes: 300 steps cross two episode boundaries
+
+
+@pytest.fixture(scope="module")
+def mjx_env():
+    return MjxQuadTrack(["circle"], max_steps=MAX_STEPS)
+
+
+def action_sequences(n_envs, steps, seed=0):
+    hover = CTBRController.from_model().hover_action()
+    rng = np.random.default_rng(seed)
+    acts = hover + 0.03 * rng.standard_normal((steps, n_envs, 4))
+    t = np.arange(steps)[:, None]
+    acts[:, :, 0] += 0.04 * np.sin(t / 9.0 + np.arange(n_envs))  # sway: clear motion on every axis
+    acts[:, :, 1] += 0.04 * np.cos(t / 11.0 + np.arange(n_envs))
+    acts[:, :, 3] += 0.1 * np.sin(t / 15.0)
+    if n_envs > 1:  # env 1 cuts its thrust for a while: a termination (below the floor) inside the run
+        acts[130:, 1, 3] = -1.0
+        acts[175:, 1, 3] = hover[3]
+    return acts.astype(np.float32)
+
+
+@pytest.mark.parametrize("n_envs", [1, 4])
+def test_cpu_and_mjx_agree_for_300_steps_across_episode_boundaries(mjx_env, n_envs):
+    steps = 300
+    acts = action_sequences(n_envs, steps)
+    reset, step = batched(mjx_env, fixed_traj_id=0)
+    b = reset(jax.random.PRNGKey(0), n_envs)
+    cpu = [QuadTrackEnv(trajectory="circle", max_steps=MAX_STEPS) for _ in range(n_envs)]
+    cpu_obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(cpu)])
+    np.testing.assert_allclose(np.asarray(b.env.obs), cpu_obs, atol=1e-6)
+    boundaries = terminations = gated = 0
+    for t in range(steps):
+        b = step(b, jnp.asarray(acts[t]))
+        for i, env in enumerate(cpu):
+            prev_pos = env.state().pos.copy()
+            first = env.trajectory.points[env._task.target_idx]
+            obs, r, term, trunc, info = env.step(acts[t, i])
+            assert bool(b.env.terminated[i]) == term, (t, i)
+            assert bool(b.env.truncated[i]) == trunc, (t, i)
+            if gate_margin(prev_pos, env.state().pos, first) < GATE_RESOLUTION:
+                gated += 1
+            else:
+                np.testing.assert_allclose(float(b.env.reward[i]), r, rtol=REWARD_RTOL, atol=REWARD_ATOL,
+                                           err_msg=f"step {t} env {i}")
+            np.testing.assert_allclose(float(b.env.metrics["tracking_error"][i]), info["tracking_error"], atol=OBS_ATOL)
+            if term or trunc:
+                boundaries += 1
+                terminations += term
+                np.testing.assert_allclose(np.asarray(b.terminal_obs[i]), obs, atol=OBS_ATOL)
+                obs, _ = env.reset()
+                assert int(b.env.task.target_idx[i]) == 1
+            else:
+                assert int(b.env.task.target_idx[i]) == info["target_index"]
+            np.testing.assert_allclose(np.asarray(b.env.obs[i]), obs, atol=OBS_ATOL, err_msg=f"step {t} env {i}")
+    assert boundaries >= 2 * n_envs
+    assert gated < 0.03 * steps * n_envs
+    if n_envs > 1:
+        assert terminations >= 1
+
+
+def test_mjx_physics_matches_cpu_mujoco_after_one_step():
+    model = load_model()
+    vehicle = VehicleParams.from_model(model)
+    mx = mjx.put_model(model)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        data = mujoco.MjData(model)
+        data.qpos[:3] = rng.uniform(-1, 1, 3)
+        q = rng.normal(size=4)
+        data.qpos[3:7] = q / np.linalg.norm(q)
+        data.qvel[:] = rng.uniform(-2, 2, 6)
+        data.ctrl[:] = rng.uniform(0, vehicle.f_max, 4)
+        data.xfrc_applied[1] = rng.uniform(-0.01, 0.01, 6)
+        dx = mjx.put_data(model, data)
+        mujoco.mj_step(model, data)
+        dx = jax.jit(mjx.step)(mx, dx)
+        np.testing.assert_allclose(np.asarray(dx.qpos), data.qpos, atol=1e-4)
+        np.testing.assert_allclose(np.asarray(dx.qvel), data.qvel, atol=1e-4)
+
+
+def test_hand_written_rigid_body_matches_mujoco():
+    model = load_model()
+    vehicle = VehicleParams.from_model(model)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        data = mujoco.MjData(model)
+        q = rng.normal(size=4)
+        data.qpos[:] = np.concatenate([rng.uniform(-1, 1, 3), q / np.linalg.norm(q)])
+        data.qvel[:] = rng.uniform(-3, 3, 6)
+        ctrl, force, torque = rng.uniform(0, vehicle.f_max, 4), rng.uniform(-0.01, 0.01, 3), rng.uniform(-1e-3, 1e-3, 3)
+        data.ctrl[:] = ctrl
+        data.xfrc_applied[1] = np.concatenate([force, torque])
+        qpos, qvel = rigid_body_step(data.qpos.copy(), data.qvel.copy(), ctrl, force, torque, vehicle, model.opt.timestep)
+        mujoco.mj_step(model, data)
+        np.testing.assert_allclose(qvel, data.qvel, atol=1e-9)
+        np.testing.assert_allclose(qpos, data.qpos, atol=1e-9)
+
+
+def test_nonfinite_env_is_reset_alone(mjx_env):
+    reset, step = batched(mjx_env, fixed_traj_id=0)
+    b = reset(jax.random.PRNGKey(0), 3)
+    qvel = b.env.qvel.at[1, 0].set(jnp.nan)
+    b = b._replace(env=b.env._replace(qvel=qvel))
+    hover = jnp.asarray(CTBRController.from_model().hover_action(), jnp.float32)
+    b = step(b, jnp.tile(hover, (3, 1)))
+    assert bool(b.env.terminated[1]) and bool(b.env.metrics["nonfinite_state"][1])
+    assert not bool(b.env.terminated[0]) and not bool(b.env.terminated[2])
+    assert np.all(np.isfinite(np.asarray(b.env.obs))) and np.all(np.isfinite(np.asarray(b.env.qvel)))
+    assert int(b.env.task.step[1]) == 0 and int(b.env.task.step[0]) == 1
+    b2 = step(b, jnp.tile(hover, (3, 1)))
+    np.testing.assert_allclose(np.asarray(b2.env.obs[1]), np.asarray(b2.env.obs[0]), atol=1e-6)
+
+
+def test_nonfinite_actions_are_safe_in_mjx(mjx_env):
+    reset, step = batched(mjx_env, fixed_traj_id=0)
+    b = reset(jax.random.PRNGKey(0), 2)
+    a = jnp.array([[jnp.nan, jnp.inf, -jnp.inf, 1e30], [0.0, 0.0, 0.0, 0.0]], jnp.float32)
+    b = step(b, a)
+    assert np.all(np.isfinite(np.asarray(b.env.obs)))
+    assert bool(b.env.metrics["nonfinite_action"][0]) and not bool(b.env.metrics["nonfinite_action"][1])
+
+
+def test_trajectories_padded_and_drawn_per_env():
+    env = MjxQuadTrack(["line_x", "circle", "swirl"])
+    assert env.table.points.shape[0] == 3 and env.table.points.shape[1] == 100
+    np.testing.assert_array_equal(np.asarray(env.table.n_points), [10, 30, 100])
+    reset, _ = batched(env)
+    b = reset(jax.random.PRNGKey(3), 64)
+    assert len(set(np.asarray(b.env.traj_id).tolist())) == 3
+
+
+def test_make_vec_gives_native_batched_env():
+    venv = gym.make_vec("QuadTrack-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                        trajectory="circle", max_steps=5)
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (3, 19) and venv.single_observation_space.shape == (19,)
+    hover = CTBRController.from_model().hover_action().astype(np.float32)
+    for t in range(5):
+        obs, rew, term, trunc, infos = venv.step(np.tile(hover, (3, 1)))
+    assert trunc.all() and not term.any()
+    assert infos["_final_obs"].all() and infos["final_obs"].shape == (3, 19)
+    assert np.all(infos["episode_length"] == 5)
+    np.testing.assert_allclose(obs, np.tile(obs[0], (3, 1)))  # all restarted at the first point
+
+
+def test_sb3_adapter_follows_vecenv_contract():
+    pytest.importorskip("stable_baselines3")
+    from quad_envs.mjx_vector import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(2, trajectory="circle", max_steps=4)
+    obs = venv.reset()
+    assert obs.shape == (2, 19)
+    hover = CTBRController.from_model().hover_action().astype(np.float32)
+    for t in range(4):
+        obs, rew, done, infos = venv.step(np.tile(hover, (2, 1)))
+    assert done.all()
+    for info in infos:
+        assert info["TimeLimit.truncated"] is True
+        assert info["terminal_observation"].shape == (19,)
+        assert info["episode"]["l"] == 4
+    assert "reward_proximity" in venv.last_metrics
+
+
+@pytest.mark.skipif(os.environ.get("QUADTRACK_SLOW") != "1", reason="set QUADTRACK_SLOW=1")
+def test_rigid_body_env_matches_mjx_env_rollout(mjx_env):
+    rb = MjxQuadTrack(["circle"], physics="rigid_body", max_steps=MAX_STEPS)
+    acts = action_sequences(2, 100)
+    out = []
+    for env in (mjx_env, rb):
+        reset, step = batched(env, fixed_traj_id=0)
+        b = reset(jax.random.PRNGKey(0), 2)
+        for t in range(100):
+            b = step(b, jnp.asarray(acts[t]))
+        out.append(np.asarray(b.env.obs))
+    np.testing.assert_allclose(out[0], out[1], atol=1e-3)
