@@ -184,7 +184,12 @@ def make_task_step(config: EnvConfig) -> Callable:
         terminated = (corridor > t.corridor_radius) | below_floor | xp.logical_not(finite)
 
         raw = reward_terms(d, first, state, task.prev_pos, err, terminated, xp)
-        terms = {k: xp.where(finite, scales[k] * raw[k], 0.0) for k in term_names}
+        terms = {k: scales[k] * raw[k] for k in term_names}
+        if finite is not True:  # zero everything a non-finite state touched (a plain True skips it)
+            terms = {k: xp.where(finite, v, 0.0) for k, v in terms.items()}
+            err, d0, speed = (xp.where(finite, v, 0.0) for v in (err, d[0], xp.sqrt(state.vel @ state.vel)))
+        else:
+            d0, speed = d[0], xp.sqrt(state.vel @ state.vel)
         reward = sum(terms.values())
 
         captured = d[0] < t.capture_radius
@@ -197,9 +202,9 @@ def make_task_step(config: EnvConfig) -> Callable:
         new_task = TaskState(new_idx, state.pos, step, completed)
         obs = observation(target_points(points, n_points, new_idx, n_targets, xp), state, config, xp)
         metrics = {
-            "tracking_error": xp.where(finite, err, 0.0),
-            "distance_to_target": xp.where(finite, d[0], 0.0),
-            "speed": xp.where(finite, xp.sqrt(state.vel @ state.vel), 0.0),
+            "tracking_error": err,
+            "distance_to_target": d0,
+            "speed": speed,
             "captured": captured & finite,
             "below_floor": below_floor,
             "out_of_corridor": corridor > t.corridor_radius,
