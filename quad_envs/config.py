@@ -27,16 +27,16 @@ REWARD_SCALES = {
     "report": {"proximity": 1.0, "approach": 1.0, "approach_axes": 1.0, "access": 10.0, "speed": 1.0},
     # Reference code: sum 1/(1 + 10 d_i) / 6 + uprightness + spin.
     "reference_code": {"proximity_linear": 1.0, "upright": 1.0, "spin": 1.0},
-    # QuadTrack's shaped variant for fast tracking: report terms with a bounded speed bonus,
-    # a cross-track penalty and a termination penalty (see docs/reward.md).
+    # QuadTrack's shaped variant for fast universal tracking: progress along the path and
+    # waypoint captures dominate, small proximity shaping, cross-track and crash penalties
+    # (see docs/env.md).
     "shaped": {
-        "proximity": 1.0,
-        "approach": 0.5,
-        "access": 2.0,
-        "progress": 20.0,
-        "cross_track": -10.0,
-        "rate_penalty": -0.02,
-        "crash": -20.0,
+        "proximity": 0.2,
+        "access": 5.0,
+        "progress": 50.0,
+        "cross_track": -5.0,
+        "rate_penalty": -0.002,
+        "crash": -10.0,
     },
 }
 

@@ -139,12 +139,10 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
     else:  # shaped
 
         def terms(d, first, state, prev_pos, err, terminated, xp):
-            proximity, approach, _ = report_core(d, first, state.pos, prev_pos, xp)
             prev_offset = first - prev_pos
             d_prev = xp.sqrt(prev_offset @ prev_offset)
             return {
-                "proximity": proximity,
-                "approach": approach,
+                "proximity": (1.0 / (1.0 + d * d)).sum(),
                 "access": xp.where(d[0] < radius, 1.0, 0.0),
                 "progress": xp.clip(d_prev - d[0], -0.2, 0.2),
                 "cross_track": err,

@@ -1,0 +1,1 @@
+"""QuadTrack training and reference agents (installed as ``quad_envs.agents``)."""
