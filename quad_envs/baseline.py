@@ -222,14 +222,17 @@ class BaselineController:
         mem = self._memory
         prev = prevprev = None
         if mem is not None:
-            step = 0.5 * (mem["vel"] + vel) * self.ctrl_dt  # the drone's displacement
+            step = 0.5 * (mem["vel"] + vel) * self.ctrl_dt  # the drone's displacement, roughly
             stay = float(np.linalg.norm(mem["rel"][0] - step - rel[0]))
             advance = float(np.linalg.norm(mem["rel"][1] - step - rel[0]))
             if min(stay, advance) <= MEMORY_TOL:
+                # The displacement itself is read off the target that stayed put (exact).
                 if stay <= advance:
+                    step = mem["rel"][0] - rel[0]
                     prev = mem["prev"] - step
                     prevprev = None if mem["prevprev"] is None else mem["prevprev"] - step
                 else:
+                    step = mem["rel"][1] - rel[0]
                     prev = mem["rel"][0] - step
                     prevprev = mem["prev"] - step
         if prev is None:  # a new episode (or a jump): it starts at the previous target

@@ -109,7 +109,7 @@ class QuadTrackEnv(gym.Env):
         self._body = self.vehicle.body_id
 
         self._fixed = trajectory_data.load(trajectory) if trajectory is not None else None
-        self._pool = [self._fixed.name] if self._fixed is not None else resolve_trajectories(trajectories)
+        self._pool = [trajectory] if self._fixed is not None else resolve_trajectories(trajectories)
         for entry in self._pool:  # fail at construction on a bad name or file
             trajectory_data.load(entry)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from quad_envs import baseline as B
-from quad_envs.baseline import BaselineController, estimate_previous
+from quad_envs.baseline import BaselineController
 from quad_envs.config import EnvConfig, make_config
 from quad_envs.control import CTBRController, quat_to_rotmat
 from quad_envs.env import QuadTrackEnv
@@ -91,12 +91,21 @@ def test_tilted_drone_is_levelled(ctrl):
     assert action[0] < -0.5 and abs(action[1]) < 1e-3
 
 
-def test_estimate_previous_is_exact_on_lines_and_even_arcs():
-    t = np.array([[1.0, 0, 1], [2.0, 0, 1], [3.0, 0, 1]])
-    np.testing.assert_allclose(estimate_previous(*t), [0.0, 0, 1], atol=1e-12)
-    ang = np.linspace(0, 1.5, 4)
-    arc = np.stack([np.cos(ang), np.sin(ang), np.ones(4)], axis=1)
-    np.testing.assert_allclose(estimate_previous(arc[1], arc[2], arc[3]), arc[0], atol=1e-9)
+def test_remembers_the_previous_target_exactly(ctrl):
+    """The previous target is not in the observation; the memory tracks it to float precision."""
+    env = QuadTrackEnv(trajectory="ellipse", reset_noise=0.02)
+    obs, info = env.reset(seed=1)
+    ctrl.reset()
+    for _ in range(300):
+        obs, _, term, _, info = env.step(ctrl(obs))
+        if info["target_index"] >= 2:  # before: the drone's start stands in for point 0
+            saved = dict(ctrl._memory)
+            prev, _ = ctrl._passed_targets(*ctrl.decode(obs)[::2])  # what the next call will use
+            ctrl._memory = saved
+            prev_true = env._points[info["target_index"] - 1] - env.state().pos
+            np.testing.assert_allclose(prev, prev_true, atol=1e-6)
+        assert not term
+    assert info["target_index"] > 20
 
 
 def fly(ctrl, name, reset=True, reset_noise=0.0, seed=0):
@@ -117,7 +126,7 @@ def fly(ctrl, name, reset=True, reset_noise=0.0, seed=0):
 
 
 def test_flies_the_circle_accurately_and_fast(ctrl):
-    # Measured: completes in 3.95 s, mean error 0.53 cm, mean speed 1.57 m/s (Table II's learned
+    # Measured: completes in 3.95 s, mean error 0.54 cm, mean speed 1.58 m/s (Table II's learned
     # policy: 1.08 cm). The bounds leave about 2x margin.
     completed, crashed, mean_cm, speed, _ = fly(ctrl, "circle")
     assert completed and not crashed

@@ -12,7 +12,6 @@ import pytest
 from quad_envs import bench
 from quad_envs.bench import (TABLE_II, evaluate, main, polyline_distance, rankdata, spearman, summarize,
                              to_json, to_markdown)
-from quad_envs.control import CTBRController
 from quad_envs.policy_io import MLPPolicy
 from quad_envs.trajectories import COMPLEXITY_METHODS
 
@@ -38,7 +37,7 @@ def cut_thrust(obs):
 
 
 def test_baseline_completes_short_common_trajectories(baseline_results):
-    """Measured with the default env: line_x 0.52 cm at 1.33 m/s, circle 0.53 cm at 1.57 m/s.
+    """Measured with the default env: line_x 0.52 cm at 1.33 m/s, circle 0.54 cm at 1.58 m/s.
     1.0 cm is ~2x that and still below every Table II mean (1.08-1.86 cm)."""
     assert [r.name for r in baseline_results] == ["line_x", "circle"]
     for r in baseline_results:

@@ -227,3 +227,14 @@ def test_rgb_render_shows_path():
     green = (g > r + 40) & (g > b + 20)
     assert green.sum() > 20  # the reference path is drawn
     env.close()
+
+
+def test_user_csv_trajectory_by_path(tmp_path):
+    path = tmp_path / "my_line.csv"
+    path.write_text("x,y,z\n0,0,1\n0.1,0,1\n0.2,0,1\n0.3,0,1\n")
+    env = QuadTrackEnv(trajectory=str(path))
+    obs, info = env.reset(seed=0)
+    assert info["trajectory"] == "my_line"
+    np.testing.assert_allclose(obs[0:3], [0.1 / 3, 0, 0], atol=1e-7)
+    env = QuadTrackEnv(trajectories=[str(path), "circle"])
+    assert {env.reset(seed=s)[1]["trajectory"] for s in range(10)} == {"my_line", "circle"}
