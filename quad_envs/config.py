@@ -88,6 +88,9 @@ class TaskConfig:
     """Terminate below this height (m)."""
     drag_coefficient: float = 0.001
     """Air drag f = -k sign(v) v^2 per world axis (N s^2 / m^2)."""
+    observe_previous_target: bool = False
+    """Append previous target - position (3 numbers) to the observation: the start of the
+    segment the tracking error is measured from, which the reference's 19 numbers lack."""
     obs_pos_scale: float = 1.0 / 3.0
     obs_vel_scale: float = 0.5
     obs_ang_vel_scale: float = 1.0 / math.pi
@@ -141,6 +144,7 @@ def make_config(
     max_steps: int | None = None,
     n_targets: int | None = None,
     reset_noise: float | None = None,
+    observe_previous_target: bool | None = None,
 ) -> EnvConfig:
     """An EnvConfig from a base config and the env constructors' keyword shortcuts."""
     cfg = config or EnvConfig()
@@ -155,6 +159,8 @@ def make_config(
         task_changes["n_targets"] = int(n_targets)
     if reset_noise is not None:
         task_changes["reset_noise"] = float(reset_noise)
+    if observe_previous_target is not None:
+        task_changes["observe_previous_target"] = bool(observe_previous_target)
     if task_changes:
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task_changes))
     return cfg

@@ -83,6 +83,7 @@ class QuadTrackEnv(gym.Env):
         max_steps: int | None = None,
         n_targets: int | None = None,
         reset_noise: float | None = None,
+        observe_previous_target: bool | None = None,
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -94,6 +95,7 @@ class QuadTrackEnv(gym.Env):
             max_steps=max_steps,
             n_targets=n_targets,
             reset_noise=reset_noise,
+            observe_previous_target=observe_previous_target,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
@@ -113,7 +115,7 @@ class QuadTrackEnv(gym.Env):
         for entry in self._pool:  # fail at construction on a bad name or file
             trajectory_data.load(entry)
 
-        n_obs = obs_size(self.config.task.n_targets)
+        n_obs = obs_size(self.config.task.n_targets, self.config.task.observe_previous_target)
         self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (n_obs,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
 

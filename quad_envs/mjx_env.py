@@ -87,7 +87,7 @@ class MjxQuadTrack:
         self.table = TrajectoryTable.from_entries(resolve_trajectories(trajectories))
         self._actuate = make_actuation(self.config, self.vehicle)
         self._task_step = make_task_step(self.config)
-        self.obs_size = obs_size(self.config.task.n_targets)
+        self.obs_size = obs_size(self.config.task.n_targets, self.config.task.observe_previous_target)
         self.action_size = 4
 
     # ------------------------------------------------------------------ pure API

@@ -9,6 +9,8 @@ Observation layout (``n_targets`` = 3 gives 19 numbers)::
     [3k : 3k+4]   orientation quaternion w, x, y, z
     [3k+4 : 3k+7] world linear velocity times obs_vel_scale (1/2)
     [3k+7 : 3k+10] body angular velocity times obs_ang_vel_scale (1/pi)
+    [3k+10 : 3k+13] previous target - position, times obs_pos_scale (only with
+                   TaskConfig.observe_previous_target; the reference observes it not)
 
 each clipped to [-OBS_BOUND, OBS_BOUND] (10).
 """
@@ -49,8 +51,8 @@ APPROACH_EPS = 1e-4
 """A distance "decreased" when it fell by more than this in one step (m): 1 cm/s at 100 Hz."""
 
 
-def obs_size(n_targets: int) -> int:
-    return 3 * n_targets + 10
+def obs_size(n_targets: int, observe_previous_target: bool = False) -> int:
+    return 3 * n_targets + 10 + (3 if observe_previous_target else 0)
 
 
 def target_points(points, n_points, target_idx, n_targets, xp):
@@ -79,10 +81,13 @@ def tracking_error(pos, previous_target, first_target, xp=None):
     return line_and_segment_distance(pos, a, b, xp)[0]
 
 
-def observation(targets, state: QuadState, config: EnvConfig, xp):
+def observation(targets, previous, state: QuadState, config: EnvConfig, xp):
     t = config.task
-    rel = (targets - state.pos).reshape(-1) * t.obs_pos_scale
-    obs = xp.concatenate([rel, state.quat, state.vel * t.obs_vel_scale, state.ang_vel * t.obs_ang_vel_scale])
+    parts = [(targets - state.pos).reshape(-1) * t.obs_pos_scale, state.quat, state.vel * t.obs_vel_scale,
+             state.ang_vel * t.obs_ang_vel_scale]
+    if t.observe_previous_target:
+        parts.append((previous - state.pos) * t.obs_pos_scale)
+    obs = xp.concatenate(parts)
     return xp.minimum(xp.maximum(xp.where(xp.isfinite(obs), obs, 0.0), -OBS_BOUND), OBS_BOUND)
 
 
@@ -97,7 +102,7 @@ def initial_task_state(start_pos, xp) -> TaskState:
 
 def reset_observation(points, n_points, state: QuadState, config: EnvConfig, xp):
     targets = target_points(points, n_points, 1, config.task.n_targets, xp)
-    return observation(targets, state, config, xp)
+    return observation(targets, points[0], state, config, xp)
 
 
 def _make_reward_terms(config: EnvConfig) -> Callable:
@@ -198,7 +203,7 @@ def make_task_step(config: EnvConfig) -> Callable:
         truncated = (step >= max_steps) & ~terminated
 
         new_task = TaskState(new_idx, state.pos, step, completed)
-        obs = observation(target_points(points, n_points, new_idx, n_targets, xp), state, config, xp)
+        obs = observation(target_points(points, n_points, new_idx, n_targets, xp), points[new_idx - 1], state, config, xp)
         metrics = {
             "tracking_error": err,
             "distance_to_target": d0,
