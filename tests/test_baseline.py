@@ -21,7 +21,8 @@ def make_obs(targets, vel=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0), ang_vel=(0
     """An observation built by the env's own observation function (drone at the origin)."""
     config = config or EnvConfig()
     state = QuadState(np.zeros(3), np.asarray(quat, float), np.asarray(vel, float), np.asarray(ang_vel, float))
-    return observation(np.asarray(targets, float), state, config, np).astype(np.float32)
+    previous = np.zeros(3)  # only observed with TaskConfig.observe_previous_target
+    return observation(np.asarray(targets, float), previous, state, config, np).astype(np.float32)
 
 
 def hover_thrust_action():
