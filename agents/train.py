@@ -5,6 +5,8 @@
     quadtrack-train --backend cpu --trajectories line_x --total-steps 100_000
     quadtrack-train --resume --out runs/20250101-120000  # continue a stopped or killed run
     quadtrack-train export runs/20250101-120000 --out policy.npz
+    quadtrack-train imitate --out bc.npz                 # clone the classical controller (DAgger)
+    quadtrack-train --observe-previous-target --init-policy bc.npz --critic-warmup-steps 200_000
 
 A run folder (``--out``) receives ``checkpoint.zip`` (SB3 model), ``vecnormalize.pkl``
 (running statistics), ``checkpoint.json``, ``run.json`` (options, versions, hardware,
@@ -76,6 +78,8 @@ CPU_MAX_DEFAULT_ENVS = 8
 CPU_ROLLOUT_SAMPLES = 2048  # cpu backend default: n_steps = max(16, 2048 // num_envs)
 # Options that may change when a run is resumed; all others are taken from run.json.
 RUN_CONTROL = ("total_steps", "time_budget", "checkpoint_every", "device", "torch_threads", "progress_bar", "tensorboard")
+DEFAULT_INIT_LOG_STD = -1.6  # std 0.2 of the actions around a warm-started actor's mean
+DEFAULT_INIT_OBS_COUNT = 1e9  # VecNormalize count given to a warm start's statistics (see --init-obs-count)
 # KL-adaptive learning rate (skrl's KLAdaptiveLR defaults).
 KL_FACTOR, LR_FACTOR, MIN_LR, MAX_LR = 2.0, 1.5, 1e-6, 1e-2
 
@@ -98,6 +102,26 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
     if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
     return value
 
 
@@ -134,7 +158,8 @@ def build_train_parser() -> argparse.ArgumentParser:
         description="Train a PPO policy (Stable-Baselines3) on QuadTrack. Defaults are the reference's "
         "hyper-parameters (report Table I) on 1000 MJX envs.",
         epilog=f"Export a checkpoint to a weights-only policy: {PROG} export CHECKPOINT --out policy.npz "
-        f"(see {PROG} export --help). Details: docs/training.md.",
+        f"(see {PROG} export --help). Clone the classical controller as a warm start: {PROG} imitate --out "
+        f"bc.npz (see {PROG} imitate --help). Details: docs/training.md.",
     )
     env = p.add_argument_group("environment")
     env.add_argument("--backend", choices=BACKENDS, default=None,
@@ -155,6 +180,25 @@ def build_train_parser() -> argparse.ArgumentParser:
     env.add_argument("--reset-noise", type=_nonneg_float, default=None, metavar="M",
                      help="uniform start perturbation (m, and proportional velocity/attitude noise) "
                      "(default: 0, the reference start)")
+    env.add_argument("--observe-previous-target", action=argparse.BooleanOptionalAction, default=None,
+                     help="append previous target - position to the observation (22 numbers instead of the "
+                     "reference's 19; the start of the segment the tracking error is measured from) (default: off)")
+
+    warm = p.add_argument_group("warm start")
+    warm.add_argument("--init-policy", type=Path, default=None, metavar="PATH.npz",
+                      help="start PPO's actor from this weights-only policy file (e.g. from `imitate`): its "
+                      "layers and observation statistics are copied in; architecture and observation size must "
+                      "match the run's (default: none, a fresh actor)")
+    warm.add_argument("--init-log-std", type=_finite_float, default=None, metavar="X",
+                      help="initial log std of PPO's Gaussian actions (default: -1.6, std 0.2, with "
+                      "--init-policy; SB3's 0 otherwise)")
+    warm.add_argument("--init-obs-count", type=_positive_float, default=None, metavar="N",
+                      help="sample count credited to the file's observation statistics: the running mean/var "
+                      "then drift by about steps / (N + steps); drifted statistics change what the cloned actor "
+                      "computes, so the default keeps them practically fixed (default: 1e9 with --init-policy)")
+    warm.add_argument("--critic-warmup-steps", type=_nonneg_int, default=None, metavar="N",
+                      help="keep the actor (and its log std) frozen for the PPO updates of the first N env "
+                      "steps, so the value function fits before the policy moves (default: 0)")
 
     ppo = p.add_argument_group("PPO (each overrides the preset)")
     ppo.add_argument("--preset", choices=tuple(PRESETS), default=None,
@@ -180,6 +224,9 @@ def build_train_parser() -> argparse.ArgumentParser:
     ppo.add_argument("--mini-batches", type=_positive_int, default=None,
                      help="mini-batches per epoch: batch_size = num_envs * n_steps / this (8)")
     ppo.add_argument("--max-grad-norm", type=_positive_float, default=None, help="gradient-norm clip (1.0)")
+    ppo.add_argument("--target-kl", type=_positive_float, default=None, metavar="KL",
+                     help="SB3's early stop: end an update's epochs once its approx_kl exceeds 1.5 x KL; a "
+                     "guard for fine-tuning a warm-started actor (default: none, as the reference)")
     ppo.add_argument("--net-arch", type=_layer_sizes, default=None, metavar="W,W,...",
                      help="hidden widths of the policy and of the (separate) value MLP (128,256,128)")
     ppo.add_argument("--activation", choices=("elu", "tanh", "relu"), default=None, help="hidden activation (elu)")
@@ -226,6 +273,101 @@ def build_export_parser() -> argparse.ArgumentParser:
     p.add_argument("--vecnormalize", type=Path, default=None,
                    help="VecNormalize statistics (default: vecnormalize.pkl beside the checkpoint)")
     return p
+
+
+def _imitation_defaults() -> dict[str, Any]:
+    """behaviour_clone's keyword defaults: the single source of the imitate options' defaults."""
+    import inspect
+
+    from quad_envs.imitation import behaviour_clone
+
+    return {k: v.default for k, v in inspect.signature(behaviour_clone).parameters.items()
+            if v.default is not inspect.Parameter.empty}
+
+
+def build_imitate_parser() -> argparse.ArgumentParser:
+    d = _imitation_defaults()
+    p = argparse.ArgumentParser(
+        prog=f"{PROG} imitate",
+        description="Behaviour-clone the classical controller (quad_envs.baseline) into PPO's MLP with "
+        "DAgger (quad_envs.imitation.behaviour_clone) and save a weights-only policy file, the warm start "
+        f"for `{PROG} --init-policy`. Defaults take about 4-6 minutes on the train split on 2 CPU cores.",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="PATH.npz", help="policy file to write (.npz)")
+    p.add_argument("--trajectories", default="train", metavar="SPEC",
+                   help="trajectories flown: a name, a tag or comma-separated names (default: train)")
+    p.add_argument("--rounds", type=_positive_int, default=d["rounds"],
+                   help=f"collect-fit rounds: the first flies the expert with noise, later ones mix in the "
+                   f"learner (default: {d['rounds']})")
+    p.add_argument("--episodes", type=_positive_int, default=d["episodes_per_trajectory"], metavar="E",
+                   help=f"episodes per trajectory in the first round (default: {d['episodes_per_trajectory']})")
+    p.add_argument("--dagger-episodes", type=_positive_int, default=d["dagger_episodes_per_trajectory"],
+                   metavar="E", help="episodes per trajectory in each later round "
+                   f"(default: {d['dagger_episodes_per_trajectory']})")
+    betas = ",".join(f"{b:g}" for b in d["betas"])
+    p.add_argument("--betas", default=betas, metavar="B,B,...",
+                   help="per round, the probability that the expert, not the learner, acts at a step; round 1 "
+                   f"has no learner yet, the last value repeats (default: {betas})")
+    p.add_argument("--action-noise", type=_nonneg_float, default=d["action_noise"], metavar="S",
+                   help="largest std of the correlated exploration noise on executed actions; each episode "
+                   f"draws its std from [0, S] (default: {d['action_noise']})")
+    p.add_argument("--reset-noise", type=_nonneg_float, default=d["reset_noise"], metavar="M",
+                   help=f"start-state perturbation of the env (default: {d['reset_noise']})")
+    p.add_argument("--epochs", type=_positive_int, default=d["epochs"],
+                   help=f"epochs of the first fit (default: {d['epochs']})")
+    p.add_argument("--refit-epochs", type=_positive_int, default=d["refit_epochs"],
+                   help=f"epochs of each later refit on the aggregate (default: {d['refit_epochs']})")
+    p.add_argument("--lr", type=_positive_float, default=d["lr"],
+                   help=f"Adam learning rate of the fits (default: {d['lr']})")
+    p.add_argument("--observe-previous-target", action=argparse.BooleanOptionalAction,
+                   default=d["observe_previous_target"],
+                   help="the learner also observes the previous target; train with --observe-previous-target "
+                   f"then (default: {'on' if d['observe_previous_target'] else 'off'})")
+    arch = ",".join(str(h) for h in d["hidden"])
+    p.add_argument("--net-arch", type=_layer_sizes, default=list(d["hidden"]), metavar="W,W,...",
+                   help=f"hidden widths, as PPO's --net-arch (default: {arch})")
+    p.add_argument("--activation", choices=("elu", "tanh", "relu"), default=d["activation"],
+                   help=f"hidden activation (default: {d['activation']})")
+    p.add_argument("--seed", type=int, default=d["seed"], help=f"seed of the episodes and the fits (default: {d['seed']})")
+    p.add_argument("--torch-threads", type=_positive_int, default=d["torch_threads"], metavar="N",
+                   help=f"torch CPU threads for the fits (default: {d['torch_threads']})")
+    return p
+
+
+def run_imitate(argv: Sequence[str]) -> int:
+    parser = build_imitate_parser()
+    args = parser.parse_args(argv)
+    if args.out.suffix != ".npz":
+        parser.error(f"--out must end in .npz, got {args.out}")
+    from quad_envs.env import resolve_trajectories
+
+    spec = args.trajectories
+    items = [t.strip() for t in spec.split(",") if t.strip()] if "," in spec else spec
+    try:
+        names = resolve_trajectories(items)
+    except (ValueError, FileNotFoundError, OSError, KeyError) as exc:
+        parser.error(f"--trajectories {spec!r}: {exc}".splitlines()[0])
+    try:
+        betas = [float(b) for b in args.betas.split(",") if b.strip()]
+    except ValueError:
+        betas = []
+    if not betas or not all(0.0 <= b <= 1.0 for b in betas):
+        parser.error(f"--betas: expected comma-separated numbers in [0, 1], got {args.betas!r}")
+    from quad_envs.imitation import behaviour_clone
+
+    t0 = time.perf_counter()
+    policy = behaviour_clone(
+        names, rounds=args.rounds, episodes_per_trajectory=args.episodes,
+        dagger_episodes_per_trajectory=args.dagger_episodes, betas=betas, action_noise=args.action_noise,
+        reset_noise=args.reset_noise, seed=args.seed, observe_previous_target=args.observe_previous_target,
+        hidden=args.net_arch, activation=args.activation, epochs=args.epochs, refit_epochs=args.refit_epochs,
+        lr=args.lr, torch_threads=args.torch_threads, log=lambda msg: print(msg, flush=True),
+    )
+    policy.meta["source"]["command"] = [PROG, "imitate", *argv]
+    path = policy.save(args.out)
+    print(f"[{PROG}] wrote {path} ({policy.meta['source']['samples']:,} samples, "
+          f"{time.perf_counter() - t0:.0f} s); evaluate with: quadtrack-bench --policy {path}", flush=True)
+    return 0
 
 
 def _jax_sees_gpu() -> bool:
@@ -308,6 +450,7 @@ def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -
             reward_variant=args.reward_variant or "report",
             action_mode=args.action_mode or "ctbr",
             reset_noise=args.reset_noise if args.reset_noise is not None else 0.0,
+            observe_previous_target=bool(args.observe_previous_target),
             preset=preset,
             **ppo,
             seed=args.seed if args.seed is not None else 0,
@@ -318,10 +461,21 @@ def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -
             torch_threads=args.torch_threads,
             progress_bar=args.progress_bar,
             tensorboard=True if args.tensorboard is None else args.tensorboard,
+            init_policy=str(args.init_policy) if args.init_policy is not None else None,
+            init_log_std=(args.init_log_std if args.init_log_std is not None
+                          else (DEFAULT_INIT_LOG_STD if args.init_policy is not None else None)),
+            init_obs_count=(args.init_obs_count if args.init_obs_count is not None
+                            else (DEFAULT_INIT_OBS_COUNT if args.init_policy is not None else None)),
+            critic_warmup_steps=args.critic_warmup_steps or 0,
+            target_kl=args.target_kl,
         )
         if opts["num_envs"] * opts["n_steps"] < opts["mini_batches"]:
             parser.error(f"num_envs * n_steps = {opts['num_envs'] * opts['n_steps']} is smaller than "
                          f"--mini-batches {opts['mini_batches']}")
+        if args.init_policy is not None:
+            problem = init_policy_problem(args.init_policy, opts)
+            if problem:
+                parser.error(f"--init-policy {args.init_policy}: {problem}")
     if opts["device"] == "cuda":
         import torch
 
@@ -354,6 +508,7 @@ def _make_cpu_env(rank: int, opts: dict, in_subprocess: bool):
         reward_variant=opts["reward_variant"],
         action_mode=opts["action_mode"],
         reset_noise=opts["reset_noise"],
+        observe_previous_target=bool(opts.get("observe_previous_target", False)),
     )
     return Monitor(env)
 
@@ -371,6 +526,7 @@ def build_vec_env(opts: dict, seed: int):
             reward_variant=opts["reward_variant"],
             action_mode=opts["action_mode"],
             reset_noise=opts["reset_noise"],
+            observe_previous_target=bool(opts.get("observe_previous_target", False)),
         )
     else:
         import functools
@@ -465,6 +621,8 @@ def make_kl_callback(threshold: float):
             if self.model._n_updates == self._seen_updates:
                 return  # no update since the last look
             self._seen_updates = self.model._n_updates
+            if getattr(self.model, "quadtrack_actor_frozen", False):
+                return  # a critic-warmup update: the policy did not move, its KL says nothing
             kl = self.model.logger.name_to_value.get("train/approx_kl")
             if kl is None or not math.isfinite(float(kl)):
                 return
@@ -481,6 +639,132 @@ def make_kl_callback(threshold: float):
             return True
 
     return KLAdaptiveLR()
+
+
+def actor_parameters(model) -> list:
+    """The parameters of SB3 PPO's actor: its MLP, the action layer and the log std."""
+    import torch
+
+    policy = model.policy
+    params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+    if isinstance(getattr(policy, "log_std", None), torch.nn.Parameter):
+        params.append(policy.log_std)
+    return params
+
+
+def set_actor_frozen(model, frozen: bool) -> None:
+    """Freeze (no gradients, so Adam leaves them alone) or thaw the actor's parameters."""
+    for p in actor_parameters(model):
+        p.requires_grad_(not frozen)
+        if frozen:
+            p.grad = None
+    model.quadtrack_actor_frozen = bool(frozen)
+
+
+def make_critic_warmup_callback(steps: int):
+    """Keep the actor frozen for the PPO updates that follow rollouts ending at or before
+    ``steps`` env steps in all; only the value network learns from them."""
+    BaseCallback = _base_callback()
+
+    class CriticWarmup(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.steps = int(steps)
+
+        def _decide(self) -> None:
+            frozen = self.model.num_timesteps <= self.steps
+            if frozen != getattr(self.model, "quadtrack_actor_frozen", False):
+                set_actor_frozen(self.model, frozen)
+                if not frozen:
+                    print(f"[{PROG}] critic warm-up over at {self.model.num_timesteps:,} steps: the actor learns "
+                          "from now on", flush=True)
+
+        def _on_training_start(self) -> None:
+            if self.model.num_timesteps < self.steps:
+                set_actor_frozen(self.model, True)
+
+        def _on_rollout_end(self) -> None:  # before the update that learns from this rollout
+            self._decide()
+
+        def _on_training_end(self) -> None:
+            set_actor_frozen(self.model, False)  # a saved model has a trainable actor
+
+        def _on_step(self) -> bool:
+            return True
+
+    return CriticWarmup()
+
+
+def init_policy_problem(path, opts: dict) -> str | None:
+    """Why the policy file at ``path`` cannot start this run's actor, or None if it can."""
+    from quad_envs.config import TaskConfig
+    from quad_envs.policy_io import load_policy
+    from quad_envs.task import obs_size
+
+    try:
+        policy = load_policy(path)
+    except (OSError, ValueError) as exc:
+        return " ".join(str(exc).split())
+    n_obs = obs_size(TaskConfig().n_targets, bool(opts.get("observe_previous_target", False)))
+    prev = opts.get("observe_previous_target", False)
+    env_meta = policy.meta.get("env") or {}
+    if policy.obs_size != n_obs:
+        hint = ""
+        if env_meta.get("observe_previous_target") and not prev:
+            hint = " (it was made with observe_previous_target: add --observe-previous-target)"
+        elif prev and env_meta.get("observe_previous_target") is False:
+            hint = " (it was made without observe_previous_target: drop --observe-previous-target)"
+        return f"it takes observations of size {policy.obs_size}, the run's are {n_obs}{hint}"
+    if policy.action_size != 4:
+        return f"it outputs {policy.action_size} actions, the run's action space has 4"
+    hidden = [w.shape[0] for w in policy.weights[:-1]]
+    if hidden != list(opts["net_arch"]):
+        return f"its hidden layers are {hidden}, the run's --net-arch is {list(opts['net_arch'])}"
+    if policy.activation != opts["activation"]:
+        return f"its activation is {policy.activation}, the run's --activation is {opts['activation']}"
+    if env_meta.get("action_mode") not in (None, opts["action_mode"]):
+        return f"it was made for action mode {env_meta['action_mode']!r}, the run's is {opts['action_mode']!r}"
+    if env_meta.get("observe_previous_target") is not None and bool(env_meta["observe_previous_target"]) != bool(prev):
+        return (f"it was made with observe_previous_target={env_meta['observe_previous_target']}, the run has "
+                f"{bool(prev)}")
+    if (policy.obs_mean is not None) != bool(opts["norm_obs"]):
+        return ("it has observation statistics but the run has --no-norm-obs" if policy.obs_mean is not None
+                else "it has no observation statistics but the run normalises observations (--norm-obs)")
+    if policy.obs_mean is not None and policy.obs_clip != opts["clip_obs"]:
+        return f"its observation clip is {policy.obs_clip}, the run's --clip-obs is {opts['clip_obs']}"
+    return None
+
+
+def load_init_policy(model, vecnorm, policy, log_std: float | None = DEFAULT_INIT_LOG_STD,
+                     obs_count: float = DEFAULT_INIT_OBS_COUNT) -> None:
+    """Copy an :class:`MLPPolicy`'s layers into SB3 PPO's actor (policy_net's Linear layers,
+    then action_net), its observation statistics into ``vecnorm.obs_rms`` (credited with
+    ``obs_count`` samples, so they drift by about steps / (obs_count + steps)) and fill the
+    actor's log std with ``log_std``.
+    The architecture must match (see :func:`init_policy_problem`); raises ValueError if not."""
+    import numpy as np
+    import torch
+
+    sb3 = model.policy
+    linears = [m for m in sb3.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)] + [sb3.action_net]
+    shapes = [tuple(m.weight.shape) for m in linears]
+    if shapes != [w.shape for w in policy.weights]:
+        raise ValueError(f"policy layers {[w.shape for w in policy.weights]} do not fit the actor's {shapes}")
+    with torch.no_grad():
+        for m, w, b in zip(linears, policy.weights, policy.biases):
+            m.weight.copy_(torch.as_tensor(w, dtype=m.weight.dtype))
+            m.bias.copy_(torch.as_tensor(b, dtype=m.bias.dtype))
+        if log_std is not None:
+            sb3.log_std.fill_(float(log_std))
+    if policy.obs_mean is not None:
+        if vecnorm is None or not getattr(vecnorm, "norm_obs", False):
+            raise ValueError("the policy has observation statistics but the run does not normalise observations")
+        vecnorm.obs_rms.mean = np.array(policy.obs_mean, dtype=np.float64)
+        vecnorm.obs_rms.var = np.array(policy.obs_var, dtype=np.float64)
+        vecnorm.obs_rms.count = float(obs_count)
+        vecnorm.epsilon = policy.obs_epsilon
+    elif vecnorm is not None and getattr(vecnorm, "norm_obs", False):
+        raise ValueError("the policy has no observation statistics but the run normalises observations")
 
 
 TRACKED_INFO_KEYS = ("tracking_error", "distance_to_target", "speed", "captured")
@@ -737,14 +1021,16 @@ def export_meta(model, opts: dict | None, run_id: str | None, checkpoint: str | 
 
     from quad_envs.task import obs_size
 
-    n_obs = int(model.observation_space.shape[0])
-    n_targets = (n_obs - 10) // 3
-    if obs_size(n_targets) != n_obs:
-        n_targets = None
     opts = opts or {}
+    n_obs = int(model.observation_space.shape[0])
+    previous = bool(opts.get("observe_previous_target", False))
+    n_targets = (n_obs - 10 - (3 if previous else 0)) // 3
+    if n_targets < 1 or obs_size(n_targets, previous) != n_obs:
+        n_targets = None
     env = {
         "action_mode": opts.get("action_mode"),
         "n_targets": n_targets,
+        "observe_previous_target": previous,
         "reward_variant": opts.get("reward_variant"),
         "trajectories": opts.get("trajectory_names"),
         "trajectory_spec": opts.get("trajectories"),
@@ -949,6 +1235,7 @@ def build_model(opts: dict, venv, device: str, seed: int):
         ent_coef=opts["ent_coef"],
         vf_coef=opts["vf_coef"],
         max_grad_norm=opts["max_grad_norm"],
+        target_kl=opts.get("target_kl"),
         policy_kwargs=dict(
             net_arch=dict(pi=list(opts["net_arch"]), vf=list(opts["net_arch"])),
             activation_fn=acts[opts["activation"]],
@@ -1014,6 +1301,18 @@ def run_training(opts: dict, out: Path, resume: bool, t_invocation: float | None
         s.venv = VecNormalize(s.timer, norm_obs=opts["norm_obs"], norm_reward=opts["norm_reward"],
                               clip_obs=opts["clip_obs"], gamma=opts["gamma"])
         model = build_model(opts, s.venv, device, seed)
+        if opts.get("init_policy"):
+            from quad_envs.policy_io import load_policy
+
+            load_init_policy(model, s.venv, load_policy(opts["init_policy"]), opts.get("init_log_std"),
+                             opts.get("init_obs_count") or DEFAULT_INIT_OBS_COUNT)
+            print(f"[{PROG}] actor initialised from {opts['init_policy']} (log std {opts.get('init_log_std')})",
+                  flush=True)
+        elif opts.get("init_log_std") is not None:
+            import torch
+
+            with torch.no_grad():
+                model.policy.log_std.fill_(float(opts["init_log_std"]))
     s.run["hardware"] = hardware(model.device)
     model.set_logger(make_logger(out, s.segment["index"], opts["tensorboard"]))
     s.next_checkpoint = (s.start_steps // opts["checkpoint_every"] + 1) * opts["checkpoint_every"]
@@ -1031,6 +1330,8 @@ def run_training(opts: dict, out: Path, resume: bool, t_invocation: float | None
     if opts["lr_schedule"] == "kl_adaptive":  # first, so that a checkpoint holds the adapted rate
         s.kl = make_kl_callback(opts["kl_threshold"])
         callbacks.insert(0, s.kl)
+    if opts.get("critic_warmup_steps"):
+        callbacks.insert(0, make_critic_warmup_callback(opts["critic_warmup_steps"]))
     from stable_baselines3.common.callbacks import CallbackList
 
     def on_signal(signum, _frame):
@@ -1107,6 +1408,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = export_checkpoint(zip_path, args.out, args.vecnormalize)
         print(f"[{PROG}] wrote {path} ({path.stat().st_size / 1024:.0f} KiB)")
         return 0
+    if argv and argv[0] == "imitate":
+        return run_imitate(argv[1:])
     if argv and argv[0] == "train":
         argv = argv[1:]
     parser = build_train_parser()

@@ -15,7 +15,10 @@ Command line::
 
 A policy is any callable ``obs (19,) -> action (4,)`` in the env's CTBR action space, a path to
 a weights-only policy file (``.npz``, :mod:`quad_envs.policy_io`), ``"baseline"`` (the classical
-controller of :mod:`quad_envs.baseline`) or ``"pretrained"``. A Stable-Baselines3 ``.zip``
+controller of :mod:`quad_envs.baseline`) or ``"pretrained"``. A policy file is flown on envs
+built with the settings its meta records (``action_mode``, ``n_targets``,
+``observe_previous_target``: e.g. 22-number observations for a policy trained with
+``--observe-previous-target``). A Stable-Baselines3 ``.zip``
 checkpoint is unpickled when loaded, so it is accepted only with ``trust_checkpoint=True``
 (``--trust-checkpoint``). See docs/benchmark.md for the metric definitions.
 """
@@ -420,6 +423,21 @@ def load_policy_spec(policy, env_config=None, trust_checkpoint: bool = False) ->
     return load_policy(path), f"policy file {path}"
 
 
+POLICY_ENV_KEYS = ("action_mode", "n_targets", "observe_previous_target")
+"""Settings of a policy file's ``meta["env"]`` that the evaluation env is built with."""
+
+
+def policy_env_kwargs(policy) -> dict[str, Any]:
+    """The env settings (:data:`POLICY_ENV_KEYS`) recorded in a loaded policy's ``meta["env"]``
+    (e.g. a :class:`quad_envs.policy_io.MLPPolicy`); entries that are missing or null are left
+    out, so the env's defaults apply."""
+    meta = getattr(policy, "meta", None)
+    env = meta.get("env") if isinstance(meta, Mapping) else None
+    if not isinstance(env, Mapping):
+        return {}
+    return {k: env[k] for k in POLICY_ENV_KEYS if env.get(k) is not None}
+
+
 def _check_action(action, name: str) -> np.ndarray:
     arr = np.asarray(action, dtype=np.float64)
     if arr.shape != (4,):
@@ -508,7 +526,10 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
         policy: a callable obs (19,) -> action (4,), a path to a ``.npz`` policy file,
             ``"baseline"`` or ``"pretrained"`` (a ``.zip`` SB3 checkpoint needs
             ``trust_checkpoint=True``). A policy with a ``reset()`` method has it called at
-            the start of every episode.
+            the start of every episode. A policy file (or a loaded policy with a ``meta``
+            dict) whose ``meta["env"]`` records ``action_mode``, ``n_targets`` or
+            ``observe_previous_target`` is flown on envs built with those settings (see
+            :func:`policy_env_kwargs`); ``env_kwargs`` given here win over them.
         trajectories: what :func:`quad_envs.env.resolve_trajectories` accepts: a tag
             ("common", "all", ...), a dataset name, a CSV path, or a list of those.
         episodes: episodes per trajectory; episode k uses ``seed + k``.
@@ -539,8 +560,11 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
     specs = _resolve_specs(trajectories)
     loaded = [trajectory_data.load(s) for s in specs]  # fail early on a bad name or file
 
-    results: list[TrajectoryResult] = []
     act = None
+    if not (isinstance(policy, str) and policy == "baseline"):  # the baseline is built from the env's config
+        act, _ = load_policy_spec(policy, None, trust_checkpoint)
+        env_kwargs = {**policy_env_kwargs(act), **env_kwargs}
+    results: list[TrajectoryResult] = []
     used: dict[str, int] = {}
     for spec, traj in zip(specs, loaded):
         env = _make_env(spec, reset_noise, env_kwargs)
@@ -820,7 +844,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                            env_kwargs=env_kwargs)
         meta = {"policy": description, "trajectories": args.trajectories, "trajectory_files": list(args.trajectory_file),
                 "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
-                "max_steps": args.max_steps}
+                "max_steps": args.max_steps, "env_kwargs": {**policy_env_kwargs(policy), **env_kwargs}}
         table = to_markdown(results, title=f"QuadTrack benchmark: {description}")
         if args.json:
             write_json(results, args.json, meta)
