@@ -183,6 +183,9 @@ def build_train_parser() -> argparse.ArgumentParser:
     env.add_argument("--observe-previous-target", action=argparse.BooleanOptionalAction, default=None,
                      help="append previous target - position to the observation (22 numbers instead of the "
                      "reference's 19; the start of the segment the tracking error is measured from) (default: off)")
+    env.add_argument("--end-on-completion", action=argparse.BooleanOptionalAction, default=None,
+                     help="end an episode when its last waypoint is reached instead of hovering there until "
+                     "the step limit (the reference holds the final point) (default: off)")
 
     warm = p.add_argument_group("warm start")
     warm.add_argument("--init-policy", type=Path, default=None, metavar="PATH.npz",
@@ -451,6 +454,7 @@ def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -
             action_mode=args.action_mode or "ctbr",
             reset_noise=args.reset_noise if args.reset_noise is not None else 0.0,
             observe_previous_target=bool(args.observe_previous_target),
+            end_on_completion=bool(args.end_on_completion),
             preset=preset,
             **ppo,
             seed=args.seed if args.seed is not None else 0,
@@ -503,14 +507,19 @@ def _make_cpu_env(rank: int, opts: dict, in_subprocess: bool):
 
     from quad_envs.env import QuadTrackEnv
 
-    env = QuadTrackEnv(
-        trajectories=opts["trajectory_names"],
+    env = QuadTrackEnv(trajectories=opts["trajectory_names"], **env_options(opts))
+    return Monitor(env)
+
+
+def env_options(opts: dict) -> dict:
+    """The env keywords of a run's options, the same for both backends (older runs lack some)."""
+    return dict(
         reward_variant=opts["reward_variant"],
         action_mode=opts["action_mode"],
         reset_noise=opts["reset_noise"],
         observe_previous_target=bool(opts.get("observe_previous_target", False)),
+        end_on_completion=bool(opts.get("end_on_completion", False)),
     )
-    return Monitor(env)
 
 
 def build_vec_env(opts: dict, seed: int):
@@ -519,15 +528,8 @@ def build_vec_env(opts: dict, seed: int):
         os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # before JAX initialises
         from quad_envs.mjx_vector import make_sb3_vec_env
 
-        venv = make_sb3_vec_env(
-            opts["num_envs"],
-            trajectories=opts["trajectory_names"],
-            seed=seed,
-            reward_variant=opts["reward_variant"],
-            action_mode=opts["action_mode"],
-            reset_noise=opts["reset_noise"],
-            observe_previous_target=bool(opts.get("observe_previous_target", False)),
-        )
+        venv = make_sb3_vec_env(opts["num_envs"], trajectories=opts["trajectory_names"], seed=seed,
+                                **env_options(opts))
     else:
         import functools
         import multiprocessing

@@ -84,6 +84,10 @@ class TaskConfig:
     corridor_mode: str = "segment"
     """'segment': distance to the segment previous -> first target (QuadTrack default);
     'first_target': distance to the first target (the reference rule, ends line_fold at once)."""
+    end_on_completion: bool = False
+    """End the episode (``terminated``, not a crash) once the last waypoint is reached. The
+    reference holds the final point until the step limit; for training, ending there keeps the
+    batch about flying rather than hovering at the end."""
     floor_height: float = 0.8
     """Terminate below this height (m)."""
     drag_coefficient: float = 0.001
@@ -145,6 +149,7 @@ def make_config(
     n_targets: int | None = None,
     reset_noise: float | None = None,
     observe_previous_target: bool | None = None,
+    end_on_completion: bool | None = None,
 ) -> EnvConfig:
     """An EnvConfig from a base config and the env constructors' keyword shortcuts."""
     cfg = config or EnvConfig()
@@ -161,6 +166,8 @@ def make_config(
         task_changes["reset_noise"] = float(reset_noise)
     if observe_previous_target is not None:
         task_changes["observe_previous_target"] = bool(observe_previous_target)
+    if end_on_completion is not None:
+        task_changes["end_on_completion"] = bool(end_on_completion)
     if task_changes:
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task_changes))
     return cfg

@@ -84,6 +84,7 @@ class QuadTrackEnv(gym.Env):
         n_targets: int | None = None,
         reset_noise: float | None = None,
         observe_previous_target: bool | None = None,
+        end_on_completion: bool | None = None,
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -96,6 +97,7 @@ class QuadTrackEnv(gym.Env):
             n_targets=n_targets,
             reset_noise=reset_noise,
             observe_previous_target=observe_previous_target,
+            end_on_completion=end_on_completion,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
@@ -162,7 +164,6 @@ class QuadTrackEnv(gym.Env):
         info.update(
             trajectory=self.trajectory.name,
             target_index=int(res.task.target_idx),
-            completed=bool(res.task.completed),
             nonfinite_action=bool(nonfinite_action),
             nonfinite_state=not finite,
         )

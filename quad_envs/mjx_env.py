@@ -107,6 +107,7 @@ class MjxQuadTrack:
             "captured": jnp.zeros((), bool),
             "below_floor": jnp.zeros((), bool),
             "out_of_corridor": jnp.zeros((), bool),
+            "completed": jnp.zeros((), bool),
             "nonfinite_action": jnp.zeros((), bool),
             "nonfinite_state": jnp.zeros((), bool),
         }

@@ -21,7 +21,8 @@ from quad_envs.config import EnvConfig
 from quad_envs.mjx_env import BatchState, MjxQuadTrack, batched
 from quad_envs.task import OBS_BOUND
 
-METRIC_KEYS = ("tracking_error", "distance_to_target", "speed", "captured", "nonfinite_action", "nonfinite_state")
+METRIC_KEYS = ("tracking_error", "distance_to_target", "speed", "captured", "completed", "nonfinite_action",
+               "nonfinite_state")
 
 
 class MjxBatch:
@@ -72,7 +73,7 @@ class MjxBatch:
         names += list(METRIC_KEYS) + [f"reward_{k}" for k in self.term_names]
         for i, name in enumerate(names):
             out[name] = packed[:, 2 * n + i]
-        for k in ("terminated", "truncated", "captured", "nonfinite_action", "nonfinite_state"):
+        for k in ("terminated", "truncated", "captured", "completed", "nonfinite_action", "nonfinite_state"):
             out[k] = out[k] > 0.5
         return out
 

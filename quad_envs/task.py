@@ -173,6 +173,7 @@ def make_task_step(config: EnvConfig) -> Callable:
     term_names = tuple(REWARD_SCALES[config.reward.variant])
     reward_terms = _make_reward_terms(config)
     segment_corridor = t.corridor_mode == "segment"
+    end_on_completion = t.end_on_completion
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, xp) -> StepResult:
         idx = task.target_idx
@@ -184,9 +185,9 @@ def make_task_step(config: EnvConfig) -> Callable:
         err, seg = line_and_segment_distance(state.pos, previous, first, xp)
         corridor = seg if segment_corridor else d[0]
         below_floor = state.pos[2] < t.floor_height
-        terminated = (corridor > t.corridor_radius) | below_floor | xp.logical_not(finite)
+        failed = (corridor > t.corridor_radius) | below_floor | xp.logical_not(finite)
 
-        raw = reward_terms(d, first, state, task.prev_pos, err, terminated, xp)
+        raw = reward_terms(d, first, state, task.prev_pos, err, failed, xp)
         terms = {k: scales[k] * raw[k] for k in term_names}
         if finite is not True:  # zero everything a non-finite state touched (a plain True skips it)
             terms = {k: xp.where(finite, v, 0.0) for k, v in terms.items()}
@@ -198,6 +199,7 @@ def make_task_step(config: EnvConfig) -> Callable:
         captured = d[0] < t.capture_radius
         last = n_points - 1
         completed = task.completed | (captured & (idx >= last))
+        terminated = (failed | completed) if end_on_completion else failed
         new_idx = xp.where(captured, xp.minimum(idx + 1, last), idx).astype(xp.int32)
         step = task.step + 1
         truncated = (step >= max_steps) & ~terminated
@@ -211,6 +213,7 @@ def make_task_step(config: EnvConfig) -> Callable:
             "captured": captured & finite,
             "below_floor": below_floor,
             "out_of_corridor": corridor > t.corridor_radius,
+            "completed": completed,
         }
         return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)
 

@@ -238,3 +238,19 @@ def test_user_csv_trajectory_by_path(tmp_path):
     np.testing.assert_allclose(obs[0:3], [0.1 / 3, 0, 0], atol=1e-7)
     env = QuadTrackEnv(trajectories=[str(path), "circle"])
     assert {env.reset(seed=s)[1]["trajectory"] for s in range(10)} == {"my_line", "circle"}
+
+
+def test_end_on_completion_ends_the_episode_at_the_last_waypoint():
+    for end in (False, True):
+        env = QuadTrackEnv(trajectory="line_x", end_on_completion=end)
+        env.reset(seed=0)
+        pts = env.trajectory.points
+        for i in range(1, len(pts)):  # step onto each waypoint in turn
+            env.data.qpos[0:3] = pts[i]
+            env.data.qvel[:] = 0
+            _, _, term, trunc, info = env.step(hover_action(env))
+            if i < len(pts) - 1:
+                assert not term and not info["completed"]
+        assert info["completed"] and info["target_index"] == len(pts) - 1
+        assert term == end and not info["out_of_corridor"]
+        assert info["reward_access"] == 10.0  # the final capture is still paid
