@@ -11,8 +11,6 @@ the two may legitimately switch differently, and those steps (asserted < 3%) ski
 comparison.
 """
 
-import os
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -204,8 +202,8 @@ def test_sb3_adapter_follows_vecenv_contract():
     assert "reward_proximity" in venv.last_metrics
 
 
-@pytest.mark.skipif(os.environ.get("QUADTRACK_SLOW") != "1", reason="set QUADTRACK_SLOW=1")
 def test_rigid_body_env_matches_mjx_env_rollout(mjx_env):
+    """The benchmark's hand-written ceiling flies the same 100-step episode as MJX."""
     rb = MjxQuadTrack(["circle"], physics="rigid_body", max_steps=MAX_STEPS)
     acts = action_sequences(2, 100)
     out = []
