@@ -164,7 +164,8 @@ def build_train_parser() -> argparse.ArgumentParser:
     env = p.add_argument_group("environment")
     env.add_argument("--backend", choices=BACKENDS, default=None,
                      help="mjx: one batched MJX env (JAX); cpu: MuJoCo envs in subprocesses; "
-                     "auto: mjx if JAX sees a GPU, else cpu (default: auto)")
+                     "auto: mjx, on the GPU when JAX sees one, else on the CPU (measured ~10x faster end "
+                     "to end than the cpu backend on a 2-core machine); cpu only if JAX is unusable (default: auto)")
     env.add_argument("--num-envs", type=_positive_int, default=None, metavar="N",
                      help=f"parallel envs (default: {MJX_DEFAULT_ENVS} on mjx, the CPU count capped at "
                      f"{CPU_MAX_DEFAULT_ENVS} on cpu)")
@@ -373,12 +374,12 @@ def run_imitate(argv: Sequence[str]) -> int:
     return 0
 
 
-def _jax_sees_gpu() -> bool:
+def _jax_usable() -> bool:
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     try:
         import jax
 
-        return any(d.platform in ("gpu", "cuda", "rocm") for d in jax.devices())
+        return len(jax.devices()) > 0
     except Exception:  # no JAX, or no usable backend
         return False
 
@@ -439,7 +440,7 @@ def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -
             parser.error(f"--trajectories {spec!r} selects no trajectory")
         backend = args.backend or "auto"
         if backend == "auto":
-            backend = "mjx" if _jax_sees_gpu() else "cpu"
+            backend = "mjx" if _jax_usable() else "cpu"
         num_envs = args.num_envs or (MJX_DEFAULT_ENVS if backend == "mjx" else min(os.cpu_count() or 1, CPU_MAX_DEFAULT_ENVS))
         preset = args.preset or "reference"
         ppo = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in PRESETS[preset].items()}

@@ -64,9 +64,11 @@ class QuadTrackEnv(gym.Env):
         trajectory: fix one trajectory (dataset name or CSV path) for every episode.
         trajectories: otherwise the pool to draw from at each reset: a tag ("all",
             "common", "train", "held_out", a family), a name, a path, or a list.
-        config: an :class:`EnvConfig`; the keywords below override parts of it.
-        action_mode: "ctbr" (default), "rotor_thrust" or "body_torque".
-        reward_variant: "report" (default), "reference_code" or "shaped".
+        config: an :class:`EnvConfig`; keyword overrides (see
+            :func:`quad_envs.config.make_config`) change parts of it: ``action_mode`` ("ctbr",
+            "rotor_thrust", "body_torque"), ``reward_variant`` ("report", "reference_code",
+            "shaped"), ``max_steps``, ``n_targets``, ``reset_noise``,
+            ``observe_previous_target``, ``end_on_completion``.
         render_mode: None, "rgb_array" (off-screen) or "human" (MuJoCo viewer).
     """
 
@@ -78,27 +80,12 @@ class QuadTrackEnv(gym.Env):
         trajectories: str | Sequence[str] | None = "all",
         config: EnvConfig | None = None,
         *,
-        action_mode: str | None = None,
-        reward_variant: str | None = None,
-        max_steps: int | None = None,
-        n_targets: int | None = None,
-        reset_noise: float | None = None,
-        observe_previous_target: bool | None = None,
-        end_on_completion: bool | None = None,
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
+        **overrides,
     ):
-        self.config = make_config(
-            config,
-            action_mode=action_mode,
-            reward_variant=reward_variant,
-            max_steps=max_steps,
-            n_targets=n_targets,
-            reset_noise=reset_noise,
-            observe_previous_target=observe_previous_target,
-            end_on_completion=end_on_completion,
-        )
+        self.config = make_config(config, **overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode

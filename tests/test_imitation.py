@@ -5,7 +5,6 @@ tiny fits, a 64-step PPO run."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -21,21 +20,11 @@ from quad_envs.policy_io import MLPPolicy, load_policy
 
 pytest.importorskip("torch")
 
-REPO = Path(__file__).resolve().parents[1]
-TRAIN = REPO / "agents" / "train.py"
+from conftest import REPO, TRAIN, train_module  # noqa: E402
 
 
 def _train_module():
-    try:
-        from quad_envs.agents import train
-
-        return train
-    except ImportError:
-        spec = importlib.util.spec_from_file_location("quadtrack_agents_train", TRAIN)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = module
-        spec.loader.exec_module(module)
-        return module
+    return train_module()
 
 
 def _random_policy(n_obs=22, hidden=(128, 256, 128), seed=0, meta=None, scale=0.3) -> MLPPolicy:

@@ -25,22 +25,11 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
-REPO = Path(__file__).resolve().parents[1]
-TRAIN = REPO / "agents" / "train.py"
+from conftest import REPO, TRAIN, train_module  # noqa: E402
 
 
 def _train_module():
-    """``quad_envs.agents.train`` when installed, else agents/train.py of this checkout."""
-    try:
-        from quad_envs.agents import train
-
-        return train
-    except ImportError:
-        spec = importlib.util.spec_from_file_location("quadtrack_agents_train", TRAIN)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = module
-        spec.loader.exec_module(module)
-        return module
+    return train_module()
 
 
 train = _train_module()

@@ -1,0 +1,24 @@
+"""Shared test helpers."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TRAIN = REPO / "agents" / "train.py"
+
+
+def train_module():
+    """``quad_envs.agents.train`` when installed, else agents/train.py of this checkout."""
+    try:
+        from quad_envs.agents import train
+
+        return train
+    except ImportError:
+        if "quadtrack_agents_train" in sys.modules:
+            return sys.modules["quadtrack_agents_train"]
+        spec = importlib.util.spec_from_file_location("quadtrack_agents_train", TRAIN)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module
+        spec.loader.exec_module(module)
+        return module
