@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +19,7 @@ from quad_envs.policy_io import MLPPolicy, load_policy
 
 pytest.importorskip("torch")
 
-from conftest import REPO, TRAIN, train_module  # noqa: E402
+from conftest import REPO, train_module  # noqa: E402
 
 
 def _train_module():

@@ -25,7 +25,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
-from conftest import REPO, TRAIN, train_module  # noqa: E402
+from conftest import TRAIN, train_module  # noqa: E402
 
 
 def _train_module():
