@@ -23,8 +23,10 @@ def main(argv=None):
     p.add_argument("--policy", default="pretrained")
     p.add_argument("--trajectory", default="ouroboros")
     p.add_argument("--frames", type=int, default=4)
+    p.add_argument("--follow", type=float, default=0.9, help="chase-camera distance (m); 0 frames the whole path")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
+    args.follow = args.follow or None
     policy, _ = load_policy_spec(args.policy)
     env_kwargs = policy_env_kwargs(policy)
     env = QuadTrackEnv(trajectory=args.trajectory, render_mode="rgb_array", width=480, height=360, **env_kwargs)
@@ -38,7 +40,8 @@ def main(argv=None):
         done = term or trunc or info["completed"]
         t += 1
         if t % 40 == 0:
-            frames.append((t, env.render()))
+            env.render()  # creates the renderer
+            frames.append((t, env._renderer.render(env.data, env._points, int(env._task.target_idx), follow=args.follow)))
     env.close()
     picks = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, min(args.frames, len(frames)))]
     fig, axes = plt.subplots(1, len(picks), figsize=(4 * len(picks), 3.2))

@@ -54,8 +54,13 @@ class PathRenderer:
     def __init__(self, model: mujoco.MjModel, width: int = 640, height: int = 480):
         self.renderer = mujoco.Renderer(model, height=height, width=width, max_geom=2000)
 
-    def render(self, data: mujoco.MjData, points: np.ndarray, target_idx: int) -> np.ndarray:
-        self.renderer.update_scene(data, camera=framing_camera(points))
+    def render(self, data: mujoco.MjData, points: np.ndarray, target_idx: int, follow: float | None = None) -> np.ndarray:
+        """A frame of the whole path, or, with ``follow`` = a distance (m), one chasing the drone."""
+        cam = framing_camera(points)
+        if follow is not None:
+            cam.lookat[:] = data.qpos[0:3]
+            cam.distance = follow
+        self.renderer.update_scene(data, camera=cam)
         draw_path(self.renderer.scene, points, target_idx)
         return self.renderer.render()
 
