@@ -28,7 +28,8 @@ def raw_mj_step_rate(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def env_rate(steps: int, trajectory: str, action_mode: str) -> float:
+def env_rate(steps: int, trajectory: str, action_mode: str) -> tuple[float, int]:
+    """(env steps per second, physics substeps per env step)."""
     env = QuadTrackEnv(trajectory=trajectory, action_mode=action_mode)
     rng = np.random.default_rng(0)
     hover = CTBRController(env.vehicle, env.config.controller).hover_action()
@@ -39,7 +40,7 @@ def env_rate(steps: int, trajectory: str, action_mode: str) -> float:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             env.reset()
-    return steps / (time.perf_counter() - t0)
+    return steps / (time.perf_counter() - t0), env.config.timing.n_substeps
 
 
 def main(argv=None):
@@ -55,9 +56,8 @@ def main(argv=None):
               "raw_mj_step_per_s": raw, "env": {}}
     print(f"raw mj_step: {raw:,.0f} steps/s")
     for mode in ("ctbr", "rotor_thrust", "body_torque"):
-        rate = env_rate(args.steps, args.trajectory, mode)
+        rate, n_sub = env_rate(args.steps, args.trajectory, mode)
         result["env"][mode] = rate
-        n_sub = 2
         print(f"env ({mode:>12}): {rate:,.0f} env steps/s  = {rate * n_sub / raw:.3f} of raw mj_step "
               f"at {n_sub} substeps per env step")
     if args.json:
