@@ -7,7 +7,6 @@ transfer of one packed float32 array.
 
 from __future__ import annotations
 
-import os
 from typing import Any, Sequence
 
 import gymnasium as gym
@@ -141,9 +140,4 @@ def make_sb3_vec_env(num_envs: int, **kwargs):
     return MjxSB3VecEnv(MjxBatch(num_envs, **kwargs))
 
 
-def preallocate_off():
-    """Let JAX share the GPU with torch: call before JAX first touches the device."""
-    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-
-
-__all__ = ["MjxBatch", "QuadTrackVectorEnv", "make_sb3_vec_env", "preallocate_off"]
+__all__ = ["MjxBatch", "QuadTrackVectorEnv", "make_sb3_vec_env"]

@@ -29,7 +29,6 @@ class MjxSB3VecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._t0 = time.time()
         self.last_metrics: dict[str, float] = {}
-        self.episode_metrics: dict[str, list] = {"tracking_error": [], "completed": []}
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if getattr(self, "_seeds", None) and self._seeds[0] is not None else None
