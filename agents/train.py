@@ -11,7 +11,7 @@
 A run folder (``--out``) receives ``checkpoint.zip`` (SB3 model), ``vecnormalize.pkl``
 (running statistics), ``checkpoint.json``, ``run.json`` (options, versions, hardware,
 speed), ``progress*.csv``, ``tensorboard/`` and, at the end, ``policy.npz`` (the weights-only
-policy of :mod:`quad_envs.policy_io`). See docs/training.md.
+policy of :mod:`quad_envs.benchmark.policy_file`). See docs/training.md.
 
 From a source checkout without installing, ``python agents/train.py ...`` works the same.
 """
@@ -243,7 +243,7 @@ def build_export_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=f"{PROG} export",
         description="Convert an SB3 checkpoint (+ its vecnormalize.pkl) to a weights-only policy file "
-        "(quad_envs.policy_io format, loads without pickle).",
+        "(quad_envs.benchmark.policy_file format, loads without pickle).",
     )
     p.add_argument("checkpoint", type=Path, metavar="CHECKPOINT",
                    help="a run folder or its checkpoint.zip")
@@ -257,7 +257,7 @@ def _imitation_defaults() -> dict[str, Any]:
     """behaviour_clone's keyword defaults: the single source of the imitate options' defaults."""
     import inspect
 
-    from quad_envs.imitation import behaviour_clone
+    from quad_envs.agents.imitation import behaviour_clone
 
     return {k: v.default for k, v in inspect.signature(behaviour_clone).parameters.items()
             if v.default is not inspect.Parameter.empty}
@@ -267,8 +267,8 @@ def build_imitate_parser() -> argparse.ArgumentParser:
     d = _imitation_defaults()
     p = argparse.ArgumentParser(
         prog=f"{PROG} imitate",
-        description="Behaviour-clone the classical controller (quad_envs.baseline) into PPO's MLP with "
-        "DAgger (quad_envs.imitation.behaviour_clone) and save a weights-only policy file, the warm start "
+        description="Behaviour-clone the classical controller (quad_envs.agents.baseline) into PPO's MLP with "
+        "DAgger (quad_envs.agents.imitation.behaviour_clone) and save a weights-only policy file, the warm start "
         f"for `{PROG} --init-policy`. Defaults take about 4-6 minutes on the train split on 2 CPU cores.",
     )
     p.add_argument("--out", type=Path, required=True, metavar="PATH.npz", help="policy file to write (.npz)")
@@ -317,7 +317,7 @@ def run_imitate(argv: Sequence[str]) -> int:
     args = parser.parse_args(argv)
     if args.out.suffix != ".npz":
         parser.error(f"--out must end in .npz, got {args.out}")
-    from quad_envs.env import resolve_trajectories
+    from quad_envs.dataset import resolve_trajectories
 
     spec = args.trajectories
     items = [t.strip() for t in spec.split(",") if t.strip()] if "," in spec else spec
@@ -331,7 +331,7 @@ def run_imitate(argv: Sequence[str]) -> int:
         betas = []
     if not betas or not all(0.0 <= b <= 1.0 for b in betas):
         parser.error(f"--betas: expected comma-separated numbers in [0, 1], got {args.betas!r}")
-    from quad_envs.imitation import behaviour_clone
+    from quad_envs.agents.imitation import behaviour_clone
 
     t0 = time.perf_counter()
     policy = behaviour_clone(
@@ -374,7 +374,7 @@ def _given(args: argparse.Namespace) -> dict[str, Any]:
 
 def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tuple[dict, Path]:
     """Validated, fully resolved options and the run folder; errors exit 2 via parser.error."""
-    from quad_envs.env import resolve_trajectories
+    from quad_envs.dataset import resolve_trajectories
 
     if args.resume:
         if args.out is None:
@@ -480,7 +480,7 @@ def _make_cpu_env(rank: int, opts: dict, in_subprocess: bool):
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
     from stable_baselines3.common.monitor import Monitor
 
-    from quad_envs.env import QuadTrackEnv
+    from quad_envs.runtimes.cpu_env import QuadTrackEnv
 
     env = QuadTrackEnv(trajectories=opts["trajectory_names"], **env_options(opts))
     return Monitor(env)
@@ -501,7 +501,7 @@ def build_vec_env(opts: dict, seed: int):
     """The raw SB3 VecEnv of the options' backend (no normalisation)."""
     if opts["backend"] == "mjx":
         os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # before JAX initialises
-        from quad_envs.mjx_vector import make_sb3_vec_env
+        from quad_envs.runtimes.sb3_vec_env import make_sb3_vec_env
 
         venv = make_sb3_vec_env(opts["num_envs"], trajectories=opts["trajectory_names"], seed=seed,
                                 **env_options(opts))
@@ -674,9 +674,9 @@ def make_critic_warmup_callback(steps: int):
 
 def init_policy_problem(path, opts: dict) -> str | None:
     """Why the policy file at ``path`` cannot start this run's actor, or None if it can."""
-    from quad_envs.config import TaskConfig
-    from quad_envs.policy_io import load_policy
-    from quad_envs.task import obs_size
+    from quad_envs.task.config import TaskConfig
+    from quad_envs.benchmark.policy_file import load_policy
+    from quad_envs.task.tracking import obs_size
 
     try:
         policy = load_policy(path)
@@ -959,10 +959,10 @@ _ACTIVATION_NAMES = {"ELU": "elu", "Tanh": "tanh", "ReLU": "relu"}
 
 
 def policy_from_model(model, obs_rms=None, clip_obs: float = 10.0, epsilon: float = 1e-8, meta: dict | None = None):
-    """The SB3 PPO policy's deterministic actor as a :class:`quad_envs.policy_io.MLPPolicy`."""
+    """The SB3 PPO policy's deterministic actor as a :class:`quad_envs.benchmark.policy_file.MLPPolicy`."""
     import torch
 
-    from quad_envs.policy_io import MLPPolicy, PolicyFileError
+    from quad_envs.benchmark.policy_file import MLPPolicy, PolicyFileError
 
     policy = model.policy
     linears, acts = [], set()
@@ -996,7 +996,7 @@ def _normalisation_of(vecnorm) -> tuple[Any, float, float]:
 def export_meta(model, opts: dict | None, run_id: str | None, checkpoint: str | None) -> dict:
     import stable_baselines3
 
-    from quad_envs.task import obs_size
+    from quad_envs.task.tracking import obs_size
 
     opts = opts or {}
     n_obs = int(model.observation_space.shape[0])
@@ -1279,7 +1279,7 @@ def run_training(opts: dict, out: Path, resume: bool, t_invocation: float | None
                               clip_obs=opts["clip_obs"], gamma=opts["gamma"])
         model = build_model(opts, s.venv, device, seed)
         if opts.get("init_policy"):
-            from quad_envs.policy_io import load_policy
+            from quad_envs.benchmark.policy_file import load_policy
 
             load_init_policy(model, s.venv, load_policy(opts["init_policy"]), opts.get("init_log_std"),
                              opts.get("init_obs_count") or DEFAULT_INIT_OBS_COUNT)

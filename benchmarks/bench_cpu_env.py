@@ -13,9 +13,9 @@ import time
 import mujoco
 import numpy as np
 
-from quad_envs.control import CTBRController
-from quad_envs.env import QuadTrackEnv
-from quad_envs.model import load_model
+from quad_envs.task.control import CTBRController
+from quad_envs.runtimes.cpu_env import QuadTrackEnv
+from quad_envs.task.model import load_model
 
 
 def raw_mj_step_rate(steps: int) -> float:

@@ -15,8 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quad_envs.control import CTBRController
-from quad_envs.mjx_env import MjxQuadTrack, batched
+from quad_envs.task.control import CTBRController
+from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched
 
 
 def rollout_fn(env: MjxQuadTrack, steps: int):
@@ -56,7 +56,7 @@ def measure(env: MjxQuadTrack, n: int, steps: int, repeats: int) -> dict:
 
 
 def measure_adapter(n: int, steps: int, trajectories) -> dict:
-    from quad_envs.mjx_vector import make_sb3_vec_env
+    from quad_envs.runtimes.sb3_vec_env import make_sb3_vec_env
 
     venv = make_sb3_vec_env(n, trajectories=trajectories)
     venv.reset()

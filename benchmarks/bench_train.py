@@ -40,6 +40,7 @@ def _train_module():
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--learner", choices=("sb3", "jax"), default="sb3", help="PPO learner (default: sb3)")
     p.add_argument("--backend", choices=("mjx", "cpu", "auto"), default="auto", help="env backend (default: auto)")
     p.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: the trainer's default)")
     p.add_argument("--steps", type=int, default=None,
@@ -50,6 +51,8 @@ def main(argv=None) -> int:
     p.add_argument("extra", nargs="*", help="further quadtrack-train options, after --")
     args = p.parse_args(argv)
 
+    if args.learner != "sb3":
+        p.error("only --learner sb3 exists yet")
     train = _train_module()
     with tempfile.TemporaryDirectory(prefix="quadtrack-bench-") as tmp:
         out = args.keep or Path(tmp) / "run"
@@ -68,6 +71,7 @@ def main(argv=None) -> int:
     split = run["time_split"]
     opts = run["options"]
     result = {
+        "learner": args.learner,
         "backend": opts["backend"],
         "num_envs": opts["num_envs"],
         "n_steps": opts["n_steps"],

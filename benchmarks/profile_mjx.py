@@ -19,7 +19,7 @@ import jax.numpy as jnp
 with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx
 
-from quad_envs.model import load_model
+from quad_envs.task.model import load_model
 
 STAGES = [
     ("kinematics", lambda m, d: mjx.kinematics(m, d)),

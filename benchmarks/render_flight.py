@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quad_envs.bench import load_policy_spec, policy_env_kwargs  # noqa: E402
-from quad_envs.env import QuadTrackEnv  # noqa: E402
+from quad_envs.runtimes.cpu_env import QuadTrackEnv  # noqa: E402
 
 
 def main(argv=None):

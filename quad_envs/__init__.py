@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from quad_envs.config import ControllerConfig, EnvConfig, RewardConfig, TaskConfig, Timing
+from quad_envs.task.config import ControllerConfig, EnvConfig, RewardConfig, TaskConfig, Timing
 
 __version__ = "0.1.0"
 ENV_ID = "QuadTrack-v0"
@@ -23,8 +23,8 @@ def register_envs() -> None:
     if ENV_ID not in registry:
         register(
             id=ENV_ID,
-            entry_point="quad_envs.env:QuadTrackEnv",
-            vector_entry_point="quad_envs.mjx_vector:QuadTrackVectorEnv",
+            entry_point="quad_envs.runtimes.cpu_env:QuadTrackEnv",
+            vector_entry_point="quad_envs.runtimes.mjx_vector:QuadTrackVectorEnv",
             disable_env_checker=False,
         )
 

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from quad_envs import baseline as B
-from quad_envs.baseline import BaselineController
-from quad_envs.config import EnvConfig, make_config
-from quad_envs.control import CTBRController, quat_to_rotmat
-from quad_envs.env import QuadTrackEnv
-from quad_envs.model import QuadState
-from quad_envs.task import observation
+from quad_envs.agents import baseline as B
+from quad_envs.agents.baseline import BaselineController
+from quad_envs.task.config import EnvConfig, make_config
+from quad_envs.task.control import CTBRController, quat_to_rotmat
+from quad_envs.runtimes.cpu_env import QuadTrackEnv
+from quad_envs.task.model import QuadState
+from quad_envs.task.tracking import observation
 
 
 @pytest.fixture(scope="module")

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from quad_envs import bench
+from quad_envs.benchmark.policies import _pretrained_path
 from quad_envs.bench import (TABLE_II, evaluate, main, polyline_distance, rankdata, spearman, summarize,
                              to_json, to_markdown)
-from quad_envs.policy_io import MLPPolicy
+from quad_envs.benchmark.policy_file import MLPPolicy
 from quad_envs.trajectories import COMPLEXITY_METHODS
 
 REQUIRED = ("name", "mean_cm", "std_cm", "max_cm", "min_cm", "rmse_cm", "completed", "completion_rate",
@@ -123,7 +124,7 @@ def test_exported_policy_file_evaluates_by_path(tmp_path):
 
 def test_pretrained_missing_says_so():
     try:
-        bench._pretrained_path()
+        _pretrained_path()
     except FileNotFoundError as exc:
         assert "no pretrained policy is shipped yet" in str(exc)
     else:
@@ -142,7 +143,7 @@ def test_trusted_sb3_checkpoint_with_vecnormalize(tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    from quad_envs.env import QuadTrackEnv
+    from quad_envs.runtimes.cpu_env import QuadTrackEnv
 
     venv = DummyVecEnv([lambda: QuadTrackEnv(trajectory="line_x", max_steps=20)])
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, device="cpu", policy_kwargs={"net_arch": [8]})

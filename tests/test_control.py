@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from quad_envs.config import ControllerConfig
-from quad_envs.control import CTBRController, drag_force, mix_airmode, rate_control, sanitize_action
-from quad_envs.model import VehicleParams, load_model
+from quad_envs.task.config import ControllerConfig
+from quad_envs.task.control import CTBRController, drag_force, mix_airmode, rate_control, sanitize_action
+from quad_envs.task.model import VehicleParams, load_model
 
 
 @pytest.fixture(scope="module")

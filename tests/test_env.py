@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import quad_envs  # noqa: F401  (registers the env)
-from quad_envs.control import CTBRController
-from quad_envs.env import QuadTrackEnv
-from quad_envs.task import tracking_error
+from quad_envs.task.control import CTBRController
+from quad_envs.runtimes.cpu_env import QuadTrackEnv
+from quad_envs.task.tracking import tracking_error
 
 
 def hover_action(env):

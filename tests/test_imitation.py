@@ -1,4 +1,4 @@
-"""Behaviour cloning of the classical controller (quad_envs.imitation), the PPO warm start of
+"""Behaviour cloning of the classical controller (quad_envs.agents.imitation), the PPO warm start of
 agents/train.py (--init-policy, --critic-warmup-steps, --observe-previous-target, imitate) and
 the benchmark flying a policy file on the env its meta records. All short: tiny data sets,
 tiny fits, a 64-step PPO run."""
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import quad_envs
-from quad_envs.baseline import BaselineController
+from quad_envs.agents.baseline import BaselineController
 from quad_envs.bench import evaluate, policy_env_kwargs
-from quad_envs.env import QuadTrackEnv
-from quad_envs.policy_io import MLPPolicy, load_policy
+from quad_envs.runtimes.cpu_env import QuadTrackEnv
+from quad_envs.benchmark.policy_file import MLPPolicy, load_policy
 
 pytest.importorskip("torch")
 
@@ -39,7 +39,7 @@ def _random_policy(n_obs=22, hidden=(128, 256, 128), seed=0, meta=None, scale=0.
 def test_import_quad_envs_stays_light():
     import subprocess
 
-    code = "import quad_envs, quad_envs.imitation, sys; print('torch' in sys.modules, 'jax' in sys.modules)"
+    code = "import quad_envs, quad_envs.agents.imitation, sys; print('torch' in sys.modules, 'jax' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
     assert out.stdout.split() == ["False", "False"]
     assert quad_envs.__version__
@@ -48,7 +48,7 @@ def test_import_quad_envs_stays_light():
 # ------------------------------------------------------------------------------ collection and fit
 @pytest.fixture(scope="module")
 def data():
-    from quad_envs.imitation import collect_dagger
+    from quad_envs.agents.imitation import collect_dagger
 
     stats = {}
     obs, act = collect_dagger(["line_x", "circle"], episodes_per_trajectory=1, action_noise=0.1, reset_noise=0.02,
@@ -69,7 +69,7 @@ def test_collect_gives_finite_data_of_the_right_shapes(data):
 
 
 def test_collect_reference_observation_and_learner_in_the_loop():
-    from quad_envs.imitation import collect_dagger
+    from quad_envs.agents.imitation import collect_dagger
 
     obs, act = collect_dagger(["line_x"], action_noise=0.0, reset_noise=0.0, observe_previous_target=False,
                               max_steps=50)
@@ -84,7 +84,7 @@ def test_collect_reference_observation_and_learner_in_the_loop():
 
 
 def test_fit_mlp_reduces_the_error_well_below_the_action_variance(data):
-    from quad_envs.imitation import fit_mlp
+    from quad_envs.agents.imitation import fit_mlp
 
     obs, act, _ = data
     history = []
@@ -102,7 +102,7 @@ def test_fit_mlp_reduces_the_error_well_below_the_action_variance(data):
 def test_cloned_policy_matches_the_expert_on_held_out_states():
     """DAgger on line_x: the clone's actions on states of other (noisy) flights are close to
     the expert's there, and the clone completes line_x below Table II's error."""
-    from quad_envs.imitation import behaviour_clone, collect_dagger
+    from quad_envs.agents.imitation import behaviour_clone, collect_dagger
 
     policy = behaviour_clone(["line_x"], rounds=2, episodes_per_trajectory=3, action_noise=0.1, reset_noise=0.02,
                              hidden=(64, 64), epochs=60, refit_epochs=30, lr=3e-3, batch_size=128, seed=1, log=None)

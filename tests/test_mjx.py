@@ -20,12 +20,12 @@ import jax.numpy as jnp  # noqa: E402
 import mujoco  # noqa: E402
 
 import quad_envs  # noqa: E402, F401
-from quad_envs.control import CTBRController  # noqa: E402
-from quad_envs.env import QuadTrackEnv  # noqa: E402
-from quad_envs.mjx_env import MjxQuadTrack, batched, mjx  # noqa: E402
-from quad_envs.model import VehicleParams, load_model  # noqa: E402
-from quad_envs.rigid_body import rigid_body_step  # noqa: E402
-from quad_envs.task import APPROACH_EPS  # noqa: E402
+from quad_envs.task.control import CTBRController  # noqa: E402
+from quad_envs.runtimes.cpu_env import QuadTrackEnv  # noqa: E402
+from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched, mjx  # noqa: E402
+from quad_envs.task.model import VehicleParams, load_model  # noqa: E402
+from quad_envs.task.rigid_body import rigid_body_step  # noqa: E402
+from quad_envs.task.tracking import APPROACH_EPS  # noqa: E402
 
 
 def gate_margin(prev_pos, pos, first):
@@ -186,7 +186,7 @@ def test_make_vec_gives_native_batched_env():
 
 def test_sb3_adapter_follows_vecenv_contract():
     pytest.importorskip("stable_baselines3")
-    from quad_envs.mjx_vector import make_sb3_vec_env
+    from quad_envs.runtimes.sb3_vec_env import make_sb3_vec_env
 
     venv = make_sb3_vec_env(2, trajectory="circle", max_steps=4)
     obs = venv.reset()

@@ -8,7 +8,8 @@ REPO = Path(__file__).resolve().parent.parent
 
 CODE = """
 import gymnasium as gym, quad_envs
-from quad_envs import model, trajectories
+from quad_envs import trajectories
+from quad_envs.task import model
 env = gym.make("QuadTrack-v0", trajectory="circle")
 obs, info = env.reset(seed=0)
 assert obs.shape == (19,), obs.shape

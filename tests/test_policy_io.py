@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from quad_envs.policy_io import MLPPolicy, PolicyFileError, load_policy
+from quad_envs.benchmark.policy_file import MLPPolicy, PolicyFileError, load_policy
 
 
 def tiny_policy(seed=0, norm=True):

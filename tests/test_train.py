@@ -57,7 +57,7 @@ def assert_export_matches(run_dir: Path, policy_file: Path | None = None) -> Non
     """The exported policy acts like SB3's deterministic predict on normalised observations."""
     from stable_baselines3 import PPO
 
-    from quad_envs.policy_io import load_policy
+    from quad_envs.benchmark.policy_file import load_policy
 
     policy_file = policy_file or run_dir / "policy.npz"
     assert policy_file.stat().st_size < 1_000_000

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from quad_envs import trajectories as T
+from quad_envs.dataset.records import _data_dir
 
 # Point counts of the reference table (REFERENCE.md, "The trajectory dataset").
 REFERENCE_COUNTS = {
@@ -135,7 +136,7 @@ def test_names_filters_by_tag(dataset):
 
 def data_files() -> dict[str, bytes]:
     """The committed (or installed) dataset files, read through the package's own lookup."""
-    return {f.name: f.read_bytes() for f in T._data_dir().iterdir() if f.name.endswith((".csv", ".json"))}
+    return {f.name: f.read_bytes() for f in _data_dir().iterdir() if f.name.endswith((".csv", ".json"))}
 
 
 def test_committed_files_match_generate(dataset):
@@ -148,7 +149,7 @@ def test_committed_files_match_generate(dataset):
 
 
 def test_index_content(dataset):
-    index = json.loads(T._data_dir().joinpath("index.json").read_text(encoding="utf-8"))
+    index = json.loads(_data_dir().joinpath("index.json").read_text(encoding="utf-8"))
     by_name = {e["name"]: e for e in index}
     assert list(by_name) == list(dataset)
     for e in index:

@@ -4,7 +4,7 @@ Each function takes its array namespace from its inputs (numpy or JAX) and accep
 batch dimensions, so the CPU env, the MJX env and outside users (a real-drone bridge) call
 the same code. The controller is usable on its own::
 
-    from quad_envs.control import CTBRController
+    from quad_envs.task.control import CTBRController
     ctrl = CTBRController.from_model()               # reads the MJCF constants
     thrusts = ctrl.rotor_thrusts(action, ang_vel)    # action in [-1, 1]^4, body rates in rad/s
 """
@@ -16,9 +16,9 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from quad_envs.config import ControllerConfig, EnvConfig
-from quad_envs.model import QuadState, VehicleParams
-from quad_envs.xp import namespace
+from quad_envs.task.config import ControllerConfig, EnvConfig
+from quad_envs.task.model import QuadState, VehicleParams
+from quad_envs.task.xp import namespace
 
 
 def sanitize_action(action, xp=None):
@@ -96,7 +96,7 @@ class CTBRController:
 
     @classmethod
     def from_model(cls, model=None, config: ControllerConfig | None = None) -> "CTBRController":
-        from quad_envs.model import load_model
+        from quad_envs.task.model import load_model
 
         return cls(VehicleParams.from_model(model or load_model()), config or ControllerConfig())
 

@@ -21,10 +21,10 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from quad_envs.config import REWARD_SCALES, EnvConfig
-from quad_envs.control import body_z_up
-from quad_envs.model import QuadState
-from quad_envs.xp import namespace
+from quad_envs.task.config import REWARD_SCALES, EnvConfig
+from quad_envs.task.control import body_z_up
+from quad_envs.task.model import QuadState
+from quad_envs.task.xp import namespace
 
 
 class TaskState(NamedTuple):

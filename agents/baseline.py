@@ -4,8 +4,8 @@
 outputs (body rates and collective thrust in [-1, 1]^4) and reads nothing but the
 observation, so it is a fair reference on the benchmark::
 
-    from quad_envs.baseline import BaselineController
-    from quad_envs.bench import evaluate
+    from quad_envs.agents.baseline import BaselineController
+    from quad_envs.benchmark import evaluate
     ctrl = BaselineController.from_env_config()      # vehicle constants from the MJCF
     results = evaluate(ctrl, "common")
 
@@ -47,8 +47,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quad_envs.config import EnvConfig
-from quad_envs.control import quat_to_rotmat
+from quad_envs.task.config import EnvConfig
+from quad_envs.task.control import quat_to_rotmat
 
 # --------------------------------------------------------------------------- gains
 # Speed planning
@@ -172,10 +172,10 @@ class BaselineController:
 
     @classmethod
     def from_env_config(cls, config: EnvConfig | None = None, model=None) -> "BaselineController":
-        """Vehicle constants from the MJCF (``model`` or :func:`quad_envs.model.load_model`);
+        """Vehicle constants from the MJCF (``model`` or :func:`quad_envs.task.model.load_model`);
         observation scales, target count, step and rate limits from ``config`` (default
         :class:`EnvConfig`)."""
-        from quad_envs.model import VehicleParams, load_model
+        from quad_envs.task.model import VehicleParams, load_model
 
         config = config or EnvConfig()
         if config.action_mode != "ctbr":
@@ -204,7 +204,7 @@ class BaselineController:
     # ------------------------------------------------------------------ decoding
     def decode(self, obs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(targets relative to the drone (k, 3) m, unit quaternion w x y z, world velocity
-        m/s, body rates rad/s) from an observation (layout in :mod:`quad_envs.task`)."""
+        m/s, body rates rad/s) from an observation (layout in :mod:`quad_envs.task.tracking`)."""
         obs = np.asarray(obs, dtype=np.float64).reshape(-1)
         k = self.n_targets
         if obs.shape != (3 * k + 10,):
@@ -339,3 +339,8 @@ class BaselineController:
         a_thrust = thrust / (4.0 * self.f_max) * 2.0 - 1.0
         action = np.concatenate([rate_des / self.max_body_rate, [a_thrust]])
         return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+
+def named_policy(env_config: EnvConfig | None = None) -> BaselineController:
+    """The ``baseline`` entry of the benchmark's named policies (``quadtrack.policies``)."""
+    return BaselineController.from_env_config(env_config)

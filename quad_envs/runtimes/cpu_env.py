@@ -1,44 +1,24 @@
 """QuadTrack-v0: the trajectory-tracking task stepped in CPU MuJoCo, as a Gymnasium env.
 
 Safe behaviour on bad actions: entries are clipped to [-1, 1]; NaN becomes 0 and +-inf
-becomes +-1 (see :func:`quad_envs.control.sanitize_action`), and ``info["nonfinite_action"]``
+becomes +-1 (see :func:`quad_envs.task.control.sanitize_action`), and ``info["nonfinite_action"]``
 is True for that step. A non-finite physics state terminates the episode with
 ``info["nonfinite_state"]`` True and a zeroed observation.
 """
 
 from __future__ import annotations
 
-import os
 from typing import Any, Sequence
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-from quad_envs import trajectories as trajectory_data
-from quad_envs.config import EnvConfig, make_config
-from quad_envs.control import make_actuation, sanitize_action
-from quad_envs.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
-from quad_envs.task import OBS_BOUND, initial_task_state, make_task_step, obs_size, reset_observation
-
-
-def resolve_trajectories(spec: str | Sequence[str] | None) -> list[str]:
-    """Entries to draw from: a dataset name or CSV path (exact names win), a tag ("all",
-    "common", "train", "held_out", a family), or a list of those."""
-    if spec is None or (isinstance(spec, str) and spec == "all"):
-        return trajectory_data.names()
-    if isinstance(spec, str):
-        if spec in trajectory_data.names() or spec.lower().endswith(".csv") or os.path.exists(spec):
-            return [spec]
-        try:
-            return trajectory_data.names(spec)
-        except ValueError:
-            trajectory_data.load(spec)  # raises with close matches, or a file error
-            return [spec]
-    out = [s for item in spec for s in resolve_trajectories(item)]
-    if not out:
-        raise ValueError("no trajectories selected")
-    return out
+from quad_envs import dataset as trajectory_data
+from quad_envs.task.config import EnvConfig, make_config
+from quad_envs.task.control import make_actuation, sanitize_action
+from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
+from quad_envs.task.tracking import OBS_BOUND, initial_task_state, make_task_step, obs_size, reset_observation
 
 
 def start_state(start_pos: np.ndarray, noise: float, rng: np.random.Generator) -> QuadState:
@@ -65,7 +45,7 @@ class QuadTrackEnv(gym.Env):
         trajectories: otherwise the pool to draw from at each reset: a tag ("all",
             "common", "train", "held_out", a family), a name, a path, or a list.
         config: an :class:`EnvConfig`; keyword overrides (see
-            :func:`quad_envs.config.make_config`) change parts of it: ``action_mode`` ("ctbr",
+            :func:`quad_envs.task.config.make_config`) change parts of it: ``action_mode`` ("ctbr",
             "rotor_thrust", "body_torque"), ``reward_variant`` ("report", "reference_code",
             "shaped"), ``max_steps``, ``n_targets``, ``reset_noise``,
             ``observe_previous_target``, ``end_on_completion``.
@@ -100,7 +80,7 @@ class QuadTrackEnv(gym.Env):
         self._body = self.vehicle.body_id
 
         self._fixed = trajectory_data.load(trajectory) if trajectory is not None else None
-        self._pool = [trajectory] if self._fixed is not None else resolve_trajectories(trajectories)
+        self._pool = [trajectory] if self._fixed is not None else trajectory_data.resolve_trajectories(trajectories)
         for entry in self._pool:  # fail at construction on a bad name or file
             trajectory_data.load(entry)
 
@@ -184,14 +164,14 @@ class QuadTrackEnv(gym.Env):
         return None
 
     def _render_rgb(self):
-        from quad_envs.rendering import PathRenderer
+        from quad_envs.runtimes.rendering import PathRenderer
 
         if self._renderer is None:
             self._renderer = PathRenderer(self.model, self._width, self._height)
         return self._renderer.render(self.data, self._points, int(self._task.target_idx) if self._task else 1)
 
     def _render_human(self):
-        from quad_envs.rendering import open_viewer, draw_path
+        from quad_envs.runtimes.rendering import open_viewer, draw_path
 
         if self._viewer is None:
             self._viewer = open_viewer(self.model, self.data)

@@ -1,7 +1,7 @@
 """Frozen configuration of the QuadTrack task.
 
 Physical constants of the vehicle are not here: they are read from the MJCF model once
-(see :class:`quad_envs.model.VehicleParams`). Everything here is a choice of the task.
+(see :class:`quad_envs.task.model.VehicleParams`). Everything here is a choice of the task.
 """
 
 from __future__ import annotations

@@ -15,8 +15,8 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from quad_envs.mjx_vector import METRIC_KEYS, MjxBatch
-from quad_envs.task import OBS_BOUND
+from quad_envs.runtimes.mjx_batch import METRIC_KEYS, MjxBatch
+from quad_envs.task.tracking import OBS_BOUND
 
 
 class MjxSB3VecEnv(VecEnv):
@@ -82,3 +82,8 @@ class MjxSB3VecEnv(VecEnv):
         if isinstance(indices, int):
             return [indices]
         return indices
+
+
+def make_sb3_vec_env(num_envs: int, **kwargs):
+    """An SB3 VecEnv over the MJX batch (imports stable_baselines3)."""
+    return MjxSB3VecEnv(MjxBatch(num_envs, **kwargs))

@@ -6,8 +6,8 @@ ones). ``variants()`` derives further trajectories from them (scaled, mirrored, 
 tilted, re-sampled denser, composed of two shapes). Coordinates are rounded to 3 decimals only at
 the very end, by :func:`finish`, so every transform acts on the exact curve.
 
-Everything here is pure numpy and has no side effects; ``quad_envs.trajectories`` turns the
-result into tagged :class:`~quad_envs.trajectories.Trajectory` objects and files.
+Everything here is pure numpy and has no side effects; ``quad_envs.dataset`` turns the
+result into tagged :class:`~quad_envs.dataset.Trajectory` objects and files.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Brax-style: :class:`MjxQuadTrack` holds only static configuration; :class:`EnvSt
 immutable pytree; ``reset(key) -> EnvState`` and ``step(state, action) -> EnvState`` are pure
 functions of one env. :func:`batched` vmaps them and adds auto-reset. Controller, drag,
 targets, observation, reward, termination and tracking error are the functions of
-:mod:`quad_envs.control` and :mod:`quad_envs.task`, the same code the CPU env runs.
+:mod:`quad_envs.task.control` and :mod:`quad_envs.task.tracking`, the same code the CPU env runs.
 
 Only the rigid-body state (qpos, qvel) is carried between steps: every physics substep
 rebuilds an ``mjx.Data`` from a template, which is exact for this model (no constraints, no
@@ -21,13 +21,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quad_envs import trajectories as trajectory_data
-from quad_envs.config import EnvConfig, make_config
-from quad_envs.control import make_actuation, sanitize_action
-from quad_envs.env import resolve_trajectories
-from quad_envs.model import QuadState, VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
-from quad_envs.rigid_body import rigid_body_step
-from quad_envs.task import TaskState, initial_task_state, make_task_step, obs_size, reset_observation
+from quad_envs import dataset as trajectory_data
+from quad_envs.task.config import EnvConfig, make_config
+from quad_envs.task.control import make_actuation, sanitize_action
+from quad_envs.dataset import resolve_trajectories
+from quad_envs.task.model import QuadState, VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
+from quad_envs.task.rigid_body import rigid_body_step
+from quad_envs.task.tracking import TaskState, initial_task_state, make_task_step, obs_size, reset_observation
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
@@ -64,7 +64,7 @@ class TrajectoryTable(NamedTuple):
 
 
 class MjxQuadTrack:
-    """One QuadTrack env in MJX. Args mirror :class:`quad_envs.env.QuadTrackEnv`."""
+    """One QuadTrack env in MJX. Args mirror :class:`quad_envs.runtimes.cpu_env.QuadTrackEnv`."""
 
     def __init__(
         self,
@@ -74,7 +74,7 @@ class MjxQuadTrack:
         **overrides,
     ):
         """``physics="rigid_body"`` swaps mjx.step for the hand-written step of
-        :mod:`quad_envs.rigid_body` (the benchmark's ceiling); everything else is the same."""
+        :mod:`quad_envs.task.rigid_body` (the benchmark's ceiling); everything else is the same."""
         if physics not in ("mjx", "rigid_body"):
             raise ValueError(f"physics must be 'mjx' or 'rigid_body', got {physics!r}")
         self.physics_kind = physics

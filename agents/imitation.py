@@ -1,12 +1,12 @@
 """Behaviour cloning of the classical controller (DAgger), a warm start for PPO.
 
-:class:`quad_envs.baseline.BaselineController` already beats the reference's Table II; PPO
+:class:`quad_envs.agents.baseline.BaselineController` already beats the reference's Table II; PPO
 from scratch learns slowly. This module clones the controller into the MLP that PPO trains
 (128-256-128 ELU, observation normalisation as SB3's ``VecNormalize``), so that
 ``quadtrack-train --init-policy bc.npz`` starts from a policy that already flies::
 
-    from quad_envs.imitation import behaviour_clone
-    policy = behaviour_clone("train", rounds=3, seed=0)     # a quad_envs.policy_io.MLPPolicy
+    from quad_envs.agents.imitation import behaviour_clone
+    policy = behaviour_clone("train", rounds=3, seed=0)     # a quad_envs.benchmark.policy_file.MLPPolicy
     policy.save("bc.npz")
 
 or ``quadtrack-train imitate --out bc.npz`` (agents/train.py). The steps:
@@ -36,7 +36,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from quad_envs.policy_io import MLPPolicy
+from quad_envs.benchmark.policy_file import MLPPolicy
 
 DEFAULT_HIDDEN = (128, 256, 128)
 """PPO's policy MLP (report Table I; agents/train.py's ``--net-arch``)."""
@@ -83,7 +83,7 @@ def collect_dagger(
     """Fly every trajectory ``episodes_per_trajectory`` times; return (obs (N, n), actions (N, 4)).
 
     Args:
-        trajectories: what :func:`quad_envs.env.resolve_trajectories` accepts ("train", ...).
+        trajectories: what :func:`quad_envs.runtimes.cpu_env.resolve_trajectories` accepts ("train", ...).
         beta_schedule: probability of executing the expert's action at a step (the rest: the
             learner's). A number, a sequence per episode (last entry repeated) or a callable
             ``(episode, n_episodes) -> beta``; without a ``learner`` the expert always acts.
@@ -102,8 +102,9 @@ def collect_dagger(
 
     Episode ``k`` of trajectory ``i`` resets with seed ``seed + 1000 i + k``: deterministic.
     """
-    from quad_envs.baseline import BaselineController
-    from quad_envs.env import QuadTrackEnv, resolve_trajectories
+    from quad_envs.agents.baseline import BaselineController
+    from quad_envs.dataset import resolve_trajectories
+    from quad_envs.runtimes.cpu_env import QuadTrackEnv
 
     episodes_per_trajectory = int(episodes_per_trajectory)
     if episodes_per_trajectory < 1:
@@ -370,7 +371,7 @@ def behaviour_clone(
             f"{stats['seconds']:.0f} s; fit on {stats['samples_total']:,} samples in {stats['fit_seconds']:.0f} s"
             + (f"; learner MSE on the new data before refit {stats['learner_mse_on_new_data']:.4f}"
                if "learner_mse_on_new_data" in stats else ""))
-    from quad_envs.env import resolve_trajectories
+    from quad_envs.dataset import resolve_trajectories
 
     policy.meta = {
         "env": {
@@ -382,7 +383,7 @@ def behaviour_clone(
         },
         "source": {
             "kind": "dagger",
-            "expert": "quad_envs.baseline.BaselineController",
+            "expert": "quad_envs.agents.baseline.BaselineController",
             "samples": int(sum(len(o) for o in data_obs)),
             "rounds": rounds,
             "betas": [r["beta"] for r in round_info],

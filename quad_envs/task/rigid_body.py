@@ -8,9 +8,9 @@ new velocities; the quaternion turns by the body-frame angular velocity.
 
 from __future__ import annotations
 
-from quad_envs.control import quat_to_rotmat
-from quad_envs.model import VehicleParams
-from quad_envs.xp import namespace
+from quad_envs.task.control import quat_to_rotmat
+from quad_envs.task.model import VehicleParams
+from quad_envs.task.xp import namespace
 
 
 def quat_mul(a, b, xp):

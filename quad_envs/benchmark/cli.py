@@ -1,0 +1,106 @@
+"""``quadtrack-bench``: the benchmark's command line."""
+
+from __future__ import annotations
+import argparse
+import sys
+from typing import Sequence
+from quad_envs import dataset as trajectory_data
+from quad_envs.benchmark.results import PROG
+from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
+from quad_envs.benchmark.evaluate import evaluate
+from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
+from quad_envs.benchmark.plots import plot_results
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage block
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog=PROG,
+        description="Evaluate a policy on QuadTrack trajectories (CPU MuJoCo env) and compare with the "
+                    "reference report's Table II. Prints a markdown table.",
+        epilog="Metrics and formats: docs/benchmark.md.",
+    )
+    p.add_argument("--policy", default="baseline",
+                   help="PATH to a weights-only .npz policy file, 'baseline' (classical controller) or "
+                        "'pretrained' (default: baseline); a .zip SB3 checkpoint needs --trust-checkpoint")
+    p.add_argument("--trajectories", default="common",
+                   help="comma-separated dataset names, or one tag (common, all, held_out, a family ...), or "
+                        "'none' to fly only --trajectory-file entries (default: common)")
+    p.add_argument("--trajectory-file", action="append", default=[], metavar="CSV",
+                   help="your own trajectory CSV (header x,y,z); repeatable, added to the set")
+    p.add_argument("--episodes", type=int, default=1, help="episodes per trajectory (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of episode 1; episode k uses seed + k - 1 (default 0)")
+    p.add_argument("--reset-noise", type=float, default=0.0,
+                   help="start-state perturbation, m (and m/s, rad/s, rad) uniform (default 0)")
+    p.add_argument("--max-steps", type=int, default=None, help="episode step limit (default: the env's, 1600)")
+    p.add_argument("--json", metavar="OUT", help="write the results as JSON here")
+    p.add_argument("--markdown", metavar="OUT", help="write the markdown table here")
+    p.add_argument("--plots", metavar="DIR", help="write PNG pictures into this folder")
+    p.add_argument("--trust-checkpoint", action="store_true",
+                   help="allow loading a Stable-Baselines3 .zip checkpoint (it is unpickled: only for files you trust)")
+    p.add_argument("--quiet", action="store_true", help="do not print the table")
+    return p
+
+
+def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
+    from quad_envs.dataset import resolve_trajectories
+
+    text = (text or "").strip()
+    specs: list[str] = []
+    if text.lower() != "none":
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        if not items:
+            raise ValueError("--trajectories is empty")
+        for item in items:
+            specs.extend(resolve_trajectories(item))
+    for f in files:
+        trajectory_data.read_csv(f)  # FileNotFoundError / ValueError with the line at fault
+        specs.append(str(f))
+    if not specs:
+        raise ValueError("no trajectories selected (--trajectories none and no --trajectory-file)")
+    return specs
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a bad option (one line already printed)
+        return int(exc.code or 0)
+    try:
+        if args.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+        if args.max_steps is not None and args.max_steps < 1:
+            raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
+        specs = _trajectory_selection(args.trajectories, args.trajectory_file)
+        # Resolve the policy before flying, so a bad file fails at once.
+        from quad_envs.task.config import make_config
+
+        env_kwargs = {} if args.max_steps is None else {"max_steps": args.max_steps}
+        policy, description = load_policy_spec(args.policy, make_config(**env_kwargs), args.trust_checkpoint)
+        results = evaluate(policy, specs, episodes=args.episodes, seed=args.seed, reset_noise=args.reset_noise,
+                           env_kwargs=env_kwargs)
+        meta = {"policy": description, "trajectories": args.trajectories, "trajectory_files": list(args.trajectory_file),
+                "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
+                "max_steps": args.max_steps, "env_kwargs": {**policy_env_kwargs(policy), **env_kwargs}}
+        table = to_markdown(results, title=f"QuadTrack benchmark: {description}")
+        if args.json:
+            write_json(results, args.json, meta)
+        if args.markdown:
+            write_markdown(results, args.markdown, title=f"QuadTrack benchmark: {description}")
+        if args.plots:
+            plot_results(results, args.plots)
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        sys.stdout.write(table)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

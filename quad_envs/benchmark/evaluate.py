@@ -1,0 +1,144 @@
+"""The benchmark's evaluation loop on the CPU env."""
+
+from __future__ import annotations
+import math
+import os
+from typing import Any, Mapping
+import numpy as np
+from quad_envs import dataset as trajectory_data
+from quad_envs.benchmark.results import EpisodeResult, TrajectoryResult, polyline_distance
+from quad_envs.benchmark.policies import _check_action, load_policy_spec, policy_env_kwargs
+
+def _resolve_specs(trajectories) -> list[str]:
+    from quad_envs.dataset import resolve_trajectories
+
+    if isinstance(trajectories, (trajectory_data.Trajectory, os.PathLike)):
+        trajectories = [trajectories]
+    if isinstance(trajectories, str) or trajectories is None:
+        return resolve_trajectories(trajectories)
+    specs: list = []
+    for item in trajectories:
+        if isinstance(item, os.PathLike):
+            specs.append(os.fspath(item))
+        elif isinstance(item, trajectory_data.Trajectory):
+            raise TypeError("pass trajectories by dataset name or CSV path, not Trajectory objects")
+        else:
+            specs.extend(resolve_trajectories(item))
+    if not specs:
+        raise ValueError("no trajectories selected")
+    return specs
+
+
+def _make_env(spec: str, reset_noise: float, env_kwargs: Mapping[str, Any]):
+    """``QuadTrackEnv(trajectory=spec, ...)`` for a dataset name. A CSV path goes in as a pool of
+    one and is selected at reset (``trajectory=<path>`` is refused by the env, which re-loads the
+    trajectory by its name, the file stem); reset options choose it without drawing from the
+    env's random stream, so both give identical episodes."""
+    from quad_envs.runtimes.cpu_env import QuadTrackEnv
+
+    if spec in trajectory_data.names():
+        return QuadTrackEnv(trajectory=spec, reset_noise=reset_noise, **env_kwargs)
+    return QuadTrackEnv(trajectories=[spec], reset_noise=reset_noise, **env_kwargs)
+
+
+def _run_episode(env, policy, spec: str, seed: int, name: str, validate: bool) -> EpisodeResult:
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset()
+    obs, _ = env.reset(seed=seed, options={"trajectory": spec})
+    points = np.asarray(env.trajectory.points)
+    errors, speeds, positions = [], [], [np.array(env.state().pos, dtype=np.float64)]
+    completed = crashed = truncated = False
+    nonfinite = 0
+    steps = 0
+    while True:
+        action = _check_action(policy(obs.copy()), name)
+        if validate and steps == 0 and not np.isfinite(action).all():
+            raise ValueError(f"policy returned a non-finite action {action.tolist()} of shape (4,) on {name}")
+        obs, _, terminated, trunc, info = env.step(action)
+        steps += 1
+        nonfinite += bool(info.get("nonfinite_action", False))
+        errors.append(100.0 * info["tracking_error"])
+        speeds.append(info["speed"])
+        positions.append(np.array(env.state().pos, dtype=np.float64))
+        completed = bool(info.get("completed", False))
+        if completed or terminated or trunc:
+            crashed = bool(terminated) and not completed
+            truncated = bool(trunc) and not (completed or terminated)
+            break
+    pos = np.asarray(positions)
+    if not np.isfinite(pos).all():  # a non-finite state ends the episode; keep the traces usable
+        pos = np.where(np.isfinite(pos), pos, np.nan)
+    dist = 100.0 * polyline_distance(np.nan_to_num(pos[1:], nan=0.0), points)
+    dist = np.where(np.isfinite(pos[1:]).all(axis=1), dist, np.inf)
+    return EpisodeResult(
+        seed=int(seed), steps=steps, completed=completed, crashed=crashed, truncated=truncated,
+        tracking_error_cm=np.asarray(errors, dtype=np.float64), polyline_distance_cm=dist,
+        speed=np.asarray(speeds, dtype=np.float64), positions=pos, nonfinite_actions=int(nonfinite),
+    )
+
+
+def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, reset_noise: float = 0.0,
+             env_kwargs: Mapping[str, Any] | None = None, trust_checkpoint: bool = False) -> list[TrajectoryResult]:
+    """Fly ``policy`` on each trajectory for ``episodes`` episodes on the CPU env.
+
+    Args:
+        policy: a callable obs (19,) -> action (4,), a path to a ``.npz`` policy file,
+            ``"baseline"`` or ``"pretrained"`` (a ``.zip`` SB3 checkpoint needs
+            ``trust_checkpoint=True``). A policy with a ``reset()`` method has it called at
+            the start of every episode. A policy file (or a loaded policy with a ``meta``
+            dict) whose ``meta["env"]`` records ``action_mode``, ``n_targets`` or
+            ``observe_previous_target`` is flown on envs built with those settings (see
+            :func:`policy_env_kwargs`); ``env_kwargs`` given here win over them.
+        trajectories: what :func:`quad_envs.runtimes.cpu_env.resolve_trajectories` accepts: a tag
+            ("common", "all", ...), a dataset name, a CSV path, or a list of those.
+        episodes: episodes per trajectory; episode k uses ``seed + k``.
+        reset_noise: start-state perturbation (see :class:`quad_envs.task.config.TaskConfig`).
+        env_kwargs: more keywords for :class:`quad_envs.runtimes.cpu_env.QuadTrackEnv` (e.g. ``max_steps``,
+            ``config``); not ``trajectory``, ``trajectories`` or ``reset_noise``.
+        trust_checkpoint: allow a ``.zip`` SB3 checkpoint (unpickled: only for trusted files).
+
+    Returns one :class:`TrajectoryResult` per trajectory, in order; ``.to_row()`` gives its
+    JSON row, :func:`to_json` / :func:`to_markdown` / :func:`plot_results` the reports.
+
+    An episode ends at the first of: completion (the last waypoint reached; the drone is not
+    flown on, so hovering at the end does not bias the error), termination (a crash) or
+    truncation (the step limit). Deterministic given the seed for a deterministic policy.
+
+    Raises ValueError if the policy's first action is not a finite array of shape (4,).
+    """
+    episodes = int(episodes)
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    reset_noise = float(reset_noise)
+    if not (math.isfinite(reset_noise) and reset_noise >= 0.0):
+        raise ValueError(f"reset_noise must be a finite number >= 0, got {reset_noise}")
+    env_kwargs = dict(env_kwargs or {})
+    clash = {"trajectory", "trajectories", "reset_noise"} & set(env_kwargs)
+    if clash:
+        raise ValueError(f"env_kwargs may not set {sorted(clash)}: use evaluate()'s own arguments")
+    specs = _resolve_specs(trajectories)
+    loaded = [trajectory_data.load(s) for s in specs]  # fail early on a bad name or file
+
+    act = None
+    if not (isinstance(policy, str) and policy == "baseline"):  # the baseline is built from the env's config
+        act, _ = load_policy_spec(policy, None, trust_checkpoint)
+        env_kwargs = {**policy_env_kwargs(act), **env_kwargs}
+    results: list[TrajectoryResult] = []
+    used: dict[str, int] = {}
+    for spec, traj in zip(specs, loaded):
+        env = _make_env(spec, reset_noise, env_kwargs)
+        try:
+            if act is None:
+                act, _ = load_policy_spec(policy, env.config, trust_checkpoint)
+            name = traj.name
+            used[name] = used.get(name, 0) + 1
+            if used[name] > 1:  # two CSVs with the same stem, or a name given twice
+                name = f"{name}_{used[name]}"
+            eps = tuple(_run_episode(env, act, spec, seed + k, name, validate=True) for k in range(episodes))
+            complexity = {m: trajectory_data.complexity(traj.points, m) for m in trajectory_data.COMPLEXITY_METHODS}
+            results.append(TrajectoryResult(name=name, spec=str(spec), points=np.array(traj.points), tags=traj.tags,
+                                            ctrl_dt=env.ctrl_dt, episodes=eps, complexity=complexity))
+        finally:
+            env.close()
+    return results

@@ -1,0 +1,130 @@
+"""Turning what a user passes as a policy into ``obs -> action``."""
+
+from __future__ import annotations
+import os
+from pathlib import Path
+from typing import Any, Callable, Mapping
+import numpy as np
+from quad_envs.benchmark.results import PRETRAINED_FILE, UntrustedCheckpointError
+
+POLICY_ENTRY_POINTS = "quadtrack.policies"
+"""Entry-point group of named policies: ``name = "module:factory"``, ``factory(env_config) -> policy``.
+The agents layer registers ``baseline`` there (pyproject.toml); other packages may add theirs."""
+
+
+def named_policies() -> dict:
+    """Named policies registered by installed packages, by name (entry points)."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep for ep in entry_points(group=POLICY_ENTRY_POINTS)}
+
+
+def _pretrained_path() -> Path:
+    from quad_envs._resources import data_file
+
+    try:
+        return data_file("quad_envs.agents", "agents", PRETRAINED_FILE)
+    except FileNotFoundError:
+        raise FileNotFoundError(
+            "no pretrained policy is shipped yet (looked for quad_envs.agents/"
+            f"{PRETRAINED_FILE}); train one with quadtrack-train and pass its .npz with --policy"
+        ) from None
+
+
+class SB3Policy:
+    """A trusted Stable-Baselines3 PPO checkpoint as ``obs -> action``: deterministic, with the
+    VecNormalize observation statistics of a ``vecnormalize.pkl`` beside it when present."""
+
+    def __init__(self, path: Path):
+        import pickle
+
+        from stable_baselines3 import PPO
+
+        self.path = Path(path)
+        self.model = PPO.load(str(self.path), device="cpu")
+        self.obs_mean = self.obs_var = None
+        self.clip_obs, self.epsilon = 10.0, 1e-8
+        vn_path = self.path.parent / "vecnormalize.pkl"
+        if vn_path.is_file():
+            with open(vn_path, "rb") as f:  # trusted: the user passed --trust-checkpoint
+                vecnorm = pickle.load(f)
+            if getattr(vecnorm, "norm_obs", True) and getattr(vecnorm, "obs_rms", None) is not None:
+                self.obs_mean = np.asarray(vecnorm.obs_rms.mean, dtype=np.float64)
+                self.obs_var = np.asarray(vecnorm.obs_rms.var, dtype=np.float64)
+                self.clip_obs = float(getattr(vecnorm, "clip_obs", 10.0))
+                self.epsilon = float(getattr(vecnorm, "epsilon", 1e-8))
+        self.normalised = self.obs_mean is not None
+
+    def __call__(self, obs) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float64)
+        if self.obs_mean is not None:
+            x = np.clip((x - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs)
+        action, _ = self.model.predict(x.astype(np.float32), deterministic=True)
+        return np.asarray(action, dtype=np.float32)
+
+
+def load_policy_spec(policy, env_config=None, trust_checkpoint: bool = False) -> tuple[Callable, str]:
+    """(callable obs -> action, a description) for a callable, a path, "baseline" or "pretrained".
+
+    Raises FileNotFoundError for a missing file, :class:`UntrustedCheckpointError` for a
+    ``.zip`` without ``trust_checkpoint``, ValueError (PolicyFileError) for a bad file.
+    """
+    from quad_envs.benchmark.policy_file import load_policy
+
+    if callable(policy) and not isinstance(policy, (str, os.PathLike)):
+        return policy, getattr(policy, "__name__", type(policy).__name__)
+    if isinstance(policy, str) and policy in named_policies():
+        return named_policies()[policy].load()(env_config), policy
+    if isinstance(policy, str) and policy == "pretrained":
+        path = _pretrained_path()
+        return load_policy(path), f"pretrained ({path})"
+    if not isinstance(policy, (str, os.PathLike)):
+        raise TypeError(f"policy must be a callable, a path, 'baseline' or 'pretrained', got {type(policy).__name__}")
+    path = Path(policy)
+    suffix = path.suffix.lower()
+    if suffix == ".zip":
+        if not trust_checkpoint:
+            raise UntrustedCheckpointError(
+                f"refusing to load {path}: a Stable-Baselines3 .zip checkpoint is unpickled when loaded and can "
+                f"run arbitrary code; export it to a weights-only file with `quadtrack-train export {path} "
+                "--out policy.npz` and pass that, or pass --trust-checkpoint if you trust where it came from"
+            )
+        if not path.is_file():
+            raise FileNotFoundError(f"policy file not found: {path}")
+        try:
+            return SB3Policy(path), f"sb3 checkpoint {path}"
+        except ImportError as exc:
+            raise ValueError(f"loading {path} needs stable-baselines3 ({exc}); pip install 'quadtrack[train]'") from None
+        except Exception as exc:  # a corrupt or foreign file: zipfile, pickle, torch errors
+            raise ValueError(f"cannot load {path} as a Stable-Baselines3 PPO checkpoint: {exc}") from None
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"policy file not found: {path} (expected a .npz policy file, 'baseline' or 'pretrained')"
+        )
+    if suffix != ".npz":
+        raise ValueError(f"unknown policy file type {path.suffix!r} for {path}: expected a .npz policy file "
+                         "(or a .zip SB3 checkpoint with --trust-checkpoint)")
+    return load_policy(path), f"policy file {path}"
+
+
+POLICY_ENV_KEYS = ("action_mode", "n_targets", "observe_previous_target")
+"""Settings of a policy file's ``meta["env"]`` that the evaluation env is built with."""
+
+
+def policy_env_kwargs(policy) -> dict[str, Any]:
+    """The env settings (:data:`POLICY_ENV_KEYS`) recorded in a loaded policy's ``meta["env"]``
+    (e.g. a :class:`quad_envs.benchmark.policy_file.MLPPolicy`); entries that are missing or null are left
+    out, so the env's defaults apply."""
+    meta = getattr(policy, "meta", None)
+    env = meta.get("env") if isinstance(meta, Mapping) else None
+    if not isinstance(env, Mapping):
+        return {}
+    return {k: env[k] for k in POLICY_ENV_KEYS if env.get(k) is not None}
+
+
+def _check_action(action, name: str) -> np.ndarray:
+    arr = np.asarray(action, dtype=np.float64)
+    if arr.shape != (4,):
+        raise ValueError(f"policy returned an action of shape {arr.shape} on {name}; expected shape (4,) "
+                         "(body rates x, y, z and collective thrust, each in [-1, 1])")
+    return arr

@@ -1,0 +1,104 @@
+"""Writing benchmark results: JSON and markdown."""
+
+from __future__ import annotations
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+import numpy as np
+from quad_envs.benchmark.results import TrajectoryResult, summarize
+
+def to_rows(results: Iterable[TrajectoryResult]) -> list[dict[str, Any]]:
+    return [r.to_row() for r in results]
+
+
+def to_json(results: Sequence[TrajectoryResult], meta: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """{"meta", "rows", "summary"}, JSON-safe (``json.dumps(..., allow_nan=False)`` passes)."""
+    import quad_envs
+
+    out_meta = {"quadtrack_version": quad_envs.__version__, "metric_units": "cm (errors), m/s (speeds), s (time)"}
+    if results:
+        out_meta["ctrl_dt"] = results[0].ctrl_dt
+    out_meta.update(_json_safe(dict(meta or {})))
+    return {"meta": out_meta, "rows": to_rows(results), "summary": summarize(results)}
+
+
+def _json_safe(value):
+    if isinstance(value, Mapping):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if value is None or isinstance(value, str):
+        return value
+    return str(value)
+
+
+def write_json(results: Sequence[TrajectoryResult], path, meta: Mapping[str, Any] | None = None) -> Path:
+    path = Path(path)
+    text = json.dumps(to_json(results, meta), indent=2, allow_nan=False)
+    _write_text(path, text + "\n")
+    return path
+
+
+def _write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _fmt(value, digits: int = 2) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    return f"{value:.{digits}f}"
+
+
+def to_markdown(results: Sequence[TrajectoryResult], title: str | None = None) -> str:
+    """A markdown table: our tracking error beside Table II's on its trajectories (our mean in
+    bold and ✓ where it beats Table II's mean with every episode completed), then the
+    completion, time, speeds, and the Spearman correlations of the set."""
+    lines = []
+    if title:
+        lines += [f"### {title}", ""]
+    lines += [
+        "| trajectory | mean ± std (cm) | max | min | RMSE (cm) | Table II mean ± std | max | min | beats II "
+        "| completed | time (s) | mean / peak speed (m/s) | crashes |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | :---: | :---: | ---: | ---: | ---: |",
+    ]
+    for r in results:
+        ref = r.table_ii
+        beat = r.beats_table_ii
+        mean = _fmt(r.mean_cm)
+        ours = f"**{mean}** ± {_fmt(r.std_cm)}" if beat else f"{mean} ± {_fmt(r.std_cm)}"
+        ref_cells = [f"{ref[0]:.2f} ± {ref[1]:.2f}", f"{ref[2]:.2f}", f"{ref[3]:.2f}"] if ref else ["—", "—", "—"]
+        done = f"{r.completion_rate:.0%}" if r.n_episodes > 1 else ("yes" if r.completed else "no")
+        lines.append(
+            f"| {r.name} | {ours} | {_fmt(r.max_cm)} | {_fmt(r.min_cm)} | {_fmt(r.rmse_cm)} | "
+            + " | ".join(ref_cells)
+            + f" | {'—' if beat is None else ('✓' if beat else '✗')} | {done} | {_fmt(r.time_s)} | "
+            f"{_fmt(r.mean_speed)} / {_fmt(r.peak_speed)} | {r.crash_rate:.0%} |"
+        )
+    s = summarize(results)
+    lines.append("")
+    lines.append(
+        f"{s['n_trajectories']} trajectories, {results[0].n_episodes if results else 0} episode(s) each; "
+        f"mean tracking error {_fmt(s['mean_cm'])} cm; completion {_fmt(100 * s['completion_rate'] if results else None, 0)}%"
+        + (f"; beats Table II's mean on {s['beats_table_ii']}" if s["beats_table_ii"] else "")
+        + "."
+    )
+    rho = ", ".join(f"{m} {_fmt(v)}" for m, v in s["spearman"].items())
+    lines.append(f"Spearman correlation of complexity with mean tracking error: {rho}.")
+    return "\n".join(lines) + "\n"
+
+
+def write_markdown(results: Sequence[TrajectoryResult], path, title: str | None = None) -> Path:
+    path = Path(path)
+    _write_text(path, to_markdown(results, title))
+    return path

@@ -1,0 +1,61 @@
+"""``quadtrack-dataset``: regenerate the files, draw the gallery."""
+
+from __future__ import annotations
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Sequence
+from quad_envs.dataset.records import _INDEX_FILE, _SOURCE_FOLDER
+from quad_envs.dataset.generate import generate, write_dataset
+from quad_envs.dataset.plots import plot_complexity, plot_gallery
+
+def _default_out() -> Path | None:
+    return _SOURCE_FOLDER if (_SOURCE_FOLDER.parent / "pyproject.toml").is_file() else None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``quadtrack-dataset regenerate [--out DIR]`` | ``quadtrack-dataset plots --out DIR [--names ...]``."""
+    parser = argparse.ArgumentParser(prog="quadtrack-dataset", description="The QuadTrack trajectory dataset.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    regen = sub.add_parser("regenerate", help="rewrite the CSVs and index.json from generate()")
+    regen.add_argument("--out", type=Path, default=None,
+                       help="folder to write (default: the source checkout's trajectories/ folder)")
+    plots = sub.add_parser("plots", help="write gallery.png and complexity_common.png")
+    plots.add_argument("--out", type=Path, required=True, help="folder for the PNGs")
+    plots.add_argument("--dpi", type=int, default=80, help="resolution of the PNGs (default 80)")
+    plots.add_argument("--names", nargs="+", metavar="NAME", default=None,
+                       help="draw only these trajectories in the gallery (default: all)")
+    args = parser.parse_args(argv)
+
+    if args.command == "regenerate":
+        out = args.out if args.out is not None else _default_out()
+        if out is None:
+            parser.error("no source checkout found: pass --out DIR")
+        folder = write_dataset(out)
+        print(f"wrote {len(names_in(folder))} trajectories and {_INDEX_FILE} to {folder}")
+        return 0
+    if args.dpi <= 0:
+        parser.error("--dpi must be positive")
+    dataset = generate()
+    shown = dataset
+    if args.names is not None:
+        unknown = [n for n in args.names if n not in dataset]
+        if unknown:
+            parser.error(f"unknown trajectory name(s): {', '.join(unknown)}")
+        shown = {n: dataset[n] for n in args.names}
+    args.out.mkdir(parents=True, exist_ok=True)
+    gallery = plot_gallery(shown, args.out / "gallery.png", dpi=args.dpi)
+    chart = plot_complexity(dataset, args.out / "complexity_common.png", dpi=max(args.dpi, 60))
+    print(f"wrote {gallery} and {chart}")
+    return 0
+
+
+def names_in(folder: str | os.PathLike) -> list[str]:
+    """The names listed by ``index.json`` in ``folder``."""
+    return [e["name"] for e in json.loads((Path(folder) / _INDEX_FILE).read_text(encoding="utf-8"))]
+
+
+if __name__ == "__main__":
+    sys.exit(main())

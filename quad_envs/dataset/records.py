@@ -1,0 +1,275 @@
+"""Trajectory records, the dataset index, and loading CSV files."""
+
+from __future__ import annotations
+import difflib
+import functools
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+import numpy as np
+from quad_envs.dataset import shapes as _shapes
+from quad_envs._resources import data_root
+
+COMMON_NAMES: tuple[str, ...] = _shapes.COMMON_NAMES
+BASE_NAMES: tuple[str, ...] = tuple(_shapes.base_shapes())
+SPLITS: tuple[str, ...] = ("train", "held_out")
+COMPLEXITY_METHODS: tuple[str, ...] = ("reference", "report", "curvature")
+
+#: Bounds on every coordinate of a trajectory loaded from a CSV, in metres (inclusive), per axis
+#: x, y, z. Beyond them a file is refused: it is almost surely in the wrong unit (mm) or corrupt.
+COORDINATE_BOUNDS: tuple[tuple[float, float], ...] = ((-100.0, 100.0), (-100.0, 100.0), (0.0, 100.0))
+
+#: Tags that are not family names.
+_CLASS_TAGS = ("common", "uncommon")
+_USER_TAG = "user"
+_RESERVED_TAGS = frozenset(_CLASS_TAGS + SPLITS + (_USER_TAG,))
+
+_HEADER = ("x", "y", "z")
+_INDEX_FILE = "index.json"
+_SOURCE_FOLDER = Path(__file__).resolve().parents[2] / "trajectories"
+
+
+
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """One trajectory: a name, waypoints ``points`` of shape (n, 3) in metres (read-only), and tags.
+
+    Dataset trajectories have tags ``(class, family, split)``, e.g. ``("common", "circle",
+    "train")``; a trajectory loaded from a user's CSV has ``("user",)``.
+    """
+
+    name: str
+    points: np.ndarray
+    tags: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        pts = np.array(self.points, dtype=np.float64)  # always a private copy
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise ValueError(f"trajectory {self.name!r}: points must have shape (n >= 2, 3), got {pts.shape}")
+        pts.flags.writeable = False
+        object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "tags", tuple(self.tags))
+
+    @property
+    def family(self) -> str:
+        """The base shape it derives from (``"composite"`` for joined shapes, ``"user"`` for a user CSV)."""
+        for tag in self.tags:
+            if tag not in _RESERVED_TAGS:
+                return tag
+        return _USER_TAG if _USER_TAG in self.tags else self.name
+
+    @property
+    def split(self) -> str:
+        """``"train"`` or ``"held_out"``; a user's trajectory was never trained on, so ``"held_out"``."""
+        return "train" if "train" in self.tags else "held_out"
+
+    @property
+    def length(self) -> float:
+        """Path length in metres: the sum of the segment lengths."""
+        return float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).sum())
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points.shape[0])
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Trajectory):
+            return NotImplemented
+        return (self.name, self.tags) == (other.name, other.tags) and np.array_equal(self.points, other.points)
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.tags, self.points.tobytes()))
+
+    def __repr__(self) -> str:
+        return f"Trajectory({self.name!r}, n_points={self.n_points}, length={self.length:.2f} m, tags={self.tags})"
+
+
+
+
+
+def _data_dir():
+    """The dataset folder: the installed package ``quad_envs.trajectory_data``, else the checkout's
+    ``trajectories/`` folder next to ``quad_envs/``. Returns a Traversable (a Path in a checkout)."""
+    return data_root("quad_envs.trajectory_data", "trajectories", _INDEX_FILE)
+
+
+@functools.lru_cache(maxsize=None)
+def _index() -> tuple[dict, ...]:
+    folder = _data_dir()
+    index_file = folder.joinpath(_INDEX_FILE)
+    try:
+        text = index_file.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileNotFoundError(
+            f"trajectory index not found: {index_file}; run `python -m quad_envs.dataset regenerate`"
+        ) from None
+    return tuple(json.loads(text))
+
+
+def _valid_tags() -> list[str]:
+    tags: dict[str, None] = {"all": None}
+    for tag in _CLASS_TAGS + SPLITS:
+        tags[tag] = None
+    for entry in _index():
+        for tag in entry["tags"]:
+            tags[tag] = None
+    return list(tags)
+
+
+def names(tag: str | None = None) -> list[str]:
+    """Dataset names in index order; ``tag`` keeps those carrying it.
+
+    Tags: ``"common"``, ``"uncommon"``, ``"train"``, ``"held_out"`` or a family name
+    (``"circle"``, ``"composite"``, ...); ``None`` or ``"all"`` gives every name. An unknown tag
+    raises ``ValueError`` listing the valid ones.
+    """
+    entries = _index()
+    if tag is None or tag == "all":
+        return [e["name"] for e in entries]
+    valid = _valid_tags()
+    if tag not in valid:
+        raise ValueError(f"unknown trajectory tag {tag!r}; valid tags: {', '.join(valid)}")
+    return [e["name"] for e in entries if tag in e["tags"]]
+
+
+def tags(name: str) -> tuple[str, ...]:
+    """The tags of a dataset trajectory."""
+    for entry in _index():
+        if entry["name"] == name:
+            return tuple(entry["tags"])
+    raise _unknown_name(name)
+
+
+def _unknown_name(name: str) -> ValueError:
+    all_names = names()
+    close = difflib.get_close_matches(name, all_names, n=5, cutoff=0.5)
+    hint = f"; did you mean {', '.join(close)}?" if close else f"; known names: {', '.join(all_names)}"
+    return ValueError(f"unknown trajectory {name!r} (not a dataset name nor an existing .csv file){hint}")
+
+
+
+
+
+def load(name_or_path: str | os.PathLike) -> Trajectory:
+    """A dataset trajectory by name, or a user's CSV by path (``str`` or ``pathlib.Path``).
+
+    A ``Path``, or a string that is not a dataset name and looks like a path (ends in ``.csv``,
+    contains a path separator, or names an existing file), is read with :func:`read_csv`; its
+    trajectory is named after the file stem and tagged ``("user",)``. An unknown name raises
+    ``ValueError`` naming close matches; a missing file raises ``FileNotFoundError``.
+    """
+    if isinstance(name_or_path, Trajectory):
+        return name_or_path
+    if isinstance(name_or_path, os.PathLike):
+        return read_csv(name_or_path)
+    if not isinstance(name_or_path, str):
+        raise TypeError(f"load() takes a dataset name or a path, got {type(name_or_path).__name__}")
+    name = name_or_path
+    if name in names():
+        return _load_named(name)
+    looks_like_path = name.lower().endswith(".csv") or "/" in name or os.sep in name or Path(name).is_file()
+    if looks_like_path:
+        return read_csv(name)
+    raise _unknown_name(name)
+
+
+@functools.lru_cache(maxsize=None)
+def _load_named(name: str) -> Trajectory:
+    file = _data_dir().joinpath(f"{name}.csv")
+    points = parse_csv(file.read_text(encoding="utf-8"), source=str(file))
+    return Trajectory(name, points, tags(name))
+
+
+def read_csv(path: str | os.PathLike) -> Trajectory:
+    """Read and validate a user's CSV (see :func:`parse_csv`); tags ``("user",)``, name = file stem."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"trajectory file not found: {path}")
+    text = path.read_text(encoding="utf-8-sig")
+    return Trajectory(path.stem, parse_csv(text, source=str(path)), (_USER_TAG,))
+
+
+def parse_csv(text: str, source: str = "<string>") -> np.ndarray:
+    """Parse and validate the text of a trajectory CSV into an (n, 3) float64 array.
+
+    Format: a header line ``x,y,z`` (whitespace around the fields is ignored), then one waypoint
+    per line, three comma-separated finite numbers in metres. Blank lines are skipped. Refused,
+    with a ``ValueError`` of the form ``"<source>: line <k>: <problem>"`` (k counts lines of the
+    file from 1): an empty file, a missing or wrong header, a row without exactly 3 columns, a
+    non-numeric or non-finite value, a coordinate outside :data:`COORDINATE_BOUNDS`, a point equal
+    to the one before it, and fewer than 2 distinct points.
+    """
+    lines = text.splitlines()
+    numbered = [(k, line) for k, line in enumerate(lines, start=1) if line.strip()]
+
+    def fail(lineno: int, problem: str) -> ValueError:
+        return ValueError(f"{source}: line {lineno}: {problem}")
+
+    if not numbered:
+        raise fail(1, "empty file: expected a header line 'x,y,z' and at least 2 waypoints")
+    head_no, head = numbered[0]
+    fields = tuple(f.strip() for f in head.split(","))
+    if fields != _HEADER:
+        if _all_numbers(fields):
+            raise fail(head_no, f"missing header: the first line must be 'x,y,z', got {head.strip()!r}")
+        raise fail(head_no, f"wrong header: expected 'x,y,z', got {head.strip()!r}")
+
+    rows: list[tuple[float, float, float]] = []
+    row_lines: list[int] = []
+    for lineno, line in numbered[1:]:
+        cells = line.split(",")
+        if len(cells) != 3:
+            raise fail(lineno, f"expected 3 columns (x,y,z), got {len(cells)} columns: {line.strip()!r}")
+        values = []
+        for axis, cell in zip(_HEADER, cells):
+            try:
+                value = float(cell.strip())
+            except ValueError:
+                raise fail(lineno, f"non-numeric value {cell.strip()!r} in column {axis}") from None
+            if not math.isfinite(value):
+                raise fail(lineno, f"non-finite value {cell.strip()!r} in column {axis}")
+            values.append(value)
+        for axis, value, (lo, hi) in zip(_HEADER, values, COORDINATE_BOUNDS):
+            if not lo <= value <= hi:
+                raise fail(lineno, f"{axis} = {value:g} m is out of bounds [{lo:g}, {hi:g}] m")
+        if rows and tuple(values) == rows[-1]:
+            raise fail(lineno, f"duplicate point: same as the previous waypoint (line {row_lines[-1]})")
+        rows.append((values[0], values[1], values[2]))
+        row_lines.append(lineno)
+
+    if len(rows) < 2:
+        where = row_lines[-1] if row_lines else head_no
+        raise fail(where, f"too few points: {len(rows)} waypoint(s), need at least 2 distinct points")
+    return np.array(rows, dtype=np.float64)
+
+
+def _all_numbers(fields: Sequence[str]) -> bool:
+    try:
+        [float(f) for f in fields]
+    except ValueError:
+        return False
+    return True
+
+
+def resolve_trajectories(spec: str | Sequence[str] | None) -> list[str]:
+    """Entries to draw from: a dataset name or CSV path (exact names win), a tag ("all",
+    "common", "train", "held_out", a family), or a list of those."""
+    if spec is None or (isinstance(spec, str) and spec == "all"):
+        return names()
+    if isinstance(spec, str):
+        if spec in names() or spec.lower().endswith(".csv") or os.path.exists(spec):
+            return [spec]
+        try:
+            return names(spec)
+        except ValueError:
+            load(spec)  # raises with close matches, or a file error
+            return [spec]
+    out = [s for item in spec for s in resolve_trajectories(item)]
+    if not out:
+        raise ValueError("no trajectories selected")
+    return out
