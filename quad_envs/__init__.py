@@ -12,11 +12,12 @@ from __future__ import annotations
 from gymnasium.envs.registration import register, registry
 
 from quad_envs.task.config import ControllerConfig, EnvConfig, RewardConfig, TaskConfig, Timing
+from quad_envs.task.version import BENCHMARK_VERSION
 
 __version__ = "0.1.0"
-ENV_ID = "QuadTrack-v0"
+ENV_ID = f"QuadTrack-{BENCHMARK_VERSION}"  # the env id carries the benchmark version
 
-__all__ = ["ENV_ID", "ControllerConfig", "EnvConfig", "RewardConfig", "TaskConfig", "Timing", "register_envs"]
+__all__ = ["BENCHMARK_VERSION", "ENV_ID", "ControllerConfig", "EnvConfig", "RewardConfig", "TaskConfig", "Timing", "register_envs"]
 
 
 def register_envs() -> None:

@@ -8,6 +8,7 @@ import numpy as np
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import EpisodeResult, TrajectoryResult, polyline_distance
 from quad_envs.benchmark.policies import _check_action, load_policy_spec, policy_env_kwargs
+from quad_envs.benchmark.provenance import config_dict
 
 def _resolve_specs(trajectories) -> list[str]:
     from quad_envs.dataset import resolve_trajectories
@@ -137,8 +138,10 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
                 name = f"{name}_{used[name]}"
             eps = tuple(_run_episode(env, act, spec, seed + k, name, validate=True) for k in range(episodes))
             complexity = {m: trajectory_data.complexity(traj.points, m) for m in trajectory_data.COMPLEXITY_METHODS}
+            options = config_dict({"reset_noise": reset_noise, **env_kwargs})
             results.append(TrajectoryResult(name=name, spec=str(spec), points=np.array(traj.points), tags=traj.tags,
-                                            ctrl_dt=env.ctrl_dt, episodes=eps, complexity=complexity))
+                                            ctrl_dt=env.ctrl_dt, episodes=eps, complexity=complexity,
+                                            env_options=options, env_config=config_dict(env.config)))
         finally:
             env.close()
     return results

@@ -8,19 +8,23 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from quad_envs.benchmark.results import TrajectoryResult, summarize
+from quad_envs.benchmark.provenance import benchmark_meta
 
 def to_rows(results: Iterable[TrajectoryResult]) -> list[dict[str, Any]]:
     return [r.to_row() for r in results]
 
 
 def to_json(results: Sequence[TrajectoryResult], meta: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """{"meta", "rows", "summary"}, JSON-safe (``json.dumps(..., allow_nan=False)`` passes)."""
+    """{"meta", "rows", "summary"}, JSON-safe (``json.dumps(..., allow_nan=False)`` passes). ``meta``
+    always records the benchmark version, QuadTrack version, trajectory files with SHA-256
+    digests, env options and seeds (:func:`quad_envs.benchmark.provenance.benchmark_meta`)."""
     import quad_envs
 
     out_meta = {"quadtrack_version": quad_envs.__version__, "metric_units": "cm (errors), m/s (speeds), s (time)"}
     if results:
         out_meta["ctrl_dt"] = results[0].ctrl_dt
     out_meta.update(_json_safe(dict(meta or {})))
+    out_meta.update(benchmark_meta(results))  # version, trajectory digests, env options, seeds: not overridable
     return {"meta": out_meta, "rows": to_rows(results), "summary": summarize(results)}
 
 

@@ -74,6 +74,8 @@ class TrajectoryResult:
     ctrl_dt: float
     episodes: tuple[EpisodeResult, ...]
     complexity: Mapping[str, float] = field(default_factory=dict)
+    env_options: Mapping[str, Any] = field(default_factory=dict)  # what evaluate() built the env with
+    env_config: Mapping[str, Any] | None = None  # the env's resolved EnvConfig, as a dict
 
     # ------------------------------------------------------------- aggregates
     def _all(self, attr: str) -> np.ndarray:

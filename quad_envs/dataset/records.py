@@ -178,6 +178,14 @@ def load(name_or_path: str | os.PathLike) -> Trajectory:
     raise _unknown_name(name)
 
 
+def dataset_files() -> dict[str, Path]:
+    """The dataset's files by name (``index.json`` and each ``<name>.csv``), as real paths."""
+    folder = _data_dir()
+    files = {_INDEX_FILE: folder.joinpath(_INDEX_FILE)}
+    files.update({f"{n}.csv": folder.joinpath(f"{n}.csv") for n in names()})
+    return {k: Path(str(v)) for k, v in files.items()}
+
+
 @functools.lru_cache(maxsize=None)
 def _load_named(name: str) -> Trajectory:
     file = _data_dir().joinpath(f"{name}.csv")
