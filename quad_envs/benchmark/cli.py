@@ -21,7 +21,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="Evaluate a policy on QuadTrack trajectories (CPU MuJoCo env) and compare with the "
                     "reference report's Table II. Prints a markdown table.",
-        epilog="Metrics and formats: docs/benchmark.md.",
+        epilog="Compare result files: quadtrack-bench compare A.json B.json [--allow-mixed-versions]. "
+               "Regenerate docs/leaderboard.md: quadtrack-bench leaderboard [--check]. "
+               "Metrics and formats: docs/benchmark.md.",
     )
     p.add_argument("--policy", default="baseline",
                    help="PATH to a weights-only .npz policy file, 'baseline' (classical controller) or "
@@ -64,7 +66,17 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
     return specs
 
 
+SUBCOMMANDS = ("compare", "leaderboard")
+"""``quadtrack-bench compare A.json B.json`` and ``quadtrack-bench leaderboard``: see
+:mod:`quad_envs.benchmark.leaderboard`. Without one of these words, the command evaluates."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in SUBCOMMANDS:
+        from quad_envs.benchmark.leaderboard import main as tables_main
+
+        return tables_main(argv)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -1,0 +1,230 @@
+"""Comparison tables of result JSON files: ``quadtrack-bench compare`` and ``quadtrack-bench
+leaderboard``. Results measured on different benchmark versions are not placed in one table
+unless asked (``--allow-mixed-versions``); then a version column tells them apart.
+
+A leaderboard entry is a folder under ``benchmarks/results/leaderboard/`` holding
+``entry.json`` (name, how it was made: commands, training budget, hardware, wall-clock) and the
+result JSON files (``quadtrack-bench --json``) it names per evaluation set. See docs/benchmark.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from quad_envs import dataset as trajectory_data
+from quad_envs._files import atomic_write_text
+from quad_envs.benchmark.provenance import result_version
+from quad_envs.benchmark.results import PROG
+
+ENTRY_FILE = "entry.json"
+RESULT_SETS = ("common", "held_out", "dr", "timed")
+"""Evaluation sets an entry may name: the 14 common trajectories, the held-out split, a
+domain-randomised evaluation and a timed-mode evaluation (each optional but ``common``)."""
+DEFAULT_ENTRIES = "benchmarks/results/leaderboard"
+DEFAULT_OUT = "docs/leaderboard.md"
+NOT_MEASURED = "n/m"
+
+
+class MixedVersionsError(ValueError):
+    """Results of different benchmark versions were put in one table without asking."""
+
+
+def load_result(path) -> dict[str, Any]:
+    """A result JSON written by ``quadtrack-bench --json`` / ``write_json`` (clear errors)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"result file not found: {path}")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or not {"meta", "rows", "summary"} <= set(data):
+        raise ValueError(f"{path} is not a QuadTrack result file (expected keys meta, rows, summary)")
+    return data
+
+
+def check_versions(labelled: Sequence[tuple[str, Mapping]], allow_mixed: bool = False) -> list[str]:
+    """The distinct benchmark versions of ``(label, result)`` pairs; raises
+    :class:`MixedVersionsError` naming them if there are several and ``allow_mixed`` is off."""
+    by_version: dict[str, list[str]] = {}
+    for label, data in labelled:
+        by_version.setdefault(result_version(data), []).append(label)
+    if len(by_version) > 1 and not allow_mixed:
+        parts = "; ".join(f"{v}: {', '.join(labels)}" for v, labels in sorted(by_version.items()))
+        raise MixedVersionsError(f"results of different benchmark versions ({parts}) are not comparable; "
+                                 "pass --allow-mixed-versions to tabulate them anyway")
+    return sorted(by_version)
+
+
+def _fmt(value, digits: int = 2, suffix: str = "") -> str:
+    return NOT_MEASURED if value is None else f"{value:.{digits}f}{suffix}"
+
+
+def _pct(value) -> str:
+    return NOT_MEASURED if value is None else f"{100 * value:.0f}%"
+
+
+def _mean_speed(data: Mapping) -> float | None:
+    speeds = [r.get("mean_speed") for r in data.get("rows", []) if r.get("mean_speed") is not None]
+    return sum(speeds) / len(speeds) if speeds else None
+
+
+def compare_markdown(paths: Sequence[str], allow_mixed: bool = False) -> str:
+    """One row per result file: policy, version, set, mean error, Table II wins, completion, speed."""
+    loaded = [(str(p), load_result(p)) for p in paths]
+    versions = check_versions(loaded, allow_mixed)
+    lines = ["| result | policy | benchmark | trajectories (set digest) | mean error (cm) | beats Table II "
+             "| completion | mean speed (m/s) |", "| --- | --- | --- | --- | ---: | ---: | ---: | ---: |"]
+    for label, data in loaded:
+        meta, s = data["meta"], data["summary"]
+        digest = (meta.get("trajectory_set") or {}).get("sha256")
+        lines.append(f"| {label} | {meta.get('policy', '?')} | {result_version(data)} | {s.get('n_trajectories')} "
+                     f"({digest[:12] if digest else 'no digest'}) | {_fmt(s.get('mean_cm'))} | "
+                     f"{s.get('beats_table_ii') or NOT_MEASURED} | {_pct(s.get('completion_rate'))} | "
+                     f"{_fmt(_mean_speed(data))} |")
+    if len(versions) > 1:
+        lines += ["", f"Mixed benchmark versions ({', '.join(versions)}): these rows were not measured on the same task."]
+    digests = {(d["meta"].get("trajectory_set") or {}).get("sha256") for _, d in loaded}
+    if len(digests) > 1:
+        lines += ["", "The rows were measured on different trajectory sets (digests differ)."]
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------ leaderboard
+def load_entries(folder) -> list[dict[str, Any]]:
+    """Every ``*/entry.json`` under ``folder``, with its named result files loaded into
+    ``entry["loaded"][set]`` (placeholders, ``"status": "placeholder"``, load none)."""
+    folder = Path(folder)
+    files = sorted(folder.glob(f"*/{ENTRY_FILE}"))
+    if not files:
+        raise FileNotFoundError(f"no leaderboard entries (*/{ENTRY_FILE}) under {folder}")
+    entries = []
+    for file in files:
+        try:
+            entry = json.loads(file.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{file} is not valid JSON ({exc})") from None
+        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
+            raise ValueError(f"{file}: an entry needs a 'name'")
+        results = entry.get("results") or {}
+        unknown = set(results) - set(RESULT_SETS)
+        if unknown:
+            raise ValueError(f"{file}: unknown result sets {sorted(unknown)}; known: {', '.join(RESULT_SETS)}")
+        if entry.get("status") != "placeholder" and not results.get("common"):
+            raise ValueError(f"{file}: a measured entry needs results.common (the 14 common trajectories)")
+        entry["loaded"] = {k: load_result(file.parent / v) for k, v in results.items() if v}
+        common = entry["loaded"].get("common")
+        if common is not None:
+            flown = [r["name"] for r in common["rows"]]
+            if sorted(flown) != sorted(trajectory_data.names("common")):
+                raise ValueError(f"{file}: results.common must cover the 14 common trajectories, got {flown}")
+        entry["folder"] = file.parent.name
+        entries.append(entry)
+    return entries
+
+
+def _budget(training: Mapping | None) -> tuple[str, str]:
+    if not training:
+        return NOT_MEASURED, NOT_MEASURED
+    steps, seconds = training.get("env_steps"), training.get("wall_clock_s")
+    steps_cell = NOT_MEASURED if steps is None else (f"{steps / 1e6:.2f} M" if steps >= 1e5 else f"{steps:,}")
+    time_cell = NOT_MEASURED if seconds is None else (f"{seconds / 60:.1f} min" if seconds >= 60 else f"{seconds:.0f} s")
+    return steps_cell, time_cell
+
+
+def _sort_key(entry):
+    s = entry["loaded"].get("common", {}).get("summary", {})
+    placeholder = entry.get("status") == "placeholder"
+    return (placeholder, -(s.get("completion_rate") or 0.0), s.get("mean_cm") or float("inf"), entry["name"])
+
+
+def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> str:
+    """docs/leaderboard.md's text, from the entries under ``folder`` (deterministic)."""
+    entries = sorted(load_entries(folder), key=_sort_key)
+    labelled = [(f"{e['folder']}/{k}", d) for e in entries for k, d in e["loaded"].items()]
+    versions = check_versions(labelled, allow_mixed)
+    lines = [
+        "# QuadTrack leaderboard",
+        "",
+        "<!-- Generated by `quadtrack-bench leaderboard` from benchmarks/results/leaderboard/*/entry.json: "
+        "do not edit by hand. -->",
+        "",
+        "Common 14 = the trajectories of the report's Table II (1 episode each, seed 0, default env). Rows are "
+        "ordered by completion on them, then mean tracking error. `n/m` = not measured. How each entry was "
+        "made (commands, budget, hardware, wall-clock) is in its `entry.json`; how to add one: docs/benchmark.md.",
+        "",
+        "| # | entry | mean error, common 14 (cm) | beats Table II | completion | mean speed (m/s) "
+        "| held-out completion | DR-eval completion | timed mode (completion, error cm) | training env steps "
+        "| training wall-clock | hardware | benchmark |",
+        "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |",
+    ]
+    for rank, e in enumerate(entries, 1):
+        common, held, dr, timed = (e["loaded"].get(k) for k in RESULT_SETS)
+        cs = (common or {}).get("summary", {})
+        steps, seconds = _budget(e.get("training"))
+        timed_cell = NOT_MEASURED if timed is None else \
+            f"{_pct(timed['summary'].get('completion_rate'))}, {_fmt(timed['summary'].get('mean_cm'))}"
+        version = ", ".join(sorted({result_version(d) for d in e["loaded"].values()})) or NOT_MEASURED
+        name = e["name"] + (" *(place held: to be added)*" if e.get("status") == "placeholder" else "")
+        lines.append(
+            f"| {rank} | {name} | {_fmt(cs.get('mean_cm'))} | {cs.get('beats_table_ii') or NOT_MEASURED} | "
+            f"{_pct(cs.get('completion_rate'))} | {_fmt(_mean_speed(common) if common else None)} | "
+            f"{_pct((held or {}).get('summary', {}).get('completion_rate'))} | "
+            f"{_pct((dr or {}).get('summary', {}).get('completion_rate'))} | {timed_cell} | {steps} | {seconds} | "
+            f"{e.get('hardware') or NOT_MEASURED} | {version} |")
+    notes = [f"- **{e['name']}**: {e['notes']}" for e in entries if e.get("notes")]
+    if notes:
+        lines += ["", "Notes:", "", *notes]
+    if len(versions) > 1:
+        lines += ["", f"Mixed benchmark versions ({', '.join(versions)}): rows were not measured on the same task."]
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------ command line
+def _parser() -> argparse.ArgumentParser:
+    from quad_envs.benchmark.cli import _Parser
+
+    p = _Parser(prog=PROG, description="Comparison tables of result JSON files (docs/benchmark.md).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    c = sub.add_parser("compare", help="one markdown table of several result JSON files")
+    c.add_argument("results", nargs="+", metavar="RESULT.json")
+    c.add_argument("--markdown", metavar="OUT", help="also write the table here")
+    lb = sub.add_parser("leaderboard", help="generate docs/leaderboard.md from the committed entries")
+    lb.add_argument("--entries", default=DEFAULT_ENTRIES, metavar="DIR", help=f"entry folders (default {DEFAULT_ENTRIES})")
+    lb.add_argument("--out", default=DEFAULT_OUT, metavar="OUT", help=f"markdown to write (default {DEFAULT_OUT})")
+    lb.add_argument("--check", action="store_true", help="write nothing; exit 1 if OUT differs from the generated table")
+    for q in (c, lb):
+        q.add_argument("--allow-mixed-versions", action="store_true",
+                       help="tabulate results of different benchmark versions together (a version column tells them apart)")
+    return p
+
+
+def main(argv: Sequence[str]) -> int:
+    try:
+        args = _parser().parse_args(list(argv))
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        if args.command == "compare":
+            text = compare_markdown(args.results, args.allow_mixed_versions)
+            if args.markdown:
+                atomic_write_text(args.markdown, text)
+            sys.stdout.write(text)
+            return 0
+        text = leaderboard_markdown(args.entries, args.allow_mixed_versions)
+        out = Path(args.out)
+        if args.check:
+            if not out.is_file() or out.read_text(encoding="utf-8") != text:
+                print(f"{PROG}: {out} is stale: regenerate it with `{PROG} leaderboard`", file=sys.stderr)
+                return 1
+            return 0
+        atomic_write_text(out, text)
+        print(f"wrote {out} ({text.count(chr(10)) } lines)")
+        return 0
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
