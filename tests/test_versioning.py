@@ -1,0 +1,156 @@
+"""The benchmark version, the provenance every result JSON records, comparison tables that
+refuse mixed versions, and the committed leaderboard staying in step with its entries."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import quad_envs
+from quad_envs import bench
+from quad_envs.benchmark import leaderboard, provenance
+from quad_envs.trajectories import names
+
+ROOT = Path(__file__).resolve().parents[1]
+ENTRIES = ROOT / "benchmarks" / "results" / "leaderboard"
+
+# What v0 stands for. A change to the default env config, the MJCF or the dataset changes
+# these digests: then bump quad_envs.task.version.BENCHMARK_VERSION (README, "Benchmark
+# version") and pin the new digests here under the new version.
+PINNED = {
+    "v0": {
+        "env_config_sha256": "c6f778bf20c9dd8bf948c1ffbdf0bdac31d3a63fa27710c30e231c70ffa81fda",
+        "model_sha256": "41c3127a7bb5074f76a683be07fb39f46fac4232d9d34fb8d46681dc44e92452",
+        "dataset_sha256": "ae460963785793922444aba875df91d8e334c7bce765c0b18a78fea5c0e33ab1",
+    },
+}
+
+
+def hover(obs):
+    return np.array([0.0, 0.0, 0.0, 2 * 0.028 * 9.81 / 0.6 - 1], dtype=np.float32)
+
+
+@pytest.fixture(scope="module")
+def result_json(tmp_path_factory):
+    results = bench.evaluate(hover, ["line_x"], episodes=2, seed=5, env_kwargs={"max_steps": 30})
+    path = tmp_path_factory.mktemp("res") / "hover.json"
+    bench.write_json(results, path, meta={"policy": "hover"})
+    return path
+
+
+def test_fingerprint_is_pinned_to_the_benchmark_version():
+    assert quad_envs.ENV_ID == f"QuadTrack-{quad_envs.BENCHMARK_VERSION}"
+    assert quad_envs.BENCHMARK_VERSION in PINNED, "new benchmark version: pin its fingerprint in PINNED"
+    assert provenance.task_fingerprint() == PINNED[quad_envs.BENCHMARK_VERSION], (
+        "the task's defaults, vehicle or dataset changed: bump BENCHMARK_VERSION and re-pin")
+
+
+def test_fingerprint_sees_a_default_change(monkeypatch):
+    from quad_envs.task import config
+
+    before = provenance.task_fingerprint()["env_config_sha256"]
+    default = config.EnvConfig
+    monkeypatch.setattr(config, "EnvConfig", lambda: default(timing=config.Timing(max_steps=1601)))
+    assert provenance.task_fingerprint()["env_config_sha256"] != before
+
+
+def test_result_json_records_version_digests_options_and_seeds(result_json):
+    meta = json.loads(result_json.read_text())["meta"]
+    assert meta["benchmark_version"] == quad_envs.BENCHMARK_VERSION == "v0"
+    assert meta["quadtrack_version"] == quad_envs.__version__
+    assert meta["env_id"] == "QuadTrack-v0"
+    files = meta["trajectory_set"]["files"]
+    assert [f["name"] for f in files] == ["line_x"]
+    from quad_envs._files import sha256_file
+    from quad_envs.dataset import dataset_files
+
+    assert files[0]["sha256"] == sha256_file(dataset_files()["line_x.csv"])
+    assert meta["env_options"] == {"reset_noise": 0.0, "max_steps": 30}
+    assert meta["env_config"]["timing"]["max_steps"] == 30
+    assert meta["seeds"] == [5, 6]
+    assert meta["policy"] == "hover"
+
+
+def test_trajectory_set_digest_changes_with_a_file(tmp_path):
+    csv = tmp_path / "mine.csv"
+    csv.write_text("x,y,z\n0,0,1\n1,0,1\n")
+    first = provenance.trajectory_set(["line_x", str(csv)])
+    assert first["files"][1] == {"name": "mine", "source": "file", "path": str(csv),
+                                 "sha256": first["files"][1]["sha256"]}
+    csv.write_text("x,y,z\n0,0,1\n1,0,1.001\n")
+    second = provenance.trajectory_set(["line_x", str(csv)])
+    assert second["files"][0] == first["files"][0]
+    assert second["sha256"] != first["sha256"]
+
+
+def test_compare_refuses_mixed_versions_unless_asked(result_json, tmp_path, capsys):
+    other = json.loads(result_json.read_text())
+    other["meta"]["benchmark_version"] = "v1"
+    v1 = tmp_path / "v1.json"
+    v1.write_text(json.dumps(other))
+    unversioned = json.loads(result_json.read_text())
+    del unversioned["meta"]["benchmark_version"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(unversioned))
+
+    assert bench.main(["compare", str(result_json), str(result_json)]) == 0
+    assert "| hover | v0 | 1 (" in capsys.readouterr().out
+    for bad in (v1, old):
+        assert bench.main(["compare", str(result_json), str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert "different benchmark versions" in err and "--allow-mixed-versions" in err
+    assert "unversioned" in err
+    assert bench.main(["compare", str(result_json), str(v1), "--allow-mixed-versions"]) == 0
+    out = capsys.readouterr().out
+    assert "| hover | v1 |" in out and "Mixed benchmark versions (v0, v1)" in out
+
+
+def test_compare_bad_file_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{\"rows\": []}")
+    assert bench.main(["compare", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a QuadTrack result file" in err
+
+
+def test_committed_leaderboard_matches_its_entries():
+    text = leaderboard.leaderboard_markdown(ENTRIES)
+    assert (ROOT / "docs" / "leaderboard.md").read_text(encoding="utf-8") == text, \
+        "docs/leaderboard.md is stale: run `quadtrack-bench leaderboard`"
+    # Each measured row's numbers are its common.json's summary.
+    for entry in leaderboard.load_entries(ENTRIES):
+        common = entry["loaded"].get("common")
+        if common:
+            s = common["summary"]
+            row = next(line for line in text.splitlines() if f"| {entry['name']} |" in line)
+            assert f"| {s['mean_cm']:.2f} | {s['beats_table_ii']} |" in row
+
+
+def test_leaderboard_refuses_mixed_versions_and_check_sees_a_stale_file(tmp_path, capsys):
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES, entries)
+    out = tmp_path / "leaderboard.md"
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out)]) == 0
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out), "--check"]) == 0
+    common = entries / "baseline" / "common.json"
+    data = json.loads(common.read_text())
+    data["summary"]["mean_cm"] += 1.0
+    common.write_text(json.dumps(data))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out), "--check"]) == 1
+    data["meta"]["benchmark_version"] = "v1"
+    common.write_text(json.dumps(data))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out)]) == 2
+    assert "different benchmark versions" in capsys.readouterr().err
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out), "--allow-mixed-versions"]) == 0
+
+
+def test_leaderboard_entry_must_cover_the_common_14(tmp_path, result_json, capsys):
+    entry = tmp_path / "lb" / "mine"
+    entry.mkdir(parents=True)
+    shutil.copy(result_json, entry / "common.json")
+    (entry / "entry.json").write_text(json.dumps({"name": "mine", "results": {"common": "common.json"}}))
+    assert bench.main(["leaderboard", "--entries", str(tmp_path / "lb"), "--out", str(tmp_path / "x.md")]) == 2
+    assert "must cover the 14 common trajectories" in capsys.readouterr().err
+    assert len(names("common")) == 14
