@@ -128,6 +128,15 @@ def test_committed_leaderboard_matches_its_entries():
             assert f"| {s['mean_cm']:.2f} | {s['beats_table_ii']} |" in row
 
 
+def test_readme_shows_the_leaderboards_top_rows():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = readme.split("<!-- leaderboard:top")[1].split("<!-- /leaderboard:top -->")[0]
+    rows = [line for line in block.splitlines() if line.startswith("|")]
+    table = [line for line in (ROOT / "docs" / "leaderboard.md").read_text(encoding="utf-8").splitlines()
+             if line.startswith("|")]
+    assert len(rows) >= 4 and rows == table[: len(rows)], "README's top rows differ from docs/leaderboard.md"
+
+
 def test_leaderboard_refuses_mixed_versions_and_check_sees_a_stale_file(tmp_path, capsys):
     entries = tmp_path / "lb"
     shutil.copytree(ENTRIES, entries)
