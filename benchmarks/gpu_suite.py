@@ -46,6 +46,8 @@ def _stages(small: bool, out: Path) -> list[tuple[str, list[str], int]]:
         name = f"train_{learner}_{n}"
         argv = [py, str(BENCH / "bench_train.py"), "--learner", learner, "--num-envs", n,
                 "--json", str(out / f"{name}.json")]
+        if learner == "jax" and n == ("64" if small else "65536"):
+            argv += ["--physics", "mjx", "rigid_body"]
         if small:
             argv += ["--steps", "2048"]
         stages.append((name, argv, 180))
@@ -106,10 +108,10 @@ def summary(out: Path) -> str:
         rows.append((f"mjx.step stage profile N={prof['num_envs']:,}", f"{prof['mjx_step_ns_per_env_step']:.1f} ns/step",
                      ", ".join(f"{s['stage']} {s['stage_ns_per_env_step']:.1f}" for s in prof["stages"])))
     for f in sorted(out.glob("train_*.json")):
-        r = _load(f)
-        if r:
+        for r in (_load(f) or {}).get("runs", []):
             split = r.get("time_split_s", {})
-            rows.append((f"train {r.get('learner', '?')} N={r['num_envs']:,}", f"{r['steady_steps_per_s']:,.0f} steps/s",
+            rows.append((f"train {r['learner']} ({r['physics']}) N={r['num_envs']:,}",
+                         f"{r['steady_steps_per_s']:,.0f} steps/s",
                          ", ".join(f"{k} {v:.1f}" for k, v in split.items() if isinstance(v, (int, float)))))
     ttq = _load(out / "time_to_quality.json")
     if ttq:

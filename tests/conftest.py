@@ -22,3 +22,13 @@ def train_module():
         sys.modules[spec.name] = module
         spec.loader.exec_module(module)
         return module
+
+
+def pytest_configure(config):
+    """One persistent JAX compilation cache for the session: programs compiled again with the
+    same shapes (the same env or learner built twice) load instead of recompiling."""
+    import os
+    import tempfile
+
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="quadtrack-jax-cache-"))
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")

@@ -1,0 +1,166 @@
+"""The JAX PPO learner: the update's maths, determinism, resume, export and that it learns.
+
+Small batches on the hand-written rigid-body physics keep each compile and run to seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from quad_envs.agents import jax_learner
+from quad_envs.agents.ppo_jax import PPOSettings, apply, clipped_surrogate, gae, log_prob
+from quad_envs.benchmark.policy_file import load_policy
+
+SMALL = dict(num_envs=32, n_steps=8, mini_batches=4, n_epochs=2, net_arch=(32, 32), trajectories="line_x",
+             physics="rigid_body", reward_variant="shaped", observe_previous_target=True, end_on_completion=True,
+             tensorboard=False, progress_bar=False, seed=3)
+STEPS_PER_UPDATE = SMALL["num_envs"] * SMALL["n_steps"]
+
+
+@pytest.fixture(scope="module")
+def learner():
+    ppo, env = jax_learner.make_learner(SMALL, devices=1)
+    return ppo, jax.jit(ppo.rollout), jax.jit(ppo.update)
+
+
+def _leaves(runner):
+    return [np.asarray(x) for x in jax.tree.leaves(runner.params)]
+
+
+def test_clipped_surrogate_has_no_gradient_past_the_clip():
+    grad = jax.grad(lambda r, a: clipped_surrogate(r, a, 0.2).sum())
+    ratio = jnp.array([0.5, 0.9, 1.1, 1.5, 0.5, 1.5])
+    adv = jnp.array([1.0, 1.0, 1.0, 1.0, -1.0, -1.0])
+    g = np.asarray(grad(ratio, adv))
+    # inside the clip the gradient is the advantage; past it in the advantage's direction, 0
+    np.testing.assert_allclose(g, [1.0, 1.0, 1.0, 0.0, 0.0, -1.0])
+
+
+def test_gae_matches_a_hand_computed_case():
+    r = jnp.array([[1.0], [1.0], [1.0]])
+    v = jnp.array([[0.5], [0.5], [0.5]])
+    done = jnp.array([[False], [True], [False]])
+    adv, ret = gae(r, v, done, jnp.array([2.0]), gamma=0.9, lam=0.5)
+    a2 = 1 + 0.9 * 2.0 - 0.5  # last step bootstraps from last_value
+    a1 = 1 - 0.5  # the episode ended with step 1: no bootstrap
+    a0 = (1 + 0.9 * 0.5 - 0.5) + 0.9 * 0.5 * a1
+    np.testing.assert_allclose(np.asarray(adv)[:, 0], [a0, a1, a2], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(ret), np.asarray(adv) + 0.5, rtol=1e-6)
+
+
+def test_one_update_lowers_the_surrogate_loss_on_its_batch(learner):
+    ppo, rollout, update = learner
+    runner, traj, last_value, _ = rollout(ppo.init(jax.random.PRNGKey(0)))
+    adv, _ = gae(traj.reward, traj.value, traj.done, last_value, ppo.s.gamma, ppo.s.gae_lambda)
+    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+
+    def surrogate(params):
+        mean, _ = apply(params, traj.obs, ppo.s)
+        ratio = jnp.exp(log_prob(mean, params["log_std"], traj.action) - traj.log_prob)
+        return float(-clipped_surrogate(ratio, adv, ppo.s.clip_range).mean()), np.asarray(ratio)
+
+    before, ratio0 = surrogate(runner.params)
+    np.testing.assert_allclose(ratio0, 1.0, atol=1e-4)  # the rollout's own policy: ratio 1
+    runner, metrics = update(runner, traj, last_value)
+    after, ratio1 = surrogate(runner.params)
+    assert after < before - 1e-4, (before, after)
+    assert 0.0 <= float(metrics["clip_fraction"]) <= 1.0
+
+
+def test_same_seed_gives_identical_parameters(learner):
+    ppo, rollout, update = learner
+
+    def two_updates(seed):
+        runner = ppo.init(jax.random.PRNGKey(seed))
+        for _ in range(2):
+            runner, traj, last_value, _ = rollout(runner)
+            runner, _ = update(runner, traj, last_value)
+        return _leaves(runner)
+
+    a, b, c = two_updates(5), two_updates(5), two_updates(6)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert any(not np.array_equal(x, z) for x, z in zip(a, c))
+
+
+def test_resume_equals_an_uninterrupted_run_and_export_matches(tmp_path):
+    opts = dict(SMALL, checkpoint_every=STEPS_PER_UPDATE)
+    jax_learner.train(dict(opts, total_steps=4 * STEPS_PER_UPDATE), tmp_path / "straight")
+    jax_learner.train(dict(opts, total_steps=2 * STEPS_PER_UPDATE), tmp_path / "split")
+    info = json.loads((tmp_path / "split" / "checkpoint.json").read_text())
+    assert info["update"] == 2
+    jax_learner.train(dict(opts, total_steps=4 * STEPS_PER_UPDATE), tmp_path / "split", resume=True)
+    a = np.load(tmp_path / "straight" / "jax_checkpoint.npz")
+    b = np.load(tmp_path / "split" / "jax_checkpoint.npz")
+    assert a.files == b.files
+    for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+    # the weights-only export acts as the in-JAX actor (deterministic mean, normalised obs)
+    ppo, _ = jax_learner.make_learner(opts, devices=1)
+    runner = jax_learner.load_checkpoint(tmp_path / "straight" / "jax_checkpoint.npz", ppo.init(jax.random.PRNGKey(0)))
+    policy = load_policy(tmp_path / "straight" / "policy.npz")
+    obs = np.asarray(runner.batch.env.obs)
+    mean, _ = apply(runner.params, runner.obs_stats.normalize(obs, ppo.s.clip_obs), ppo.s)
+    np.testing.assert_allclose(policy(obs), np.clip(np.asarray(mean), -1, 1), atol=1e-5)
+    assert policy.meta["env"]["observe_previous_target"] is True
+
+
+def test_damaged_checkpoint_is_refused_with_its_name(tmp_path):
+    (tmp_path / "jax_checkpoint.npz").write_bytes(b"PK\x03\x04 truncated")
+    ppo, _ = jax_learner.make_learner(SMALL, devices=1)
+    with pytest.raises(jax_learner.CheckpointError, match="jax_checkpoint.npz: damaged checkpoint"):
+        jax_learner.load_checkpoint(tmp_path / "jax_checkpoint.npz", ppo.init(jax.random.PRNGKey(0)))
+
+
+def test_settings_refuse_an_uneven_minibatch_split():
+    with pytest.raises(ValueError, match="divisible by mini_batches"):
+        PPOSettings(num_envs=10, n_steps=3, mini_batches=4)
+
+
+def test_short_training_on_line_x_raises_the_return(tmp_path):
+    """200k steps on line_x (about 30 s): the mean episode return of the last 5 updates beats
+    that of the first 5 by more than 30. Measured with these settings (seeds 0, 1, 2): -37 -> +235,
+    -34 -> +10, -33 -> +189; the test flies seed 0."""
+    opts = dict(SMALL, num_envs=256, n_steps=16, n_epochs=8, mini_batches=8, net_arch=(64, 64),
+                learning_rate=1e-3, total_steps=200_000, log_every=1, seed=0)
+    jax_learner.train(opts, tmp_path / "run")
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "run" / "progress.csv")))
+    returns = [float(r["episode_return"]) for r in rows if r["episode_return"] not in ("nan", "")]
+    first, last = np.mean(returns[:5]), np.mean(returns[-5:])
+    assert last > first + 30.0, (first, last)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="forced host devices")
+def test_two_devices_equal_one_device():
+    code = textwrap.dedent(f"""
+        import jax, numpy as np
+        from quad_envs.agents import jax_learner
+        opts = {SMALL!r}
+        out = []
+        for d in (1, 2):
+            ppo, _ = jax_learner.make_learner(opts, devices=d)
+            runner = ppo.init(jax.random.PRNGKey(0))
+            for _ in range(2):
+                runner, traj, last_value, _ = jax.jit(ppo.rollout)(runner)
+                runner, _ = jax.jit(ppo.update)(runner, traj, last_value)
+            out.append([np.asarray(x) for x in jax.tree.leaves(runner.params)])
+        assert len(jax.local_devices()) == 2
+        worst = max(float(np.abs(a - b).max()) for a, b in zip(*out))
+        print("max abs difference", worst)
+        assert worst < 1e-4, worst
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr[-3000:]
