@@ -136,7 +136,9 @@ def main(argv=None) -> int:
         unknown = {w for w in wanted if not any(s[0].startswith(w) for s in stages)}
         if unknown:
             p.error(f"unknown stages {sorted(unknown)}; known: {[s[0] for s in stages]}")
-        stages = [s for s in stages if any(s[0].startswith(w) for w in wanted)]
+        order = args.only.split(",")  # in the order given
+        stages = sorted((s for s in stages if any(s[0].startswith(w) for w in wanted)),
+                        key=lambda s: min(i for i, w in enumerate(order) if s[0].startswith(w)))
     suite = {"machine": machine(), "stages": {}}
     (out / "suite.json").write_text(json.dumps(suite, indent=2))
     print(json.dumps(suite["machine"], indent=2), flush=True)
