@@ -64,7 +64,13 @@ def make_learner(options, devices: int | None = None):
 
     settings = PPOSettings.from_options(options)
     env_kwargs = {k: _get(options, k) for k in ENV_KEYS if _get(options, k) is not None}
-    env = MjxQuadTrack(_get(options, "trajectories", "train"), physics=_get(options, "physics", "mjx"), **env_kwargs)
+    config = None
+    if _get(options, "reward_scales") is not None:  # custom weights of the variant's terms
+        from quad_envs.task.config import EnvConfig, RewardConfig
+
+        config = EnvConfig(reward=RewardConfig(env_kwargs.pop("reward_variant", "report"), dict(_get(options, "reward_scales"))))
+    env = MjxQuadTrack(_get(options, "trajectories", "train"), config=config, physics=_get(options, "physics", "mjx"),
+                       **env_kwargs)
     reset_fn, step_fn = batched(env)
     n_dev = devices or _get(options, "devices") or len(jax.local_devices())
     if n_dev > len(jax.local_devices()):
