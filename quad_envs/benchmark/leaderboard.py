@@ -127,9 +127,13 @@ def load_entries(folder) -> list[dict[str, Any]]:
     return entries
 
 
-def _budget(training: Mapping | None) -> tuple[str, str]:
-    if not training:
+def _budget(entry: Mapping) -> tuple[str, str]:
+    """(env steps, wall-clock) cells: "none" for an untrained entry (``"training": null``)."""
+    if entry.get("status") == "placeholder":
         return NOT_MEASURED, NOT_MEASURED
+    training = entry.get("training")
+    if training is None:
+        return "none", "none"
     steps, seconds = training.get("env_steps"), training.get("wall_clock_s")
     steps_cell = NOT_MEASURED if steps is None else (f"{steps / 1e6:.2f} M" if steps >= 1e5 else f"{steps:,}")
     time_cell = NOT_MEASURED if seconds is None else (f"{seconds / 60:.1f} min" if seconds >= 60 else f"{seconds:.0f} s")
@@ -165,7 +169,7 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
     for rank, e in enumerate(entries, 1):
         common, held, dr, timed = (e["loaded"].get(k) for k in RESULT_SETS)
         cs = (common or {}).get("summary", {})
-        steps, seconds = _budget(e.get("training"))
+        steps, seconds = _budget(e)
         timed_cell = NOT_MEASURED if timed is None else \
             f"{_pct(timed['summary'].get('completion_rate'))}, {_fmt(timed['summary'].get('mean_cm'))}"
         version = ", ".join(sorted({result_version(d) for d in e["loaded"].values()})) or NOT_MEASURED
