@@ -49,6 +49,7 @@ import numpy as np
 
 from quad_envs.task.config import EnvConfig
 from quad_envs.task.control import quat_to_rotmat
+from quad_envs.task.observation import ObsLayout
 
 # --------------------------------------------------------------------------- gains
 # Speed planning
@@ -164,10 +165,7 @@ class BaselineController:
     ctrl_dt: float  # seconds per policy step
     rate_kp: np.ndarray  # (3,) the env's rate-loop gain
     max_body_rate: np.ndarray  # (3,) rad/s at action +-1
-    n_targets: int
-    obs_pos_scale: float
-    obs_vel_scale: float
-    obs_ang_vel_scale: float
+    layout: ObsLayout  # the env's observation layout (targets, scales)
     _memory: dict | None = field(default=None, init=False, repr=False)
 
     @classmethod
@@ -191,11 +189,12 @@ class BaselineController:
             ctrl_dt=vehicle.sim_dt * config.timing.n_substeps,
             rate_kp=np.asarray(config.controller.kp, dtype=float),
             max_body_rate=np.asarray(config.controller.max_body_rate, dtype=float),
-            n_targets=t.n_targets,
-            obs_pos_scale=t.obs_pos_scale,
-            obs_vel_scale=t.obs_vel_scale,
-            obs_ang_vel_scale=t.obs_ang_vel_scale,
+            layout=ObsLayout.from_task(t),
         )
+
+    @property
+    def n_targets(self) -> int:
+        return self.layout.n_targets
 
     def reset(self) -> None:
         """Forget the remembered targets (call at the start of an episode)."""
@@ -204,17 +203,13 @@ class BaselineController:
     # ------------------------------------------------------------------ decoding
     def decode(self, obs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(targets relative to the drone (k, 3) m, unit quaternion w x y z, world velocity
-        m/s, body rates rad/s) from an observation (layout in :mod:`quad_envs.task.tracking`)."""
+        m/s, body rates rad/s) from an observation (layout: :class:`quad_envs.task.observation.ObsLayout`)."""
         obs = np.asarray(obs, dtype=np.float64).reshape(-1)
-        k = self.n_targets
-        if obs.shape != (3 * k + 10,):
-            raise ValueError(f"baseline expects observations of size {3 * k + 10}, got shape {obs.shape}")
-        rel = obs[: 3 * k].reshape(k, 3) / self.obs_pos_scale
-        quat = obs[3 * k : 3 * k + 4]
-        quat = quat / max(np.linalg.norm(quat), 1e-9)
-        vel = obs[3 * k + 4 : 3 * k + 7] / self.obs_vel_scale
-        ang_vel = obs[3 * k + 7 : 3 * k + 10] / self.obs_ang_vel_scale
-        return rel, quat, vel, ang_vel
+        if obs.shape != (self.layout.size,):
+            raise ValueError(f"baseline expects observations of size {self.layout.size}, got shape {obs.shape}")
+        parts = self.layout.decode(obs)
+        quat = parts.quat / max(np.linalg.norm(parts.quat), 1e-9)
+        return parts.targets, quat, parts.vel, parts.ang_vel
 
     # ------------------------------------------------------------------ memory
     def _passed_targets(self, rel: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:

@@ -3,16 +3,7 @@ tracking error. Written once; the CPU env calls them with numpy, the MJX env wit
 (per env, under ``vmap``). Choices (reward variant, corridor rule) are made when
 :func:`make_task_step` builds the step, not at every step.
 
-Observation layout (``n_targets`` = 3 gives 19 numbers)::
-
-    [0 : 3k]      target_i - position for the k future targets, times obs_pos_scale (1/3)
-    [3k : 3k+4]   orientation quaternion w, x, y, z
-    [3k+4 : 3k+7] world linear velocity times obs_vel_scale (1/2)
-    [3k+7 : 3k+10] body angular velocity times obs_ang_vel_scale (1/pi)
-    [3k+10 : 3k+13] previous target - position, times obs_pos_scale (only with
-                   TaskConfig.observe_previous_target; the reference observes it not)
-
-each clipped to [-OBS_BOUND, OBS_BOUND] (10).
+The observation layout lives in :mod:`quad_envs.task.observation` (:class:`ObsLayout`).
 """
 
 from __future__ import annotations
@@ -24,6 +15,7 @@ import numpy as np
 from quad_envs.task.config import REWARD_SCALES, EnvConfig
 from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
+from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
 from quad_envs.task.xp import namespace
 
 
@@ -44,15 +36,12 @@ class StepResult(NamedTuple):
     metrics: dict
 
 
-OBS_BOUND = 10.0
-"""Every observation entry is clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0."""
-
 APPROACH_EPS = 1e-4
 """A distance "decreased" when it fell by more than this in one step (m): 1 cm/s at 100 Hz."""
 
 
 def obs_size(n_targets: int, observe_previous_target: bool = False) -> int:
-    return 3 * n_targets + 10 + (3 if observe_previous_target else 0)
+    return ObsLayout(n_targets, observe_previous_target).size
 
 
 def target_points(points, n_points, target_idx, n_targets, xp):
@@ -82,13 +71,8 @@ def tracking_error(pos, previous_target, first_target, xp=None):
 
 
 def observation(targets, previous, state: QuadState, config: EnvConfig, xp):
-    t = config.task
-    parts = [(targets - state.pos).reshape(-1) * t.obs_pos_scale, state.quat, state.vel * t.obs_vel_scale,
-             state.ang_vel * t.obs_ang_vel_scale]
-    if t.observe_previous_target:
-        parts.append((previous - state.pos) * t.obs_pos_scale)
-    obs = xp.concatenate(parts)
-    return xp.minimum(xp.maximum(xp.where(xp.isfinite(obs), obs, 0.0), -OBS_BOUND), OBS_BOUND)
+    layout = ObsLayout.from_task(config.task)
+    return layout.build(targets - state.pos, state.quat, state.vel, state.ang_vel, previous - state.pos, xp=xp)
 
 
 def initial_task_state(start_pos, xp) -> TaskState:
@@ -174,6 +158,7 @@ def make_task_step(config: EnvConfig) -> Callable:
     reward_terms = _make_reward_terms(config)
     segment_corridor = t.corridor_mode == "segment"
     end_on_completion = t.end_on_completion
+    layout = ObsLayout.from_task(t)
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, xp) -> StepResult:
         idx = task.target_idx
@@ -205,7 +190,9 @@ def make_task_step(config: EnvConfig) -> Callable:
         truncated = (step >= max_steps) & ~terminated
 
         new_task = TaskState(new_idx, state.pos, step, completed)
-        obs = observation(target_points(points, n_points, new_idx, n_targets, xp), points[new_idx - 1], state, config, xp)
+        new_targets = target_points(points, n_points, new_idx, n_targets, xp)
+        obs = layout.build(new_targets - state.pos, state.quat, state.vel, state.ang_vel,
+                           points[new_idx - 1] - state.pos, xp=xp)
         metrics = {
             "tracking_error": err,
             "distance_to_target": d0,

@@ -1,0 +1,113 @@
+"""The one observation layout: builds the observation (for the envs) and decodes it (for the
+baseline, export and any policy), so no caller slices it by hand.
+
+Layout (``n_targets`` = k = 3 gives 19 numbers)::
+
+    targets        [0 : 3k]        target_i - position for the k future targets, times pos_scale (1/3)
+    quat           [3k : 3k+4]     orientation quaternion w, x, y, z
+    vel            [3k+4 : 3k+7]   world linear velocity times vel_scale (1/2)
+    ang_vel        [3k+7 : 3k+10]  body angular velocity times ang_vel_scale (1/pi)
+    previous       [3k+10 : 3k+13] previous target - position, times pos_scale (only with
+                                   observe_previous_target; the reference observes it not)
+
+each entry clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from quad_envs.task.xp import namespace
+
+OBS_BOUND = 10.0
+"""Every observation entry is clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0."""
+
+
+class ObsParts(NamedTuple):
+    """An observation decoded into physical units."""
+
+    targets: object  # (..., k, 3) target - position, m
+    quat: object  # (..., 4) w x y z, as observed (not renormalised)
+    vel: object  # (..., 3) world velocity, m/s
+    ang_vel: object  # (..., 3) body rates, rad/s
+    previous: object  # (..., 3) previous target - position, m; None when not observed
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Where each part of the observation lives, and its scale."""
+
+    n_targets: int = 3
+    observe_previous_target: bool = False
+    pos_scale: float = 1.0 / 3.0
+    vel_scale: float = 0.5
+    ang_vel_scale: float = 1.0 / math.pi
+
+    def __post_init__(self):
+        if int(self.n_targets) < 1:
+            raise ValueError(f"n_targets must be >= 1, got {self.n_targets}")
+
+    @classmethod
+    def from_task(cls, task) -> "ObsLayout":
+        """The layout of a :class:`quad_envs.task.config.TaskConfig`."""
+        return cls(task.n_targets, task.observe_previous_target, task.obs_pos_scale, task.obs_vel_scale,
+                   task.obs_ang_vel_scale)
+
+    # -------------------------------------------------------------- slices
+    @property
+    def targets(self) -> slice:
+        return slice(0, 3 * self.n_targets)
+
+    @property
+    def quat(self) -> slice:
+        k = 3 * self.n_targets
+        return slice(k, k + 4)
+
+    @property
+    def vel(self) -> slice:
+        k = 3 * self.n_targets
+        return slice(k + 4, k + 7)
+
+    @property
+    def ang_vel(self) -> slice:
+        k = 3 * self.n_targets
+        return slice(k + 7, k + 10)
+
+    @property
+    def previous(self) -> slice | None:
+        k = 3 * self.n_targets
+        return slice(k + 10, k + 13) if self.observe_previous_target else None
+
+    @property
+    def size(self) -> int:
+        return 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
+
+    # -------------------------------------------------------------- build / decode
+    def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp):
+        """The clipped observation from physical parts (``targets_rel`` is (k, 3))."""
+        parts = [targets_rel.reshape(-1) * self.pos_scale, quat, vel * self.vel_scale, ang_vel * self.ang_vel_scale]
+        if self.observe_previous_target:
+            parts.append(previous_rel * self.pos_scale)
+        obs = xp.concatenate(parts)
+        return xp.minimum(xp.maximum(xp.where(xp.isfinite(obs), obs, 0.0), -OBS_BOUND), OBS_BOUND)
+
+    def decode(self, obs) -> ObsParts:
+        """Named parts in physical units from an observation of shape (..., size)."""
+        xp = namespace(obs)
+        obs = xp.asarray(obs)
+        if obs.shape[-1:] != (self.size,):
+            raise ValueError(f"expected observations of size {self.size} ({self}), got shape {obs.shape}")
+        lead = obs.shape[:-1]
+        prev = None if self.previous is None else obs[..., self.previous] / self.pos_scale
+        return ObsParts(
+            targets=obs[..., self.targets].reshape(lead + (self.n_targets, 3)) / self.pos_scale,
+            quat=obs[..., self.quat],
+            vel=obs[..., self.vel] / self.vel_scale,
+            ang_vel=obs[..., self.ang_vel] / self.ang_vel_scale,
+            previous=prev,
+        )
+
+
+__all__ = ["OBS_BOUND", "ObsLayout", "ObsParts"]
