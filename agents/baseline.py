@@ -324,7 +324,7 @@ class BaselineController:
         y_d, _ = _unit(np.cross(z_d, np.array([1.0, 0.0, 0.0])))
         x_d = np.cross(y_d, z_d)
         r_des = np.stack([x_d, y_d, z_d], axis=1)
-        rot = quat_to_rotmat(quat, np)
+        rot = quat_to_rotmat(quat, xp=np)
         err_mat = r_des.T @ rot - rot.T @ r_des
         e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
         alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * e_rot - K_RATE_DAMP * ang_vel

@@ -22,7 +22,7 @@ def make_obs(targets, vel=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0), ang_vel=(0
     config = config or EnvConfig()
     state = QuadState(np.zeros(3), np.asarray(quat, float), np.asarray(vel, float), np.asarray(ang_vel, float))
     previous = np.zeros(3)  # only observed with TaskConfig.observe_previous_target
-    return observation(np.asarray(targets, float), previous, state, config, np).astype(np.float32)
+    return observation(np.asarray(targets, float), previous, state, config, xp=np).astype(np.float32)
 
 
 def hover_thrust_action():
@@ -57,7 +57,7 @@ def test_positive_body_y_rate_tilts_thrust_towards_plus_x():
     for _ in range(20):
         env.step(action)
     state = env.state()
-    body_z = quat_to_rotmat(np.asarray(state.quat), np)[:, 2]
+    body_z = quat_to_rotmat(np.asarray(state.quat), xp=np)[:, 2]
     assert body_z[0] > 0.02 and abs(body_z[1]) < 1e-3  # thrust axis leans to +x
     assert state.vel[0] > 0.01 and abs(state.vel[1]) < 1e-3
 

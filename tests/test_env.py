@@ -180,14 +180,14 @@ def test_truncates_at_step_limit():
 
 def test_tracking_error_hand_cases():
     a, b = np.array([0.0, 0, 1]), np.array([1.0, 0, 1])
-    assert tracking_error([0.5, 0.3, 1.0], a, b) == pytest.approx(0.3)
-    assert tracking_error([2.0, 0.0, 1.4], a, b) == pytest.approx(0.4)  # beyond b: distance to the line
-    assert tracking_error([-1.0, 3.0, 5.0], a, b) == pytest.approx(5.0)
-    assert tracking_error([0.0, 0.3, 1.4], a, a) == pytest.approx(0.5)  # degenerate: distance to the point
+    assert tracking_error([0.5, 0.3, 1.0], a, b, xp=np) == pytest.approx(0.3)
+    assert tracking_error([2.0, 0.0, 1.4], a, b, xp=np) == pytest.approx(0.4)  # beyond b: distance to the line
+    assert tracking_error([-1.0, 3.0, 5.0], a, b, xp=np) == pytest.approx(5.0)
+    assert tracking_error([0.0, 0.3, 1.4], a, a, xp=np) == pytest.approx(0.5)  # degenerate: distance to the point
     c = np.array([1.0, 1.0, 2.0])
     p = np.array([0.0, 1.0, 0.0])
     expected = np.linalg.norm(np.cross(p, c - a)) / np.linalg.norm(c - a)
-    assert tracking_error(p + a, a, c) == pytest.approx(expected)
+    assert tracking_error(p + a, a, c, xp=np) == pytest.approx(expected)
 
 
 def test_action_modes_all_hover_or_fly():

@@ -131,7 +131,8 @@ def test_hand_written_rigid_body_matches_mujoco():
         ctrl, force, torque = rng.uniform(0, vehicle.f_max, 4), rng.uniform(-0.01, 0.01, 3), rng.uniform(-1e-3, 1e-3, 3)
         data.ctrl[:] = ctrl
         data.xfrc_applied[1] = np.concatenate([force, torque])
-        qpos, qvel = rigid_body_step(data.qpos.copy(), data.qvel.copy(), ctrl, force, torque, vehicle, model.opt.timestep)
+        qpos, qvel = rigid_body_step(data.qpos.copy(), data.qvel.copy(), ctrl, np.concatenate([force, torque]), vehicle,
+                                     model.opt.timestep, xp=np)
         mujoco.mj_step(model, data)
         np.testing.assert_allclose(qvel, data.qvel, atol=1e-9)
         np.testing.assert_allclose(qpos, data.qpos, atol=1e-9)

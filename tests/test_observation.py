@@ -34,7 +34,7 @@ def test_env_observation_uses_the_layout_and_clips():
     layout = ObsLayout.from_task(task)
     state = QuadState(np.zeros(3), np.array([1.0, 0, 0, 0]), np.array([0.0, 100.0, 0.0]), np.zeros(3))
     targets = np.array([[0.3, 0, 0], [0.6, 0, 0], [0.9, 0, 0]])
-    obs = observation(targets, np.array([0.0, 0.0, -0.3]), state, EnvConfig(task=task), np)
+    obs = observation(targets, np.array([0.0, 0.0, -0.3]), state, EnvConfig(task=task), xp=np)
     assert obs.shape == (layout.size,) == (22,)
     assert obs[layout.vel][1] == OBS_BOUND  # 100 m/s * 0.5 clipped
     np.testing.assert_allclose(layout.decode(obs).targets, targets)

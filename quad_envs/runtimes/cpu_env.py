@@ -1,9 +1,12 @@
 """QuadTrack-v0: the trajectory-tracking task stepped in CPU MuJoCo, as a Gymnasium env.
 
-Safe behaviour on bad actions: entries are clipped to [-1, 1]; NaN becomes 0 and +-inf
-becomes +-1 (see :func:`quad_envs.task.control.sanitize_action`), and ``info["nonfinite_action"]``
-is True for that step. A non-finite physics state terminates the episode with
-``info["nonfinite_state"]`` True and a zeroed observation.
+Safe behaviour on bad actions: an action must be real numbers of shape (4,) (a list, or a
+numpy array of an integer or float dtype); any other shape or dtype (bool, complex, (4, 1)) is
+refused with a ValueError saying what was expected. Entries are clipped to [-1, 1]; NaN
+becomes 0 and +-inf becomes +-1 (see :func:`quad_envs.task.control.sanitize_action`), and
+``info["nonfinite_action"]`` is True for that step. A non-finite physics state, or one MuJoCo
+flagged unstable (its warning counters: it would silently reset the body to qpos0), terminates
+the episode with ``info["nonfinite_state"]`` True and a zeroed observation.
 """
 
 from __future__ import annotations
@@ -15,26 +18,39 @@ import mujoco
 import numpy as np
 
 from quad_envs import dataset as trajectory_data
+from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import make_actuation, sanitize_action
+from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
-from quad_envs.task.tracking import OBS_BOUND, initial_task_state, make_task_step, obs_size, reset_observation
+from quad_envs.task.tracking import START_NOISE_DRAWS, initial_task_state, make_task_step, reset_observation, start_state
+
+RESET_OPTIONS = ("trajectory",)
+"""Keys ``reset(options=...)`` accepts: ``{"trajectory": name_or_path}`` flies that one."""
+
+# MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
+_BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                             mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL))
 
 
-def start_state(start_pos: np.ndarray, noise: float, rng: np.random.Generator) -> QuadState:
-    """At the first waypoint, level, at rest; optionally perturbed by uniform noise."""
-    pos = np.array(start_pos, dtype=np.float64)
-    quat = np.array([1.0, 0.0, 0.0, 0.0])
-    vel = np.zeros(3)
-    ang_vel = np.zeros(3)
-    if noise > 0:
-        pos = pos + rng.uniform(-noise, noise, 3)
-        vel = rng.uniform(-noise, noise, 3)
-        ang_vel = rng.uniform(-noise, noise, 3)
-        tilt = rng.uniform(-noise, noise, 2)
-        quat = np.array([1.0, tilt[0], tilt[1], 0.0])
-        quat /= np.linalg.norm(quat)
-    return QuadState(pos, quat, vel, ang_vel)
+def check_reset_options(options) -> dict:
+    """``options`` as a dict, refusing keys no runtime understands."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown reset options {unknown}; QuadTrack understands {list(RESET_OPTIONS)}")
+    return options
+
+
+def check_action(action) -> np.ndarray:
+    """The action as a float64 array of shape (4,), or a ValueError saying what was expected."""
+    a = np.asarray(action)
+    if a.shape != (ACTION_SIZE,) or a.dtype.kind not in "fiu":
+        raise ValueError(f"action must be {ACTION_SIZE} real numbers, shape ({ACTION_SIZE},); "
+                         f"got shape {a.shape} of dtype {a.dtype}")
+    return a.astype(np.float64)
 
 
 class QuadTrackEnv(gym.Env):
@@ -84,9 +100,7 @@ class QuadTrackEnv(gym.Env):
         for entry in self._pool:  # fail at construction on a bad name or file
             trajectory_data.load(entry)
 
-        n_obs = obs_size(self.config.task.n_targets, self.config.task.observe_previous_target)
-        self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (n_obs,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.observation_space, self.action_space = spaces(self.config)
 
         self.trajectory = self._fixed or trajectory_data.load(self._pool[0])
         self._points = np.asarray(self.trajectory.points)
@@ -98,7 +112,7 @@ class QuadTrackEnv(gym.Env):
     # ---------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = options or {}
+        options = check_reset_options(options)
         if "trajectory" in options and options["trajectory"] is not None:
             self.trajectory = trajectory_data.load(options["trajectory"])
         elif self._fixed is not None:
@@ -106,25 +120,27 @@ class QuadTrackEnv(gym.Env):
         else:
             self.trajectory = trajectory_data.load(self._pool[self.np_random.integers(len(self._pool))])
         self._points = np.asarray(self.trajectory.points)
-        state = start_state(self._points[0], self.config.task.reset_noise, self.np_random)
+        noise = self.config.task.reset_noise
+        draws = self.np_random.uniform(-1.0, 1.0, START_NOISE_DRAWS) if noise > 0 else None
+        state = start_state(self._points[0].astype(np.float64), noise, draws, xp=np)
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[0:3] = state.pos
         self.data.qpos[3:7] = state.quat
         self.data.qvel[0:3] = state.vel
         self.data.qvel[3:6] = state.ang_vel
         mujoco.mj_forward(self.model, self.data)
-        self._task = initial_task_state(state.pos.copy(), np)
-        obs = reset_observation(self._points, len(self._points), state, self.config, np)
+        self._task = initial_task_state(state.pos.copy(), xp=np)
+        obs = reset_observation(self._points, len(self._points), state, self.config, xp=np)
         info = {"trajectory": self.trajectory.name, "target_index": 1, "tracking_error": 0.0}
         return obs.astype(np.float32), info
 
     def step(self, action):
         if self._task is None:
             raise RuntimeError("call reset() before step()")
-        action, nonfinite_action = sanitize_action(np.asarray(action, dtype=np.float64).reshape(4), np)
+        action, nonfinite_action = sanitize_action(check_action(action), xp=np)
         finite = self._simulate(action)
         state = self.state()
-        res = self._task_step(self._points, len(self._points), self._task, state, finite, np)
+        res = self._task_step(self._points, len(self._points), self._task, state, finite, xp=np)
         self._task = res.task
         info = {f"reward_{k}": float(v) for k, v in res.terms.items()}
         info.update({k: (bool(v) if v.dtype == bool else float(v)) for k, v in res.metrics.items()})
@@ -143,13 +159,16 @@ class QuadTrackEnv(gym.Env):
         model, data = self.model, self.data
         xfrc = data.xfrc_applied[self._body]
         for _ in range(self._n_substeps):
-            inputs = self._actuate(action, self.state(), np)
+            inputs = self._actuate(action, self.state(), xp=np)
             data.ctrl[:] = inputs.ctrl
-            xfrc[:3] = inputs.force
-            if inputs.torque is not None:
-                xfrc[3:] = inputs.torque
+            xfrc[:] = inputs.xfrc
             mujoco.mj_step(model, data)
-        return bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
+        return bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()) and not self._mujoco_warned()
+
+    def _mujoco_warned(self) -> bool:
+        """MuJoCo flagged the state as bad this episode (mj_resetData clears the counters)."""
+        warning = self.data.warning
+        return any(warning[w].number for w in _BAD_STATE_WARNINGS)
 
     def state(self) -> QuadState:
         """A copy of the rigid-body state (never a view into MjData)."""

@@ -13,11 +13,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quad_envs.task.config import EnvConfig
 from quad_envs.runtimes.mjx_env import BatchState, MjxQuadTrack, batched
-
-METRIC_KEYS = ("tracking_error", "distance_to_target", "speed", "captured", "completed", "nonfinite_action",
-               "nonfinite_state")
+from quad_envs.task.config import EnvConfig
+from quad_envs.task.control import ACTION_SIZE
+from quad_envs.task.tracking import BOOL_METRICS, METRIC_KEYS
 
 
 class MjxBatch:
@@ -68,7 +67,7 @@ class MjxBatch:
         names += list(METRIC_KEYS) + [f"reward_{k}" for k in self.term_names]
         for i, name in enumerate(names):
             out[name] = packed[:, 2 * n + i]
-        for k in ("terminated", "truncated", "captured", "completed", "nonfinite_action", "nonfinite_state"):
+        for k in ("terminated", "truncated", *sorted(BOOL_METRICS)):
             out[k] = out[k] > 0.5
         return out
 
@@ -82,8 +81,8 @@ class MjxBatch:
         if self._batch is None:
             raise RuntimeError("call reset() before step()")
         actions = np.asarray(actions, dtype=np.float32)
-        if actions.shape != (self.num_envs, 4):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {actions.shape}")
+        if actions.shape != (self.num_envs, ACTION_SIZE):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {ACTION_SIZE}), got {actions.shape}")
         self._batch, packed = self._packed_step(self._batch, actions)
         return self._unpack(np.asarray(packed))
 

@@ -23,11 +23,13 @@ import numpy as np
 
 from quad_envs import dataset as trajectory_data
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import make_actuation, sanitize_action
+from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
 from quad_envs.dataset import resolve_trajectories
-from quad_envs.task.model import QuadState, VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
+from quad_envs.task.model import VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
+from quad_envs.task.observation import ObsLayout
 from quad_envs.task.rigid_body import rigid_body_step
-from quad_envs.task.tracking import TaskState, initial_task_state, make_task_step, obs_size, reset_observation
+from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, START_NOISE_DRAWS, TaskState, initial_task_state,
+                                     make_task_step, reset_observation, start_state)
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
@@ -87,8 +89,8 @@ class MjxQuadTrack:
         self.table = TrajectoryTable.from_entries(resolve_trajectories(trajectories))
         self._actuate = make_actuation(self.config, self.vehicle)
         self._task_step = make_task_step(self.config)
-        self.obs_size = obs_size(self.config.task.n_targets, self.config.task.observe_previous_target)
-        self.action_size = 4
+        self.obs_size = ObsLayout.from_task(self.config.task).size
+        self.action_size = ACTION_SIZE
 
     # ------------------------------------------------------------------ pure API
     def reset(self, key: jax.Array, traj_id: jax.Array | None = None) -> EnvState:
@@ -97,27 +99,18 @@ class MjxQuadTrack:
             traj_id = jax.random.randint(k_traj, (), 0, len(self.table.names))
         traj_id = jnp.asarray(traj_id, jnp.int32)
         points, n_points = self.table.points[traj_id], self.table.n_points[traj_id]
-        state = self._start_state(points[0], k_noise)
-        qpos, qvel = qpos_qvel_from_state(state, jnp)
+        draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
+        state = start_state(points[0], self.config.task.reset_noise, draws, xp=jnp)
+        qpos, qvel = qpos_qvel_from_state(state, xp=jnp)
         zero = jnp.zeros(())
-        metrics = {
-            "tracking_error": zero,
-            "distance_to_target": zero,
-            "speed": zero,
-            "captured": jnp.zeros((), bool),
-            "below_floor": jnp.zeros((), bool),
-            "out_of_corridor": jnp.zeros((), bool),
-            "completed": jnp.zeros((), bool),
-            "nonfinite_action": jnp.zeros((), bool),
-            "nonfinite_state": jnp.zeros((), bool),
-        }
+        metrics = {k: jnp.zeros((), bool) if k in BOOL_METRICS else zero for k in METRIC_KEYS}
         terms = {k: zero for k in self.config.reward.resolved_scales()}
         return EnvState(
             qpos=qpos,
             qvel=qvel,
-            task=initial_task_state(state.pos, jnp),
+            task=initial_task_state(state.pos, xp=jnp),
             traj_id=traj_id,
-            obs=reset_observation(points, n_points, state, self.config, jnp).astype(jnp.float32),
+            obs=reset_observation(points, n_points, state, self.config, xp=jnp).astype(jnp.float32),
             reward=zero,
             terminated=jnp.zeros((), bool),
             truncated=jnp.zeros((), bool),
@@ -125,15 +118,6 @@ class MjxQuadTrack:
             metrics=metrics,
             key=key,
         )
-
-    def _start_state(self, start_pos, key) -> QuadState:
-        noise = self.config.task.reset_noise
-        quat = jnp.array([1.0, 0.0, 0.0, 0.0])
-        if noise <= 0:
-            return QuadState(start_pos, quat, jnp.zeros(3), jnp.zeros(3))
-        u = jax.random.uniform(key, (11,), minval=-noise, maxval=noise)
-        quat = jnp.array([1.0, 0.0, 0.0, 0.0]).at[1:3].set(u[9:11])
-        return QuadState(start_pos + u[0:3], quat / jnp.linalg.norm(quat), u[3:6], u[6:9])
 
     def physics(self, qpos, qvel, action):
         """n_substeps of (controller, drag) -> mjx.step, in a lax.scan."""
@@ -144,11 +128,10 @@ class MjxQuadTrack:
 
         def substep(carry, _):
             qpos, qvel = carry
-            inputs = self._actuate(action, state_from_qpos_qvel(qpos, qvel), jnp)
+            inputs = self._actuate(action, state_from_qpos_qvel(qpos, qvel), xp=jnp)
             if self.physics_kind == "rigid_body":
-                return rigid_body_step(qpos, qvel, inputs.ctrl, inputs.force, inputs.torque, self.vehicle, dt, jnp), None
-            torque = jnp.zeros(3) if inputs.torque is None else inputs.torque
-            xfrc = jnp.zeros((nbody, 6)).at[body].set(jnp.concatenate([inputs.force, torque]))
+                return rigid_body_step(qpos, qvel, inputs.ctrl, inputs.xfrc, self.vehicle, dt, xp=jnp), None
+            xfrc = jnp.zeros((nbody, 6)).at[body].set(inputs.xfrc)
             d = self._data0.replace(qpos=qpos, qvel=qvel, ctrl=inputs.ctrl, xfrc_applied=xfrc)
             d = mjx.step(self.mjx_model, d)
             return (d.qpos, d.qvel), None
@@ -159,11 +142,11 @@ class MjxQuadTrack:
         return qpos, qvel
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        action, nonfinite_action = sanitize_action(jnp.asarray(action, jnp.float32), jnp)
+        action, nonfinite_action = sanitize_action(jnp.asarray(action, jnp.float32), xp=jnp)
         qpos, qvel = self.physics(state.qpos, state.qvel, action)
         finite = jnp.isfinite(qpos).all() & jnp.isfinite(qvel).all()
         points, n_points = self.table.points[state.traj_id], self.table.n_points[state.traj_id]
-        res = self._task_step(points, n_points, state.task, state_from_qpos_qvel(qpos, qvel), finite, jnp)
+        res = self._task_step(points, n_points, state.task, state_from_qpos_qvel(qpos, qvel), finite, xp=jnp)
         metrics = dict(res.metrics, nonfinite_action=nonfinite_action, nonfinite_state=~finite)
         return state._replace(
             qpos=qpos,

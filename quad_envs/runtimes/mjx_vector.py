@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from quad_envs.runtimes.mjx_batch import METRIC_KEYS, MjxBatch
-from quad_envs.task.tracking import OBS_BOUND
+from quad_envs.runtimes.mjx_batch import MjxBatch
+from quad_envs.runtimes.spaces import spaces
+from quad_envs.task.tracking import METRIC_KEYS
 
 class QuadTrackVectorEnv(VectorEnv):
     """``gym.make_vec("QuadTrack-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
@@ -26,8 +26,7 @@ class QuadTrackVectorEnv(VectorEnv):
             raise ValueError("the MJX vector env does not render; use the CPU env for pictures")
         self.batch = MjxBatch(num_envs, **kwargs)
         self.num_envs = self.batch.num_envs
-        self.single_observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.batch.obs_size,), np.float32)
-        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.single_observation_space, self.single_action_space = spaces(self.batch.config)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None

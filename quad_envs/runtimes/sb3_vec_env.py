@@ -11,18 +11,18 @@ from __future__ import annotations
 import time
 from typing import Any, Sequence
 
-import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from quad_envs.runtimes.mjx_batch import METRIC_KEYS, MjxBatch
-from quad_envs.task.tracking import OBS_BOUND
+from quad_envs.runtimes.mjx_batch import MjxBatch
+from quad_envs.runtimes.spaces import spaces
+from quad_envs.task.control import ACTION_SIZE
+from quad_envs.task.tracking import METRIC_KEYS
 
 
 class MjxSB3VecEnv(VecEnv):
     def __init__(self, batch: MjxBatch):
-        obs_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (batch.obs_size,), np.float32)
-        act_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        obs_space, act_space = spaces(batch.config)
         self.render_mode = None
         super().__init__(batch.num_envs, obs_space, act_space)
         self.batch = batch
@@ -38,7 +38,7 @@ class MjxSB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, 4)
+        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, ACTION_SIZE)
 
     def step_wait(self):
         out = self.batch.step(self._actions)

@@ -9,16 +9,35 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from types import MappingProxyType
-from typing import Mapping
+from typing import Iterator, Mapping
 
 ACTION_MODES = ("ctbr", "rotor_thrust", "body_torque")
 REWARD_VARIANTS = ("report", "reference_code", "shaped")
 CORRIDOR_MODES = ("segment", "first_target")
+MAX_RESET_NOISE = 0.5
+"""Largest ``reset_noise`` (m): the corridor's radius, past which a start may lie outside it."""
 
 
-def _frozen(d: Mapping[str, float]) -> Mapping[str, float]:
-    return MappingProxyType(dict(d))
+class FrozenScales(Mapping):
+    """A read-only, hashable copy of a {term: weight} mapping (configs are frozen and hashable)."""
+
+    def __init__(self, items: Mapping[str, float]):
+        self._d = {str(k): float(v) for k, v in dict(items).items()}
+
+    def __getitem__(self, key: str) -> float:
+        return self._d[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._d)
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def __hash__(self) -> int:
+        return hash(frozenset(self._d.items()))
+
+    def __repr__(self) -> str:
+        return f"FrozenScales({self._d!r})"
 
 
 # Weights of each reward variant's unweighted terms: reward = sum(scales[k] * term[k]).
@@ -99,7 +118,8 @@ class TaskConfig:
     obs_vel_scale: float = 0.5
     obs_ang_vel_scale: float = 1.0 / math.pi
     reset_noise: float = 0.0
-    """Std of a uniform start-position perturbation (m) and proportional velocity/attitude noise.
+    """Half-width of a uniform start-position perturbation (m), and of the velocity (m/s), body
+    rate (rad/s) and roll/pitch quaternion-component perturbations; in [0, MAX_RESET_NOISE].
     0 gives the reference start: at the first point, level, at rest."""
 
 
@@ -107,10 +127,31 @@ class TaskConfig:
 class RewardConfig:
     variant: str = "report"
     scales: Mapping[str, float] | None = None
-    """Weight per term; None takes ``REWARD_SCALES[variant]``."""
+    """Weights that override the variant's defaults (``REWARD_SCALES[variant]``) term by term:
+    a term not named keeps its default weight, so ``{"access": 0.0}`` only drops the capture
+    bonus. A term the variant lacks is refused. Stored as a frozen copy: changing the caller's
+    dict afterwards changes nothing."""
+
+    def __post_init__(self):
+        if self.variant not in REWARD_VARIANTS:
+            raise ValueError(f"reward variant must be one of {REWARD_VARIANTS}, got {self.variant!r}")
+        if self.scales is None:
+            return
+        if not isinstance(self.scales, Mapping):
+            raise ValueError(f"reward scales must be a mapping of term -> weight, got {type(self.scales).__name__}")
+        unknown = sorted(set(self.scales) - set(REWARD_SCALES[self.variant]))
+        if unknown:
+            raise ValueError(f"unknown reward terms {unknown} for variant {self.variant!r} "
+                             f"(its terms: {sorted(REWARD_SCALES[self.variant])})")
+        bad = {k: v for k, v in self.scales.items()
+               if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)}
+        if bad:
+            raise ValueError(f"reward scales must be finite numbers, got {bad}")
+        object.__setattr__(self, "scales", FrozenScales(self.scales))
 
     def resolved_scales(self) -> Mapping[str, float]:
-        return _frozen(self.scales if self.scales is not None else REWARD_SCALES[self.variant])
+        """The weight of every term of the variant: its defaults, overridden by ``scales``."""
+        return FrozenScales({**REWARD_SCALES[self.variant], **(self.scales or {})})
 
 
 @dataclass(frozen=True)
@@ -124,20 +165,15 @@ class EnvConfig:
     def __post_init__(self):
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
-        if self.reward.variant not in REWARD_VARIANTS:
-            raise ValueError(f"reward variant must be one of {REWARD_VARIANTS}, got {self.reward.variant!r}")
         if self.task.corridor_mode not in CORRIDOR_MODES:
             raise ValueError(f"corridor_mode must be one of {CORRIDOR_MODES}, got {self.task.corridor_mode!r}")
         if self.timing.n_substeps < 1 or self.timing.max_steps < 1:
             raise ValueError("n_substeps and max_steps must be >= 1")
         if self.task.n_targets < 1:
             raise ValueError("n_targets must be >= 1")
-        unknown = set(self.reward.resolved_scales()) - set(REWARD_SCALES[self.reward.variant])
-        if unknown:
-            raise ValueError(f"unknown reward terms {sorted(unknown)} for variant {self.reward.variant!r}")
-
-    def replace(self, **changes) -> "EnvConfig":
-        return dataclasses.replace(self, **changes)
+        noise = self.task.reset_noise
+        if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not 0.0 <= noise <= MAX_RESET_NOISE:
+            raise ValueError(f"reset_noise must be a number in [0, {MAX_RESET_NOISE}] (m), got {noise!r}")
 
 
 def make_config(
@@ -145,18 +181,26 @@ def make_config(
     *,
     action_mode: str | None = None,
     reward_variant: str | None = None,
+    reward_scales: Mapping[str, float] | None = None,
+    corridor_mode: str | None = None,
     max_steps: int | None = None,
     n_targets: int | None = None,
     reset_noise: float | None = None,
     observe_previous_target: bool | None = None,
     end_on_completion: bool | None = None,
 ) -> EnvConfig:
-    """An EnvConfig from a base config and the env constructors' keyword shortcuts."""
+    """An EnvConfig from a base config and the env constructors' keyword shortcuts.
+
+    ``reward_variant`` keeps the base config's custom scales (refused if the new variant lacks
+    one of their terms); ``reward_scales`` overrides weights term by term (see RewardConfig).
+    """
     cfg = config or EnvConfig()
     if action_mode is not None:
         cfg = dataclasses.replace(cfg, action_mode=action_mode)
-    if reward_variant is not None:
-        cfg = dataclasses.replace(cfg, reward=RewardConfig(variant=reward_variant))
+    if reward_variant is not None or reward_scales is not None:
+        variant = cfg.reward.variant if reward_variant is None else reward_variant
+        scales = {**(cfg.reward.scales or {}), **(reward_scales or {})} or None
+        cfg = dataclasses.replace(cfg, reward=RewardConfig(variant=variant, scales=scales))
     if max_steps is not None:
         cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, max_steps=int(max_steps)))
     task_changes = {}
@@ -168,6 +212,8 @@ def make_config(
         task_changes["observe_previous_target"] = bool(observe_previous_target)
     if end_on_completion is not None:
         task_changes["end_on_completion"] = bool(end_on_completion)
+    if corridor_mode is not None:
+        task_changes["corridor_mode"] = corridor_mode
     if task_changes:
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task_changes))
     return cfg

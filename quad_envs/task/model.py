@@ -19,6 +19,7 @@ from quad_envs._resources import data_file
 MODEL_FILE = "quadrotor.xml"
 BODY_NAME = "quadrotor"
 ROTOR_NAMES = ("rotor0", "rotor1", "rotor2", "rotor3")
+N_ROTORS = len(ROTOR_NAMES)
 
 
 def model_path() -> Path:
@@ -48,7 +49,7 @@ def state_from_qpos_qvel(qpos, qvel) -> QuadState:
     return QuadState(qpos[..., 0:3], qpos[..., 3:7], qvel[..., 0:3], qvel[..., 3:6])
 
 
-def qpos_qvel_from_state(state: QuadState, xp=np):
+def qpos_qvel_from_state(state: QuadState, *, xp):
     return (
         xp.concatenate([state.pos, state.quat], axis=-1),
         xp.concatenate([state.vel, state.ang_vel], axis=-1),
@@ -63,7 +64,6 @@ class VehicleParams:
     inertia: np.ndarray  # (3,) principal moments, body frame
     gravity: float  # magnitude, along -z
     rotor_xy: np.ndarray  # (4, 2) rotor positions in the body frame
-    yaw_coeff: np.ndarray  # (4,) yaw torque per newton of thrust, signed
     f_max: float  # thrust limit of one rotor (N)
     mixer: np.ndarray  # (4, 4) rotor thrusts -> [tau_x, tau_y, tau_z, thrust]
     mixer_inv: np.ndarray  # (4, 4)
@@ -73,6 +73,11 @@ class VehicleParams:
     @property
     def arm(self) -> float:
         return float(np.mean(np.abs(self.rotor_xy)))
+
+    @property
+    def max_total_thrust(self) -> float:
+        """All rotors at their limit (N)."""
+        return N_ROTORS * self.f_max
 
     @property
     def hover_thrust(self) -> float:
@@ -109,13 +114,12 @@ class VehicleParams:
             raise ValueError("all rotors must share one thrust limit")
         rotor_xy = np.array(rotor_xy)
         yaw = np.array(yaw)
-        mixer = np.stack([rotor_xy[:, 1], -rotor_xy[:, 0], yaw, np.ones(4)])
+        mixer = np.stack([rotor_xy[:, 1], -rotor_xy[:, 0], yaw, np.ones(N_ROTORS)])
         return cls(
             mass=float(model.body_subtreemass[body_id]),
             inertia=np.array(model.body_inertia[body_id]),
             gravity=float(-model.opt.gravity[2]),
             rotor_xy=rotor_xy,
-            yaw_coeff=yaw,
             f_max=float(fmax[0]),
             mixer=mixer,
             mixer_inv=np.linalg.inv(mixer),

@@ -1,7 +1,8 @@
 """A hand-written rigid-body step of the same quadrotor dynamics MuJoCo integrates.
 
-Not used by the envs (they step MuJoCo / MJX); it is the throughput ceiling the MJX
-benchmark compares against, and an independent check of the physics in the tests.
+The MJX env runs it with ``physics="rigid_body"`` in place of ``mjx.step`` (the throughput
+ceiling its benchmark compares against); the tests use it as an independent check of the
+physics MuJoCo integrates.
 Semi-implicit Euler as MuJoCo's Euler integrator: velocities first, then positions with the
 new velocities; the quaternion turns by the body-frame angular velocity.
 """
@@ -10,7 +11,6 @@ from __future__ import annotations
 
 from quad_envs.task.control import quat_to_rotmat
 from quad_envs.task.model import VehicleParams
-from quad_envs.task.xp import namespace
 
 
 def quat_mul(a, b, xp):
@@ -36,17 +36,16 @@ def integrate_quat(quat, ang_vel_body, dt, xp):
     return q / xp.sqrt((q * q).sum(-1, keepdims=True))
 
 
-def rigid_body_step(qpos, qvel, ctrl, force, torque, vehicle: VehicleParams, dt: float, xp=None):
-    """One Euler step of the free body under rotor thrusts ``ctrl`` and a world wrench."""
-    xp = xp or namespace(qpos, qvel, ctrl)
+def rigid_body_step(qpos, qvel, ctrl, xfrc, vehicle: VehicleParams, dt: float, *, xp):
+    """One Euler step of the free body under rotor thrusts ``ctrl`` and a world wrench
+    ``xfrc`` = [force, torque] (6,), as MuJoCo's ``xfrc_applied``."""
     pos, quat, vel, w = qpos[..., 0:3], qpos[..., 3:7], qvel[..., 0:3], qvel[..., 3:6]
-    rot = quat_to_rotmat(quat, xp)
+    rot = quat_to_rotmat(quat, xp=xp)
     body_wrench = ctrl @ vehicle.mixer.T  # [tau_x, tau_y, tau_z, thrust] in the body frame
+    force, torque = xfrc[..., :3], xfrc[..., 3:]
     f_world = rot[..., :, 2] * body_wrench[..., 3:4] + force
     f_world = f_world + xp.asarray([0.0, 0.0, -vehicle.gravity]) * vehicle.mass
-    tau_body = body_wrench[..., :3]
-    if torque is not None:
-        tau_body = tau_body + (xp.swapaxes(rot, -1, -2) @ torque[..., None])[..., 0]
+    tau_body = body_wrench[..., :3] + (xp.swapaxes(rot, -1, -2) @ torque[..., None])[..., 0]
     jw = vehicle.inertia * w
     w_cross_jw = xp.stack(
         [w[..., 1] * jw[..., 2] - w[..., 2] * jw[..., 1],

@@ -4,6 +4,8 @@ tracking error. Written once; the CPU env calls them with numpy, the MJX env wit
 :func:`make_task_step` builds the step, not at every step.
 
 The observation layout lives in :mod:`quad_envs.task.observation` (:class:`ObsLayout`).
+Array namespace: as in :mod:`quad_envs.task.control`, ``xp`` is a required keyword argument
+of every function that calls into it.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from quad_envs.task.config import REWARD_SCALES, EnvConfig
 from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
-from quad_envs.task.xp import namespace
 
 
 class TaskState(NamedTuple):
@@ -36,6 +37,17 @@ class StepResult(NamedTuple):
     metrics: dict
 
 
+STEP_METRICS = ("tracking_error", "distance_to_target", "speed", "captured", "below_floor", "out_of_corridor",
+                "completed")
+"""Keys of :attr:`StepResult.metrics`."""
+METRIC_KEYS = STEP_METRICS + ("nonfinite_action", "nonfinite_state")
+"""Every per-step metric the runtimes report: the task's, and the two flags the runtime adds."""
+BOOL_METRICS = frozenset({"captured", "below_floor", "out_of_corridor", "completed", "nonfinite_action",
+                          "nonfinite_state"})
+
+START_NOISE_DRAWS = 11
+"""Uniform draws in [-1, 1] that :func:`start_state` turns into a perturbed start."""
+
 APPROACH_EPS = 1e-4
 """A distance "decreased" when it fell by more than this in one step (m): 1 cm/s at 100 Hz."""
 
@@ -44,12 +56,26 @@ def obs_size(n_targets: int, observe_previous_target: bool = False) -> int:
     return ObsLayout(n_targets, observe_previous_target).size
 
 
-def target_points(points, n_points, target_idx, n_targets, xp):
+def start_state(start_pos, noise: float, draws, *, xp) -> QuadState:
+    """At the first waypoint, level, at rest; with ``noise`` > 0 perturbed by it times
+    ``draws`` (START_NOISE_DRAWS uniform numbers in [-1, 1]): position, velocity and body
+    rates by up to ``noise``, roll and pitch quaternion components by up to ``noise``."""
+    start_pos = xp.asarray(start_pos)
+    quat = xp.asarray([1.0, 0.0, 0.0, 0.0], dtype=start_pos.dtype)
+    zero = xp.zeros(3, dtype=start_pos.dtype)
+    if noise <= 0:
+        return QuadState(start_pos, quat, zero, zero)
+    u = xp.asarray(draws, dtype=start_pos.dtype) * noise
+    quat = xp.concatenate([quat[:1], u[9:11], quat[3:]])
+    return QuadState(start_pos + u[0:3], quat / xp.sqrt(quat @ quat), u[3:6], u[6:9])
+
+
+def target_points(points, n_points, target_idx, n_targets, *, xp):
     """(n_targets, 3) future targets; indices clamp at the last point."""
     return points[xp.minimum(target_idx + np.arange(n_targets), n_points - 1)]
 
 
-def line_and_segment_distance(pos, a, b, xp):
+def line_and_segment_distance(pos, a, b, *, xp):
     """Distances from ``pos`` to the line through a and b, and to the segment a-b.
 
     If a == b both are the distance to a.
@@ -62,20 +88,18 @@ def line_and_segment_distance(pos, a, b, xp):
     return xp.sqrt(line @ line), xp.sqrt(seg @ seg)
 
 
-def tracking_error(pos, previous_target, first_target, xp=None):
+def tracking_error(pos, previous_target, first_target, *, xp):
     """Table II's metric: perpendicular distance to the line previous -> first target (m)."""
-    if xp is None:
-        xp = namespace(pos, previous_target, first_target)
     pos, a, b = (xp.asarray(v, dtype=float) for v in (pos, previous_target, first_target))
-    return line_and_segment_distance(pos, a, b, xp)[0]
+    return line_and_segment_distance(pos, a, b, xp=xp)[0]
 
 
-def observation(targets, previous, state: QuadState, config: EnvConfig, xp):
+def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp):
     layout = ObsLayout.from_task(config.task)
     return layout.build(targets - state.pos, state.quat, state.vel, state.ang_vel, previous - state.pos, xp=xp)
 
 
-def initial_task_state(start_pos, xp) -> TaskState:
+def initial_task_state(start_pos, *, xp) -> TaskState:
     return TaskState(
         target_idx=xp.asarray(1, dtype=xp.int32),
         prev_pos=start_pos,
@@ -84,66 +108,77 @@ def initial_task_state(start_pos, xp) -> TaskState:
     )
 
 
-def reset_observation(points, n_points, state: QuadState, config: EnvConfig, xp):
-    targets = target_points(points, n_points, 1, config.task.n_targets, xp)
-    return observation(targets, points[0], state, config, xp)
+def reset_observation(points, n_points, state: QuadState, config: EnvConfig, *, xp):
+    targets = target_points(points, n_points, 1, config.task.n_targets, xp=xp)
+    return observation(targets, points[0], state, config, xp=xp)
+
+
+class TermInputs(NamedTuple):
+    """What a reward variant's terms may read."""
+
+    d: object  # (n_targets,) distances to the targets
+    first: object  # (3,) the first target
+    state: QuadState
+    prev_pos: object  # (3,) position at the previous policy step
+    err: object  # tracking error (m)
+    failed: object  # the episode ends in a crash this step
 
 
 def _make_reward_terms(config: EnvConfig) -> Callable:
-    """Unweighted terms of the configured variant, as a dict of scalars."""
+    """``terms(inputs, *, xp)``: the unweighted terms of the configured variant, as a dict."""
     variant = config.reward.variant
     radius = config.task.capture_radius
 
-    def report_core(d, first, pos, prev_pos, xp):
+    def report_core(i: TermInputs, xp):
         # "Decreased" means by more than APPROACH_EPS, so float32 noise cannot flip the term.
-        proximity = (1.0 / (1.0 + d * d)).sum()
-        prev_offset = first - prev_pos
-        approach = xp.where(d[0] < xp.sqrt(prev_offset @ prev_offset) - APPROACH_EPS, proximity, 0.0)
-        closer_each_axis = (abs(first - pos) < abs(prev_offset) - APPROACH_EPS).all()
+        proximity = (1.0 / (1.0 + i.d * i.d)).sum()
+        prev_offset = i.first - i.prev_pos
+        approach = xp.where(i.d[0] < xp.sqrt(prev_offset @ prev_offset) - APPROACH_EPS, proximity, 0.0)
+        closer_each_axis = (abs(i.first - i.state.pos) < abs(prev_offset) - APPROACH_EPS).all()
         return proximity, approach, xp.where(closer_each_axis, proximity, 0.0)
 
     if variant == "report":
 
-        def terms(d, first, state, prev_pos, err, terminated, xp):
-            proximity, approach, approach_axes = report_core(d, first, state.pos, prev_pos, xp)
-            speed = xp.sqrt(state.vel @ state.vel)
+        def terms(i: TermInputs, *, xp):
+            proximity, approach, approach_axes = report_core(i, xp)
+            speed = xp.sqrt(i.state.vel @ i.state.vel)
             return {
                 "proximity": proximity,
                 "approach": approach,
                 "approach_axes": approach_axes,
-                "access": xp.where(d[0] < radius, 1.0, 0.0),
+                "access": xp.where(i.d[0] < radius, 1.0, 0.0),
                 "speed": (proximity + approach + approach_axes) * speed,
             }
 
     elif variant == "reference_code":
 
-        def terms(d, first, state, prev_pos, err, terminated, xp):
-            up = body_z_up(state.quat)
+        def terms(i: TermInputs, *, xp):
+            up = body_z_up(i.state.quat)
             return {
-                "proximity_linear": (1.0 / (1.0 + 10.0 * d)).sum() / 6.0,
+                "proximity_linear": (1.0 / (1.0 + 10.0 * i.d)).sum() / 6.0,
                 "upright": 1.0 / (1.0 + (1.0 - up) ** 2),
-                "spin": 1.0 / (1.0 + state.ang_vel[2] ** 2),
+                "spin": 1.0 / (1.0 + i.state.ang_vel[2] ** 2),
             }
 
     else:  # shaped
 
-        def terms(d, first, state, prev_pos, err, terminated, xp):
-            prev_offset = first - prev_pos
+        def terms(i: TermInputs, *, xp):
+            prev_offset = i.first - i.prev_pos
             d_prev = xp.sqrt(prev_offset @ prev_offset)
             return {
-                "proximity": (1.0 / (1.0 + d * d)).sum(),
-                "access": xp.where(d[0] < radius, 1.0, 0.0),
-                "progress": xp.clip(d_prev - d[0], -0.2, 0.2),
-                "cross_track": err,
-                "rate_penalty": state.ang_vel @ state.ang_vel,
-                "crash": xp.where(terminated, 1.0, 0.0),
+                "proximity": (1.0 / (1.0 + i.d * i.d)).sum(),
+                "access": xp.where(i.d[0] < radius, 1.0, 0.0),
+                "progress": xp.clip(d_prev - i.d[0], -0.2, 0.2),
+                "cross_track": i.err,
+                "rate_penalty": i.state.ang_vel @ i.state.ang_vel,
+                "crash": xp.where(i.failed, 1.0, 0.0),
             }
 
     return terms
 
 
 def make_task_step(config: EnvConfig) -> Callable:
-    """Build ``task_step(points, n_points, task, state, finite, xp) -> StepResult``.
+    """Build ``task_step(points, n_points, task, state, finite, *, xp) -> StepResult``.
 
     Called after the physics of one policy step. ``finite`` says whether the physics state
     is finite. Reward, tracking error and termination refer to the targets the step flew
@@ -160,19 +195,19 @@ def make_task_step(config: EnvConfig) -> Callable:
     end_on_completion = t.end_on_completion
     layout = ObsLayout.from_task(t)
 
-    def task_step(points, n_points, task: TaskState, state: QuadState, finite, xp) -> StepResult:
+    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
         idx = task.target_idx
-        targets = target_points(points, n_points, idx, n_targets, xp)
+        targets = target_points(points, n_points, idx, n_targets, xp=xp)
         previous = points[idx - 1]
         first = targets[0]
         offsets = targets - state.pos
         d = xp.sqrt((offsets * offsets).sum(-1))
-        err, seg = line_and_segment_distance(state.pos, previous, first, xp)
+        err, seg = line_and_segment_distance(state.pos, previous, first, xp=xp)
         corridor = seg if segment_corridor else d[0]
         below_floor = state.pos[2] < t.floor_height
         failed = (corridor > t.corridor_radius) | below_floor | xp.logical_not(finite)
 
-        raw = reward_terms(d, first, state, task.prev_pos, err, failed, xp)
+        raw = reward_terms(TermInputs(d, first, state, task.prev_pos, err, failed), xp=xp)
         terms = {k: scales[k] * raw[k] for k in term_names}
         if finite is not True:  # zero everything a non-finite state touched (a plain True skips it)
             terms = {k: xp.where(finite, v, 0.0) for k, v in terms.items()}
@@ -190,7 +225,7 @@ def make_task_step(config: EnvConfig) -> Callable:
         truncated = (step >= max_steps) & ~terminated
 
         new_task = TaskState(new_idx, state.pos, step, completed)
-        new_targets = target_points(points, n_points, new_idx, n_targets, xp)
+        new_targets = target_points(points, n_points, new_idx, n_targets, xp=xp)
         obs = layout.build(new_targets - state.pos, state.quat, state.vel, state.ang_vel,
                            points[new_idx - 1] - state.pos, xp=xp)
         metrics = {
