@@ -1,0 +1,104 @@
+"""Config and env-option validation (issues 10 and 11): each case failed before its fix."""
+
+import math
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import quad_envs  # noqa: F401  (registers QuadTrack-v0)
+from quad_envs.runtimes.cpu_env import QuadTrackEnv
+from quad_envs.task.config import REWARD_SCALES, EnvConfig, RewardConfig, make_config
+from quad_envs.task.tracking import METRIC_KEYS
+
+
+def test_partial_scales_fill_from_the_variant_defaults():
+    cfg = EnvConfig(reward=RewardConfig("report", {"access": 0.0}))
+    assert dict(cfg.reward.resolved_scales()) == {**REWARD_SCALES["report"], "access": 0.0}
+    env = QuadTrackEnv(trajectory="line_x", config=cfg)
+    env.reset(seed=0)
+    _, reward, *_, info = env.step(env.action_space.sample() * 0)  # raised KeyError before
+    terms = {k: v for k, v in info.items() if k.startswith("reward_")}
+    assert set(terms) == {f"reward_{k}" for k in REWARD_SCALES["report"]}
+    assert reward == pytest.approx(sum(terms.values()))
+
+
+def test_unknown_or_bad_scales_are_refused_by_name():
+    with pytest.raises(ValueError, match=r"unknown reward terms \['progress'\]"):
+        RewardConfig("report", {"progress": 1.0})
+    with pytest.raises(ValueError, match="finite numbers"):
+        RewardConfig("report", {"access": math.nan})
+
+
+def test_reward_config_freezes_the_callers_dict_and_hashes():
+    scales = {"access": 2.0}
+    cfg = RewardConfig("report", scales)
+    scales["access"] = 99.0
+    scales["speed"] = 5.0
+    assert cfg.resolved_scales()["access"] == 2.0 and cfg.resolved_scales()["speed"] == 1.0
+    assert hash(cfg) == hash(RewardConfig("report", {"access": 2.0}))
+    assert hash(EnvConfig(reward=cfg)) == hash(EnvConfig(reward=RewardConfig("report", {"access": 2.0})))
+    with pytest.raises(TypeError):
+        cfg.scales["access"] = 1.0
+
+
+def test_make_config_keeps_custom_scales_when_the_variant_changes():
+    base = EnvConfig(reward=RewardConfig("shaped", {"crash": -3.0}))
+    assert make_config(base, reward_variant="shaped").reward.resolved_scales()["crash"] == -3.0
+    with pytest.raises(ValueError, match="unknown reward terms"):  # never dropped silently
+        make_config(base, reward_variant="report")
+    cfg = make_config(base, reward_scales={"progress": 10.0})
+    assert cfg.reward.resolved_scales()["crash"] == -3.0 and cfg.reward.resolved_scales()["progress"] == 10.0
+
+
+@pytest.mark.parametrize("noise", [-1.0, math.nan, math.inf, 1e6])
+def test_reset_noise_is_validated(noise):
+    with pytest.raises(ValueError, match="reset_noise must be a number in"):
+        QuadTrackEnv(trajectory="line_x", reset_noise=noise)
+
+
+def test_mujoco_warning_ends_the_episode_as_nonfinite():
+    env = QuadTrackEnv(trajectory="line_x", reset_noise=0.5)
+    env.reset(seed=0)
+    env.data.qvel[3:6] = 1e12  # MuJoCo will call this unstable and reset the body to qpos0
+    _, _, terminated, truncated, info = env.step(np.zeros(4))
+    assert env.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or \
+        env.data.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number > 0
+    assert terminated and not truncated and info["nonfinite_state"]
+
+
+def test_every_documented_option_reaches_gym_make():
+    env = gym.make("QuadTrack-v0", trajectory="line_x", corridor_mode="first_target", end_on_completion=True,
+                   observe_previous_target=True, n_targets=2, reset_noise=0.01, reward_variant="shaped",
+                   action_mode="rotor_thrust", max_steps=10)
+    cfg = env.unwrapped.config
+    assert cfg.task.corridor_mode == "first_target" and cfg.task.n_targets == 2 and cfg.action_mode == "rotor_thrust"
+    assert env.observation_space.shape == (2 * 3 + 10 + 3,)
+    with pytest.raises(ValueError, match="corridor_mode must be one of"):
+        gym.make("QuadTrack-v0", trajectory="line_x", corridor_mode="tube")
+
+
+@pytest.mark.parametrize("action, shape", [([0.0, 0.0, 0.0], "(3,)"), (np.zeros((4, 1)), r"(4, 1)"),
+                                           (np.zeros(4, complex), "(4,)"), (np.zeros(4, bool), "(4,)"),
+                                           (["a", "b", "c", "d"], "(4,)")])
+def test_bad_action_shape_or_dtype_says_what_was_expected(action, shape):
+    env = QuadTrackEnv(trajectory="line_x")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be 4 real numbers, shape \(4,\); got shape " + shape.replace("(", r"\(").replace(")", r"\)")):
+        env.step(action)
+    env.step(np.zeros(4, np.int64))  # integers are real numbers
+    env.step([0.0, 0.0, 0.0, 0.0])
+
+
+def test_reset_options_unknown_key_refused():
+    env = QuadTrackEnv(trajectory="line_x")
+    with pytest.raises(ValueError, match=r"unknown reset options \['trajectroy'\]"):
+        env.reset(options={"trajectroy": "circle"})
+
+
+def test_step_metrics_are_the_declared_keys():
+    env = QuadTrackEnv(trajectory="line_x")
+    env.reset(seed=0)
+    info = env.step(np.zeros(4))[-1]
+    assert set(METRIC_KEYS) <= set(info)
