@@ -11,7 +11,7 @@ import pytest
 
 from quad_envs import bench
 from quad_envs.benchmark.policies import _pretrained_path
-from quad_envs.bench import (TABLE_II, evaluate, main, polyline_distance, rankdata, spearman, summarize,
+from quad_envs.bench import (TABLE_II, evaluate, main, polyline_distance, spearman, summarize,
                              to_json, to_markdown)
 from quad_envs.benchmark.policy_file import MLPPolicy
 from quad_envs.trajectories import COMPLEXITY_METHODS
@@ -183,11 +183,29 @@ def test_polyline_distance_hand_cases():
     np.testing.assert_allclose(polyline_distance(pos, pts), [0.2, 1.0, 1.0, math.sqrt(0.5), 0.1], atol=1e-12)
 
 
+def test_polyline_distance_memory_grows_with_the_trajectory_not_the_episode():
+    import tracemalloc
+
+    rng = np.random.default_rng(0)
+    pts = np.cumsum(rng.uniform(-0.01, 0.01, (20_000, 3)), axis=0)
+    pos = pts[rng.integers(0, len(pts), 400)] + 0.001
+    tracemalloc.start()
+    d = polyline_distance(pos, pts)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    # All pairs at once would hold 400 x 19,999 x 3 float64 (192 MB) per array.
+    assert peak < 120e6, f"peak {peak / 1e6:.0f} MB"
+    a, ab = pts[:-1], np.diff(pts, axis=0)
+    t = np.clip(np.einsum("sk,sk->s", pos[0] - a, ab) / np.einsum("sk,sk->s", ab, ab), 0, 1)
+    brute = [np.linalg.norm(pos[0] - a - t[:, None] * ab, axis=1).min()]
+    np.testing.assert_allclose(d[:1], brute, atol=1e-12)
+    assert (d <= 0.0018).all()  # every position is within sqrt(3) mm of a point
+
+
 def test_spearman_hand_cases():
     assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
     assert spearman([1, 2, 3, 4], [1, 4, 9, 16]) == pytest.approx(1.0)  # monotone, not linear
     assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
-    np.testing.assert_allclose(rankdata([3, 1, 2, 2]), [4, 1, 2.5, 2.5])
     # ties: ranks x = [1, 2.5, 2.5, 4], y = [1, 2, 3, 4] -> Pearson of ranks = 0.9486833
     assert spearman([0, 1, 1, 2], [1, 2, 3, 4]) == pytest.approx(3 / math.sqrt(10), abs=1e-12)
     scipy_stats = pytest.importorskip("scipy.stats")

@@ -11,7 +11,7 @@ PROG = "quadtrack-bench"
 
 TABLE_II: dict[str, tuple[float, float, float, float]] = {
     # The reference report's Table II: tracking error in cm, (mean, std, max, min), one policy
-    # trained per trajectory (docs: /work/shared/REFERENCE.md, "Results to beat").
+    # trained per trajectory (see docs/benchmark.md).
     "line_x": (1.74, 0.87, 3.62, 0.02),
     "line_xy": (1.74, 0.91, 3.71, 0.02),
     "line_xyz": (1.75, 0.92, 3.72, 0.03),
@@ -215,52 +215,44 @@ def _finite_or_none(value, key: str | None = None, reasons: dict | None = None, 
 
 
 
+POLYLINE_CHUNK_ELEMENTS = 1 << 20
+"""Position x segment pairs :func:`polyline_distance` holds at once (about 24 MiB per array)."""
+
+
 def polyline_distance(positions, points) -> np.ndarray:
-    """Distance (m) from each position (T, 3) to the closest point of the polyline ``points``."""
+    """Distance (m) from each position (T, 3) to the closest point of the polyline ``points``.
+
+    Positions go in chunks of about POLYLINE_CHUNK_ELEMENTS / segments, so memory grows with
+    the polyline's length, never with its length times the number of positions.
+    """
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(pts) == 1:
         return np.linalg.norm(pos - pts[0], axis=1)
-    a, b = pts[:-1], pts[1:]
-    ab = b - a  # (S, 3)
+    a, ab = pts[:-1], pts[1:] - pts[:-1]  # (S, 3)
     denom = np.maximum(np.einsum("sk,sk->s", ab, ab), 1e-18)
-    ap = pos[:, None, :] - a[None, :, :]  # (T, S, 3)
-    t = np.clip(np.einsum("tsk,sk->ts", ap, ab) / denom, 0.0, 1.0)
-    diff = ap - t[..., None] * ab[None]
-    return np.sqrt(np.einsum("tsk,tsk->ts", diff, diff).min(axis=1))
-
-
-def rankdata(values) -> np.ndarray:
-    """Ranks 1..n, ties getting the average of the ranks they span."""
-    x = np.asarray(values, dtype=np.float64).reshape(-1)
-    order = np.argsort(x, kind="mergesort")
-    ranks = np.empty(len(x), dtype=np.float64)
-    sorted_x = x[order]
-    i = 0
-    while i < len(x):
-        j = i
-        while j + 1 < len(x) and sorted_x[j + 1] == sorted_x[i]:
-            j += 1
-        ranks[order[i : j + 1]] = 0.5 * (i + j) + 1.0
-        i = j + 1
-    return ranks
+    chunk = max(1, POLYLINE_CHUNK_ELEMENTS // len(a))
+    out = np.empty(len(pos))
+    for start in range(0, len(pos), chunk):
+        ap = pos[start : start + chunk, None, :] - a[None, :, :]  # (chunk, S, 3)
+        t = np.clip(np.einsum("tsk,sk->ts", ap, ab) / denom, 0.0, 1.0)
+        diff = ap - t[..., None] * ab[None]
+        out[start : start + chunk] = np.sqrt(np.einsum("tsk,tsk->ts", diff, diff).min(axis=1))
+    return out
 
 
 def spearman(x, y) -> float | None:
-    """Spearman rank correlation (Pearson correlation of average ranks). None when there are
-    fewer than 3 pairs, a value is NaN, or either input is constant."""
+    """Spearman rank correlation (``scipy.stats.spearmanr``). None when there are fewer than
+    3 pairs, a value is NaN, or either input is constant (the callers say which)."""
+    from scipy import stats
+
     x = np.asarray(x, dtype=np.float64).reshape(-1)
     y = np.asarray(y, dtype=np.float64).reshape(-1)
     if x.shape != y.shape:
         raise ValueError(f"spearman: x and y differ in length ({len(x)} vs {len(y)})")
-    if len(x) < 3 or np.isnan(x).any() or np.isnan(y).any():
+    if len(x) < 3 or np.isnan(x).any() or np.isnan(y).any() or np.all(x == x[0]) or np.all(y == y[0]):
         return None
-    rx, ry = rankdata(x), rankdata(y)
-    rx, ry = rx - rx.mean(), ry - ry.mean()
-    den = math.sqrt(float(rx @ rx) * float(ry @ ry))
-    if den == 0.0:
-        return None
-    return float(np.clip((rx @ ry) / den, -1.0, 1.0))
+    return float(np.clip(stats.spearmanr(x, y).statistic, -1.0, 1.0))
 
 
 def summarize(results: Sequence[TrajectoryResult]) -> dict[str, Any]:
