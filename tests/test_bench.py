@@ -69,6 +69,7 @@ def test_rows_have_all_fields_and_are_strict_json(baseline_results):
 
 def test_crashing_policy_gives_null_time_with_reason():
     (r,) = evaluate(cut_thrust, "line_x", episodes=2)
+    assert "(crashed 2/2)" in to_markdown([r])  # never a low error without its crash beside it
     assert not r.completed and r.completion_rate == 0.0 and r.crash_rate == 1.0
     assert r.time_s is None
     assert all(e.crashed and e.steps < 100 for e in r.episodes)  # falls below z = 0.8 m
@@ -267,7 +268,17 @@ def test_cli_errors_exit_2_with_one_line(capsys, tmp_path):
     rc, _, err = run_cli(capsys, "--trajectory-file", str(tmp_path / "nope.csv"))
     assert_one_line_error(rc, err, "not found")
     rc, _, err = run_cli(capsys, "--episodes", "0")
-    assert_one_line_error(rc, err, "--episodes must be >= 1")
+    assert_one_line_error(rc, err, "--episodes: must be >= 1")
+    rc, _, err = run_cli(capsys, "--seed", "-1")  # was a traceback
+    assert_one_line_error(rc, err, "--seed: must be >= 0, got -1")
+    low = tmp_path / "low.csv"
+    low.write_text("x,y,z\n0,0,0.5\n1,0,0.5\n")
+    rc, _, err = run_cli(capsys, "--trajectories", "none", "--trajectory-file", str(low))  # was scored, exit 0
+    assert_one_line_error(rc, err, "'low' cannot be flown", "below the 0.8 m floor")
+    tiny = tmp_path / "tiny.csv"
+    tiny.write_text("x,y,z\n0,0,1\n0.001,0,1\n")
+    rc, _, err = run_cli(capsys, "--trajectories", "none", "--trajectory-file", str(tiny))
+    assert_one_line_error(rc, err, "fewer than 2 distinct points")
     rc, _, err = run_cli(capsys, "--episodes", "two")
     assert_one_line_error(rc, err, "invalid int value")
     assert not list(tmp_path.glob("*.json"))

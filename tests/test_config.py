@@ -102,3 +102,26 @@ def test_step_metrics_are_the_declared_keys():
     env.reset(seed=0)
     info = env.step(np.zeros(4))[-1]
     assert set(METRIC_KEYS) <= set(info)
+
+
+def test_unflyable_trajectories_are_refused_with_the_reason(tmp_path):
+    low = tmp_path / "low.csv"
+    low.write_text("x,y,z\n0,0,0.5\n1,0,0.5\n")
+    with pytest.raises(ValueError, match="'low' cannot be flown: 2 of its 2 points lie below the 0.8 m floor"):
+        QuadTrackEnv(trajectory=str(low))
+    with pytest.raises(ValueError, match="cannot be flown"):
+        QuadTrackEnv(trajectories=[str(low)])
+    tiny = tmp_path / "tiny.csv"
+    tiny.write_text("x,y,z\n0,0,1\n0.001,0,1\n")
+    env = QuadTrackEnv(trajectory="line_x")
+    with pytest.raises(ValueError, match="fewer than 2 distinct points"):
+        env.reset(options={"trajectory": str(tiny)})
+
+
+def test_a_tag_pool_leaves_out_unflyable_dataset_entries_with_a_warning():
+    with pytest.warns(UserWarning, match="cross"):
+        env = QuadTrackEnv(trajectories="all")
+    assert "cross" in env.skipped_trajectories and "cross" not in env._pool
+    assert "cross_lifted" in env._pool
+    with pytest.raises(ValueError, match="'cross' cannot be flown"):
+        QuadTrackEnv(trajectory="cross")

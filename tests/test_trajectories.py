@@ -231,6 +231,8 @@ def test_missing_file_names_the_path(tmp_path):
     ("x,y,z\n0,0,1\n0,-100.5,1\n", 3, "bounds"),
     ("x,y,z\n0,0,1\n0,0,-0.1\n", 3, "bounds"),
     ("x,y,z\n0,0,1\n\n1,0,1\n2,zz,1\n", 5, "non-numeric"),  # blank lines still count
+    ("x,y,z\n0,0,1\n1_0,0,1\n", 3, "plain decimal"),  # float() reads 1_0 as 10
+    ("x,y,z\n0,0,1\n1,0,\u0661\n", 3, "plain decimal"),  # an Arabic-Indic digit one
 ])
 def test_malformed_csv_is_refused_with_file_line_and_problem(tmp_path, content, line, word):
     file = tmp_path / "bad_file.csv"
@@ -241,6 +243,19 @@ def test_malformed_csv_is_refused_with_file_line_and_problem(tmp_path, content, 
     assert "bad_file.csv" in message
     assert f"line {line}:" in message
     assert word in message
+
+
+def test_plain_decimals_still_load(tmp_path):
+    file = tmp_path / "ok.csv"
+    file.write_text("x,y,z\n0,0,1\n+1.5e-1,.5,1.\n-2E1,0,1\n", encoding="utf-8")
+    np.testing.assert_array_equal(T.load(file).points, [[0, 0, 1], [0.15, 0.5, 1.0], [-20, 0, 1]])
+
+
+def test_non_utf8_csv_names_the_file_line_and_byte(tmp_path):
+    file = tmp_path / "latin.csv"
+    file.write_bytes("x,y,z\n0,0,1\n# caf\u00e9\n".encode("latin-1"))
+    with pytest.raises(ValueError, match=r"latin\.csv: line 3: not UTF-8 text \(byte 0xe9 at offset 17\)"):
+        T.load(file)
 
 
 def test_bounds_are_documented_constant():

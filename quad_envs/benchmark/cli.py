@@ -3,6 +3,7 @@
 from __future__ import annotations
 import argparse
 import sys
+import warnings
 from typing import Sequence
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import PROG
@@ -10,6 +11,19 @@ from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
 from quad_envs.benchmark.evaluate import evaluate
 from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
+
+def _int_at_least(lo: int):
+    """An argparse type: an integer >= lo, refused at parse time with a one-line message."""
+
+    def parse(text: str) -> int:
+        value = int(text)  # a ValueError reads "invalid int value: '...'"
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {value}")
+        return value
+
+    parse.__name__ = "int"
+    return parse
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage block
@@ -31,11 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "'none' to fly only --trajectory-file entries (default: common)")
     p.add_argument("--trajectory-file", action="append", default=[], metavar="CSV",
                    help="your own trajectory CSV (header x,y,z); repeatable, added to the set")
-    p.add_argument("--episodes", type=int, default=1, help="episodes per trajectory (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of episode 1; episode k uses seed + k - 1 (default 0)")
+    p.add_argument("--episodes", type=_int_at_least(1), default=1, help="episodes per trajectory (default 1)")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of episode 1; episode k uses seed + k - 1 (default 0)")
     p.add_argument("--reset-noise", type=float, default=0.0,
                    help="start-state perturbation, m (and m/s, rad/s, rad) uniform (default 0)")
-    p.add_argument("--max-steps", type=int, default=None, help="episode step limit (default: the env's, 1600)")
+    p.add_argument("--max-steps", type=_int_at_least(1), default=None, help="episode step limit (default: the env's, 1600)")
     p.add_argument("--json", metavar="OUT", help="write the results as JSON here")
     p.add_argument("--markdown", metavar="OUT", help="write the markdown table here")
     p.add_argument("--plots", metavar="DIR", help="write PNG pictures into this folder")
@@ -46,7 +60,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
-    from quad_envs.dataset import resolve_trajectories
+    """Entries to fly. A named trajectory the env cannot fly is refused; one that only came
+    with a tag is left out, with a note on stderr."""
+    from quad_envs.runtimes.pools import flyable_pool
+    from quad_envs.task.config import TaskConfig
 
     text = (text or "").strip()
     specs: list[str] = []
@@ -55,7 +72,12 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
         if not items:
             raise ValueError("--trajectories is empty")
         for item in items:
-            specs.extend(resolve_trajectories(item))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                entries, skipped = flyable_pool(item, TaskConfig())
+            specs.extend(entries)
+            for name, reason in skipped.items():
+                print(f"{PROG}: note: left out {name}: {reason}", file=sys.stderr)
     for f in files:
         trajectory_data.read_csv(f)  # FileNotFoundError / ValueError with the line at fault
         specs.append(str(f))
@@ -71,10 +93,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, or a bad option (one line already printed)
         return int(exc.code or 0)
     try:
-        if args.episodes < 1:
-            raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-        if args.max_steps is not None and args.max_steps < 1:
-            raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
         specs = _trajectory_selection(args.trajectories, args.trajectory_file)
         # Resolve the policy before flying, so a bad file fails at once.
         from quad_envs.task.config import make_config

@@ -8,9 +8,15 @@ import numpy as np
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import EpisodeResult, TrajectoryResult, polyline_distance
 from quad_envs.benchmark.policies import _check_action, load_policy_spec, policy_env_kwargs
+from quad_envs.runtimes.pools import check_flyable, flyable_pool
+from quad_envs.task.config import make_config
 
-def _resolve_specs(trajectories) -> list[str]:
-    from quad_envs.dataset import resolve_trajectories
+def _resolve_specs(trajectories, task) -> list[str]:
+    """Entries to fly; a tag leaves out (with a warning) what the task cannot fly, see
+    :func:`quad_envs.runtimes.pools.flyable_pool`."""
+
+    def resolve_trajectories(item):
+        return flyable_pool(item, task)[0]
 
     if isinstance(trajectories, (trajectory_data.Trajectory, os.PathLike)):
         trajectories = [trajectories]
@@ -117,8 +123,10 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
     clash = {"trajectory", "trajectories", "reset_noise"} & set(env_kwargs)
     if clash:
         raise ValueError(f"env_kwargs may not set {sorted(clash)}: use evaluate()'s own arguments")
-    specs = _resolve_specs(trajectories)
-    loaded = [trajectory_data.load(s) for s in specs]  # fail early on a bad name or file
+    task = make_config(env_kwargs.get("config")).task
+    specs = _resolve_specs(trajectories, task)
+    # Fail early on a bad name or file, or one the task's rules make unflyable.
+    loaded = [check_flyable(trajectory_data.load(s), task) for s in specs]
 
     act = None
     if not (isinstance(policy, str) and policy == "baseline"):  # the baseline is built from the env's config

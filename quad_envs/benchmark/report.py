@@ -77,6 +77,9 @@ def to_markdown(results: Sequence[TrajectoryResult], title: str | None = None) -
         beat = r.beats_table_ii
         mean = _fmt(r.mean_cm)
         ours = f"**{mean}** ± {_fmt(r.std_cm)}" if beat else f"{mean} ± {_fmt(r.std_cm)}"
+        crashes = sum(e.crashed for e in r.episodes)
+        if crashes:  # a crash cuts the flight short: its error is never shown as low on its own
+            ours += f" (crashed {crashes}/{r.n_episodes})"
         ref_cells = [f"{ref[0]:.2f} ± {ref[1]:.2f}", f"{ref[2]:.2f}", f"{ref[3]:.2f}"] if ref else ["—", "—", "—"]
         done = f"{r.completion_rate:.0%}" if r.n_episodes > 1 else ("yes" if r.completed else "no")
         lines.append(

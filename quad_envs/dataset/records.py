@@ -6,6 +6,7 @@ import functools
 import json
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -28,6 +29,7 @@ _USER_TAG = "user"
 _RESERVED_TAGS = frozenset(_CLASS_TAGS + SPLITS + (_USER_TAG,))
 
 _HEADER = ("x", "y", "z")
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _INDEX_FILE = "index.json"
 _SOURCE_FOLDER = Path(__file__).resolve().parents[2] / "trajectories"
 
@@ -190,7 +192,13 @@ def read_csv(path: str | os.PathLike) -> Trajectory:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"trajectory file not found: {path}")
-    text = path.read_text(encoding="utf-8-sig")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ValueError(f"{path}: line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                         f"{exc.start}); save the file as UTF-8") from None
     return Trajectory(path.stem, parse_csv(text, source=str(path)), (_USER_TAG,))
 
 
@@ -227,12 +235,16 @@ def parse_csv(text: str, source: str = "<string>") -> np.ndarray:
             raise fail(lineno, f"expected 3 columns (x,y,z), got {len(cells)} columns: {line.strip()!r}")
         values = []
         for axis, cell in zip(_HEADER, cells):
+            text_value = cell.strip()
             try:
-                value = float(cell.strip())
+                value = float(text_value)
             except ValueError:
-                raise fail(lineno, f"non-numeric value {cell.strip()!r} in column {axis}") from None
+                raise fail(lineno, f"non-numeric value {text_value!r} in column {axis}") from None
             if not math.isfinite(value):
-                raise fail(lineno, f"non-finite value {cell.strip()!r} in column {axis}")
+                raise fail(lineno, f"non-finite value {text_value!r} in column {axis}")
+            if not _DECIMAL.fullmatch(text_value):  # float() also takes "1_0" (= 10) and " ١ "
+                raise fail(lineno, f"{text_value!r} in column {axis} is not a plain decimal number "
+                                   "(digits, one '.', optional exponent)")
             values.append(value)
         for axis, value, (lo, hi) in zip(_HEADER, values, COORDINATE_BOUNDS):
             if not lo <= value <= hi:

@@ -18,30 +18,16 @@ import mujoco
 import numpy as np
 
 from quad_envs import dataset as trajectory_data
+from quad_envs.runtimes.pools import check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
 from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
 from quad_envs.task.tracking import START_NOISE_DRAWS, initial_task_state, make_task_step, reset_observation, start_state
 
-RESET_OPTIONS = ("trajectory",)
-"""Keys ``reset(options=...)`` accepts: ``{"trajectory": name_or_path}`` flies that one."""
-
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
 _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                              mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL))
-
-
-def check_reset_options(options) -> dict:
-    """``options`` as a dict, refusing keys no runtime understands."""
-    if options is None:
-        return {}
-    if not isinstance(options, dict):
-        raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
-    unknown = sorted(set(options) - set(RESET_OPTIONS))
-    if unknown:
-        raise ValueError(f"unknown reset options {unknown}; QuadTrack understands {list(RESET_OPTIONS)}")
-    return options
 
 
 def check_action(action) -> np.ndarray:
@@ -95,10 +81,11 @@ class QuadTrackEnv(gym.Env):
         self._n_substeps = self.config.timing.n_substeps
         self._body = self.vehicle.body_id
 
-        self._fixed = trajectory_data.load(trajectory) if trajectory is not None else None
-        self._pool = [trajectory] if self._fixed is not None else trajectory_data.resolve_trajectories(trajectories)
-        for entry in self._pool:  # fail at construction on a bad name or file
-            trajectory_data.load(entry)
+        task = self.config.task
+        self._fixed = check_flyable(trajectory_data.load(trajectory), task) if trajectory is not None else None
+        # Fails at construction on a bad name or file, or an unflyable trajectory named on its own.
+        self._pool, self.skipped_trajectories = ([trajectory], {}) if self._fixed is not None else \
+            flyable_pool(trajectories, task)
 
         self.observation_space, self.action_space = spaces(self.config)
 
@@ -114,7 +101,7 @@ class QuadTrackEnv(gym.Env):
         super().reset(seed=seed)
         options = check_reset_options(options)
         if "trajectory" in options and options["trajectory"] is not None:
-            self.trajectory = trajectory_data.load(options["trajectory"])
+            self.trajectory = check_flyable(trajectory_data.load(options["trajectory"]), self.config.task)
         elif self._fixed is not None:
             self.trajectory = self._fixed
         else:

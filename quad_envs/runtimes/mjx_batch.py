@@ -13,7 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from quad_envs import dataset as trajectory_data
 from quad_envs.runtimes.mjx_env import BatchState, MjxQuadTrack, batched
+from quad_envs.runtimes.pools import check_flyable, check_reset_options
 from quad_envs.task.config import EnvConfig
 from quad_envs.task.control import ACTION_SIZE
 from quad_envs.task.tracking import BOOL_METRICS, METRIC_KEYS
@@ -37,11 +39,30 @@ class MjxBatch:
         self.env = MjxQuadTrack([trajectory] if trajectory is not None else trajectories, config, **overrides)
         self.config = self.env.config
         self.term_names = tuple(sorted(self.config.reward.resolved_scales()))
-        self._reset, self._step = batched(self.env)
-        self._packed_step = jax.jit(lambda b, a: self._pack(self._step(b, a)))
+        self._pool_env = self.env
+        self._compiled: dict = {}  # trajectory (None: the pool) -> (env, reset, packed step)
+        self._reset, self._packed_step = self._functions(None)
         self._seed = seed
+        self._unseeded_resets = 0
         self._batch: BatchState | None = None
         self.obs_size = self.env.obs_size
+
+    def _functions(self, trajectory):
+        """Jitted (reset, packed step) flying the pool, or one trajectory in every env."""
+        if trajectory not in self._compiled:
+            if trajectory is None:
+                env, fixed = self._pool_env, None
+            else:
+                check_flyable(trajectory_data.load(trajectory), self.config.task)  # a bad name or file says so
+                if trajectory in self._pool_env.entries:
+                    env, fixed = self._pool_env, self._pool_env.entries.index(trajectory)
+                else:  # a trajectory outside the pool: its own table (compiles once more)
+                    env, fixed = MjxQuadTrack([trajectory], self.config), 0
+            reset, step = batched(env, fixed)
+            self._compiled[trajectory] = (env, reset, jax.jit(lambda b, a: self._pack(step(b, a))))
+        env, reset, packed = self._compiled[trajectory]
+        self.env = env
+        return reset, packed
 
     def _pack(self, b: BatchState):
         s = b.env
@@ -71,10 +92,21 @@ class MjxBatch:
             out[k] = out[k] > 0.5
         return out
 
-    def reset(self, seed: int | None = None) -> np.ndarray:
+    def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
+        """Start every env. ``options={"trajectory": name_or_path}`` flies that trajectory in
+        every env (and its auto-resets) until a reset without it returns to the pool. A seed
+        replays the same episodes; an unseeded reset after the first draws fresh ones."""
+        options = check_reset_options(options)
+        self._reset, self._packed_step = self._functions(options.get("trajectory"))
         if seed is not None:
-            self._seed = int(seed)
-        self._batch = self._reset(jax.random.PRNGKey(self._seed), self.num_envs)
+            self._seed, self._unseeded_resets = int(seed), 0
+            key = jax.random.PRNGKey(self._seed)
+        elif self._batch is None:
+            key = jax.random.PRNGKey(self._seed)
+        else:
+            self._unseeded_resets += 1
+            key = jax.random.fold_in(jax.random.PRNGKey(self._seed), self._unseeded_resets)
+        self._batch = self._reset(key, self.num_envs)
         return np.asarray(self._batch.env.obs)
 
     def step(self, actions) -> dict[str, np.ndarray]:

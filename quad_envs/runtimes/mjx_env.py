@@ -24,7 +24,7 @@ import numpy as np
 from quad_envs import dataset as trajectory_data
 from quad_envs.task.config import EnvConfig, make_config
 from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
-from quad_envs.dataset import resolve_trajectories
+from quad_envs.runtimes.pools import flyable_pool
 from quad_envs.task.model import VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
 from quad_envs.task.observation import ObsLayout
 from quad_envs.task.rigid_body import rigid_body_step
@@ -86,7 +86,8 @@ class MjxQuadTrack:
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.mjx_model = mjx.put_model(self.model)
         self._data0 = mjx.make_data(self.mjx_model)
-        self.table = TrajectoryTable.from_entries(resolve_trajectories(trajectories))
+        self.entries, self.skipped_trajectories = flyable_pool(trajectories, self.config.task)
+        self.table = TrajectoryTable.from_entries(self.entries)
         self._actuate = make_actuation(self.config, self.vehicle)
         self._task_step = make_task_step(self.config)
         self.obs_size = ObsLayout.from_task(self.config.task).size

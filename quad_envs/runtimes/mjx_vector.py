@@ -34,7 +34,7 @@ class QuadTrackVectorEnv(VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
             self._np_random_seed = seed
-        obs = self.batch.reset(seed)
+        obs = self.batch.reset(seed, options)  # options: {"trajectory": name_or_path}; others refused
         return obs, {}
 
     def step(self, actions):

@@ -70,6 +70,24 @@ def start_state(start_pos, noise: float, draws, *, xp) -> QuadState:
     return QuadState(start_pos + u[0:3], quat / xp.sqrt(quat @ quat), u[3:6], u[6:9])
 
 
+def unflyable_reason(points, task) -> str | None:
+    """Why the task's own rules make a trajectory unflyable (``task`` a TaskConfig), or None.
+
+    A waypoint below ``floor_height`` ends every episode in a crash before it is reached; if
+    every waypoint lies within ``capture_radius`` of the start, the drone "completes" it
+    without flying (fewer than 2 distinct points)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    low = np.flatnonzero(pts[:, 2] < task.floor_height)
+    if len(low):
+        k = int(low[0])
+        return (f"{len(low)} of its {len(pts)} points lie below the {task.floor_height:g} m floor (point {k} at "
+                f"z = {pts[k, 2]:g} m), where an episode ends in a crash")
+    if np.all(np.linalg.norm(pts - pts[0], axis=1) < task.capture_radius):
+        return (f"fewer than 2 distinct points: all {len(pts)} lie within the {task.capture_radius:g} m capture "
+                "radius of the first")
+    return None
+
+
 def target_points(points, n_points, target_idx, n_targets, *, xp):
     """(n_targets, 3) future targets; indices clamp at the last point."""
     return points[xp.minimum(target_idx + np.arange(n_targets), n_points - 1)]
