@@ -1,5 +1,6 @@
 """Weights-only policy files: round trip, and refusal of bad files with a named problem."""
 
+import json
 import numpy as np
 import pytest
 
@@ -71,3 +72,45 @@ def test_bad_files_are_refused_with_the_problem_named(tmp_path):
     np.savez(tmp_path / "nan.npz", **nan)
     with pytest.raises(PolicyFileError, match="non-finite"):
         load_policy(tmp_path / "nan.npz")
+
+
+def _with_meta(tmp_path, name, change):
+    good = tiny_policy().save(tmp_path / "good.npz")
+    with np.load(good) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(arrays["meta"].tobytes().decode())
+    meta = change(meta)
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+    path = tmp_path / name
+    np.savez(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda m: [m], "'meta' must be a JSON object, got list"),
+    (lambda m: dict(m, hidden=5), "meta.hidden must be a list of layer widths"),
+    (lambda m: dict(m, obs_norm="yes"), "meta.obs_norm must be null or"),
+    (lambda m: dict(m, env={"n_targets": [3]}), "meta.env.n_targets must be null or an integer >= 1, got [3]"),
+    (lambda m: dict(m, activation="swish"), "meta.activation must be one of"),
+])
+def test_malformed_meta_names_the_field_and_the_cli_exits_2(tmp_path, capsys, change, field):
+    path = _with_meta(tmp_path, "meta.npz", change)
+    with pytest.raises(PolicyFileError) as info:
+        load_policy(path)
+    assert field in str(info.value) and "meta.npz" in str(info.value)
+    from quad_envs.benchmark.cli import main
+
+    assert main(["--policy", str(path), "--trajectories", "line_x", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and field in err
+
+
+def test_zip_of_non_npy_members_is_refused(tmp_path):
+    import zipfile
+
+    path = tmp_path / "plain.npz"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("meta", "{}")
+        z.writestr("w0.txt", "1 2 3")
+    with pytest.raises(PolicyFileError, match=r"members \['meta', 'w0.txt'\] are not .npy arrays"):
+        load_policy(path)

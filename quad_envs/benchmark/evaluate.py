@@ -60,7 +60,7 @@ def _run_episode(env, policy, spec: str, seed: int, name: str, validate: bool) -
     while True:
         action = _check_action(policy(obs.copy()), name)
         if validate and steps == 0 and not np.isfinite(action).all():
-            raise ValueError(f"policy returned a non-finite action {action.tolist()} of shape (4,) on {name}")
+            raise ValueError(f"policy returned a non-finite action {action.tolist()} on {name}")
         obs, _, terminated, trunc, info = env.step(action)
         steps += 1
         nonfinite += bool(info.get("nonfinite_action", False))

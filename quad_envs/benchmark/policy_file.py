@@ -14,14 +14,23 @@ action = clip(W_last h + b_last, -1, 1). No SB3, torch or unpickling needed.
 
 from __future__ import annotations
 
+import io
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from quad_envs._files import atomic_write
+from quad_envs.task.config import ACTION_MODES
+
 FORMAT = "quadtrack-policy-v1"
+OBS_CLIP = 10.0
+"""Default clip of normalised observations (Stable-Baselines3 VecNormalize's clip_obs)."""
+OBS_EPSILON = 1e-8
+"""Default epsilon in sqrt(var + eps) (VecNormalize's epsilon)."""
 ACTIVATIONS = {
     "elu": lambda x: np.where(x > 0, x, np.expm1(np.minimum(x, 0))),
     "tanh": np.tanh,
@@ -37,7 +46,7 @@ class MLPPolicy:
     """A deterministic policy from a weights-only file: ``policy(obs) -> action`` in [-1, 1]^4."""
 
     def __init__(self, weights: Sequence[np.ndarray], biases: Sequence[np.ndarray], activation: str,
-                 obs_mean=None, obs_var=None, obs_clip: float = 10.0, obs_epsilon: float = 1e-8,
+                 obs_mean=None, obs_var=None, obs_clip: float = OBS_CLIP, obs_epsilon: float = OBS_EPSILON,
                  meta: dict | None = None):
         if activation not in ACTIVATIONS:
             raise PolicyFileError(f"unknown activation {activation!r}; known: {sorted(ACTIVATIONS)}")
@@ -100,7 +109,6 @@ class MLPPolicy:
         path = Path(path)
         if path.suffix != ".npz":
             raise ValueError(f"policy files end in .npz, got {path}")
-        path.parent.mkdir(parents=True, exist_ok=True)
         meta = dict(self.meta, format=FORMAT, activation=self.activation,
                     hidden=[w.shape[0] for w in self.weights[:-1]], obs_size=self.obs_size,
                     action_size=self.action_size,
@@ -112,10 +120,9 @@ class MLPPolicy:
         if self.obs_mean is not None:
             arrays["obs_mean"] = self.obs_mean.astype(np.float64)
             arrays["obs_var"] = self.obs_var.astype(np.float64)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-        return path
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        return atomic_write(path, lambda f: f.write(buffer.getvalue()))
 
 
 def load_policy(path: str | os.PathLike) -> MLPPolicy:
@@ -132,12 +139,16 @@ def load_policy(path: str | os.PathLike) -> MLPPolicy:
         raise PolicyFileError(f"{path}: cannot read as .npz ({exc})") from None
     if "meta" not in arrays:
         raise PolicyFileError(f"{path}: no 'meta' entry; not a {FORMAT} file")
+    not_arrays = sorted(k for k, v in arrays.items() if not isinstance(v, np.ndarray))
+    if not_arrays:
+        raise PolicyFileError(f"{path}: members {not_arrays} are not .npy arrays; not a {FORMAT} file")
     try:
         meta = json.loads(arrays["meta"].tobytes().decode())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise PolicyFileError(f"{path}: 'meta' is not JSON ({exc})") from None
-    if meta.get("format") != FORMAT:
-        raise PolicyFileError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+    problem = meta_problem(meta)
+    if problem:
+        raise PolicyFileError(f"{path}: {problem}")
     n_layers = len(meta.get("hidden", [])) + 1
     missing = [k for i in range(n_layers) for k in (f"w{i}", f"b{i}") if k not in arrays]
     if missing:
@@ -152,9 +163,51 @@ def load_policy(path: str | os.PathLike) -> MLPPolicy:
             meta.get("activation", "elu"),
             arrays.get("obs_mean") if norm else None,
             arrays.get("obs_var") if norm else None,
-            obs_clip=(norm or {}).get("clip", 10.0),
-            obs_epsilon=(norm or {}).get("epsilon", 1e-8),
+            obs_clip=(norm or {}).get("clip", OBS_CLIP),
+            obs_epsilon=(norm or {}).get("epsilon", OBS_EPSILON),
             meta=meta,
         )
     except PolicyFileError as exc:
         raise PolicyFileError(f"{path}: {exc}") from None
+
+
+# ---------------------------------------------------------------------- meta schema
+def _positive_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def _number(v, lo: float = 0.0) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= lo
+
+
+# field -> (check, what it must be); optional unless "format"
+_META_SCHEMA = {
+    "format": (lambda v: v == FORMAT, f"the string {FORMAT!r}"),
+    "activation": (lambda v: v in ACTIVATIONS, f"one of {sorted(ACTIVATIONS)}"),
+    "hidden": (lambda v: isinstance(v, list) and all(_positive_int(h) for h in v), "a list of layer widths >= 1"),
+    "obs_size": (_positive_int, "an integer >= 1"),
+    "action_size": (_positive_int, "an integer >= 1"),
+    "obs_norm": (lambda v: v is None or (isinstance(v, dict) and _number(v.get("clip", OBS_CLIP), 1e-12)
+                                         and _number(v.get("epsilon", OBS_EPSILON))),
+                 'null or {"clip": number > 0, "epsilon": number >= 0}'),
+    "env": (lambda v: isinstance(v, dict), "an object"),
+    "source": (lambda v: isinstance(v, dict), "an object"),
+}
+_ENV_SCHEMA = {
+    "action_mode": (lambda v: v is None or v in ACTION_MODES, f"null or one of {list(ACTION_MODES)}"),
+    "n_targets": (lambda v: v is None or _positive_int(v), "null or an integer >= 1"),
+    "observe_previous_target": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
+}
+
+
+def meta_problem(meta) -> str | None:
+    """What is wrong with a policy file's ``meta`` (naming the field), or None."""
+    if not isinstance(meta, dict):
+        return f"'meta' must be a JSON object, got {type(meta).__name__}"
+    if "format" not in meta:
+        return f"meta has no 'format'; not a {FORMAT} file"
+    for schema, where, values in ((_META_SCHEMA, "meta", meta), (_ENV_SCHEMA, "meta.env", meta.get("env") or {})):
+        for key, (ok, what) in schema.items():
+            if key in values and not ok(values[key]):
+                return f"{where}.{key} must be {what}, got {json.dumps(values[key])}"
+    return None

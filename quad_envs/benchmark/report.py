@@ -1,13 +1,15 @@
 """Writing benchmark results: JSON and markdown."""
 
 from __future__ import annotations
-import json
+
 import math
-import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
-import numpy as np
+
+from quad_envs import _files
+from quad_envs._files import json_safe
 from quad_envs.benchmark.results import TrajectoryResult, summarize
+
 
 def to_rows(results: Iterable[TrajectoryResult]) -> list[dict[str, Any]]:
     return [r.to_row() for r in results]
@@ -20,38 +22,12 @@ def to_json(results: Sequence[TrajectoryResult], meta: Mapping[str, Any] | None 
     out_meta = {"quadtrack_version": quad_envs.__version__, "metric_units": "cm (errors), m/s (speeds), s (time)"}
     if results:
         out_meta["ctrl_dt"] = results[0].ctrl_dt
-    out_meta.update(_json_safe(dict(meta or {})))
+    out_meta.update(json_safe(dict(meta or {})))
     return {"meta": out_meta, "rows": to_rows(results), "summary": summarize(results)}
 
 
-def _json_safe(value):
-    if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if value is None or isinstance(value, str):
-        return value
-    return str(value)
-
-
 def write_json(results: Sequence[TrajectoryResult], path, meta: Mapping[str, Any] | None = None) -> Path:
-    path = Path(path)
-    text = json.dumps(to_json(results, meta), indent=2, allow_nan=False)
-    _write_text(path, text + "\n")
-    return path
-
-
-def _write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    return _files.write_json(path, to_json(results, meta))
 
 
 def _fmt(value, digits: int = 2) -> str:
@@ -103,5 +79,5 @@ def to_markdown(results: Sequence[TrajectoryResult], title: str | None = None) -
 
 def write_markdown(results: Sequence[TrajectoryResult], path, title: str | None = None) -> Path:
     path = Path(path)
-    _write_text(path, to_markdown(results, title))
+    _files.atomic_write_text(path, to_markdown(results, title))
     return path
