@@ -104,13 +104,6 @@ def complexity(points, method: str = "reference") -> float:
     return _curvature_score(pts, lengths, alpha)
 
 
-def curvature_profile(points) -> tuple[np.ndarray, np.ndarray]:
-    """Arc length ``s`` (m) and the smoothed curvature ``kappa(s)`` (1/m) used by ``"curvature"``."""
-    pts = _clean(points)
-    lengths, alpha = _turning_angles_deg(pts) if len(pts) >= 2 else (np.zeros(0), np.zeros(0))
-    return _kappa(pts, lengths, alpha)
-
-
 def _resample(pts: np.ndarray, lengths: np.ndarray, n_seg: int) -> np.ndarray:
     s = np.concatenate([[0.0], np.cumsum(lengths)])
     target = np.linspace(0.0, s[-1], n_seg + 1)
