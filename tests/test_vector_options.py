@@ -48,3 +48,11 @@ def test_unseeded_resets_draw_fresh_episodes_seeded_ones_replay(venv):
     assert not np.allclose(a, b) and not np.allclose(b, c)
     again, _ = venv.reset(seed=7)
     np.testing.assert_array_equal(a, again)
+
+
+def test_documented_options_reach_make_vec():
+    venv = gym.make_vec("QuadTrack-v0", num_envs=1, vectorization_mode="vector_entry_point", trajectories=["line_x"],
+                        corridor_mode="first_target", reward_scales={"access": 0.0}, observe_previous_target=True)
+    cfg = venv.batch.config
+    assert cfg.task.corridor_mode == "first_target" and cfg.reward.resolved_scales()["access"] == 0.0
+    assert venv.single_observation_space.shape == (22,)
