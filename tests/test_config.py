@@ -58,7 +58,8 @@ def test_reset_noise_is_validated(noise):
         QuadTrackEnv(trajectory="line_x", reset_noise=noise)
 
 
-def test_mujoco_warning_ends_the_episode_as_nonfinite():
+def test_mujoco_warning_ends_the_episode_as_nonfinite(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs the warning to MUJOCO_LOG.TXT in the working directory
     env = QuadTrackEnv(trajectory="line_x", reset_noise=0.5)
     env.reset(seed=0)
     env.data.qvel[3:6] = 1e12  # MuJoCo will call this unstable and reset the body to qpos0
