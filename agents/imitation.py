@@ -14,10 +14,10 @@ or ``quadtrack-train imitate --out bc.npz`` (agents/train.py). The steps:
 1. :func:`collect_dagger` flies the CPU env. At every step it records the observation and the
    expert's action there; it *executes* the expert's action with probability ``beta``, else
    the learner's (DAgger), plus temporally correlated Gaussian noise so that the data also
-   covers states a little off the expert's path. The expert is fed the reference's
-   19-number observation (the first ``3 k + 10`` entries; with ``observe_previous_target``
-   the learner additionally sees the previous target, which the controller reconstructs from
-   memory) and is reset at every episode start.
+   covers states a little off the expert's path. The expert reads the same observation
+   through the env's :class:`~quad_envs.task.observation.ObsLayout` (it ignores the previous
+   target that ``observe_previous_target`` adds, which it reconstructs from memory) and is
+   reset at every episode start.
 2. :func:`fit_mlp` regresses the (clipped) expert actions on the observations, normalised
    with the data's mean and variance (stored as the policy's ``obs_mean`` / ``obs_var``,
    clip 10, epsilon 1e-8: the convention of ``VecNormalize``), by mean squared error with a
@@ -116,7 +116,6 @@ def collect_dagger(
                        observe_previous_target=observe_previous_target)
     if expert is None:
         expert = BaselineController.from_env_config(env.config)
-    n_ref = 3 * env.config.task.n_targets + 10  # the reference observation, what the expert reads
     rng = np.random.default_rng(seed)
     n_episodes = len(specs) * episodes_per_trajectory
     innovation = math.sqrt(1.0 - noise_correlation**2)
@@ -137,7 +136,7 @@ def collect_dagger(
                     learner.reset()
                 obs, _ = env.reset(seed=seed + 1000 * i + k, options={"trajectory": spec})
                 while True:
-                    a_exp = np.asarray(expert(obs[:n_ref]), dtype=np.float32)
+                    a_exp = np.asarray(expert(obs), dtype=np.float32)
                     obs_buf.append(obs)
                     act_buf.append(a_exp)
                     if learner is None or beta >= 1.0 or rng.random() < beta:
