@@ -56,3 +56,14 @@ def test_documented_options_reach_make_vec():
     cfg = venv.batch.config
     assert cfg.task.corridor_mode == "first_target" and cfg.reward.resolved_scales()["access"] == 0.0
     assert venv.single_observation_space.shape == (22,)
+
+
+def test_sb3_vec_env_passes_set_options():
+    pytest.importorskip("stable_baselines3")
+    from quad_envs.runtimes.sb3_vec_env import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(2, trajectories=["line_x"], physics="rigid_body")
+    venv.set_options({"trajectroy": "circle"})
+    with pytest.raises(ValueError, match="unknown reset options"):
+        venv.reset()
+    assert venv._options == [{}, {}]  # options apply to one reset only

@@ -32,7 +32,12 @@ class MjxSB3VecEnv(VecEnv):
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if getattr(self, "_seeds", None) and self._seeds[0] is not None else None
-        obs = self.batch.reset(seed)
+        options = getattr(self, "_options", None) or [{}]
+        if hasattr(self, "_reset_options"):  # set_options(...) applies to the next reset only
+            self._reset_options()
+        if any(o != options[0] for o in options):
+            raise ValueError("the MJX batch takes one set of reset options for all its envs")
+        obs = self.batch.reset(seed, options[0] or None)  # set_options({"trajectory": ...})
         if hasattr(self, "_reset_seeds"):
             self._reset_seeds()
         return obs
