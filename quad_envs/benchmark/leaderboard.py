@@ -68,6 +68,14 @@ def _pct(value) -> str:
     return NOT_MEASURED if value is None else f"{100 * value:.0f}%"
 
 
+def _of(data: Mapping | None) -> str:
+    """Completion with the number of trajectories flown: "42% of 11"."""
+    if data is None:
+        return NOT_MEASURED
+    s = data.get("summary", {})
+    return f"{_pct(s.get('completion_rate'))} of {s.get('n_trajectories')}"
+
+
 def _mean_speed(data: Mapping) -> float | None:
     speeds = [r.get("mean_speed") for r in data.get("rows", []) if r.get("mean_speed") is not None]
     return sum(speeds) / len(speeds) if speeds else None
@@ -177,7 +185,7 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
         lines.append(
             f"| {rank} | {name} | {_fmt(cs.get('mean_cm'))} | {cs.get('beats_table_ii') or NOT_MEASURED} | "
             f"{_pct(cs.get('completion_rate'))} | {_fmt(_mean_speed(common) if common else None)} | "
-            f"{_pct((held or {}).get('summary', {}).get('completion_rate'))} | "
+            f"{_of(held)} | "
             f"{_pct((dr or {}).get('summary', {}).get('completion_rate'))} | {timed_cell} | {steps} | {seconds} | "
             f"{e.get('hardware') or NOT_MEASURED} | {version} |")
     notes = [f"- **{e['name']}**: {e['notes']}" for e in entries if e.get("notes")]

@@ -3,16 +3,9 @@ tracking error. Written once; the CPU env calls them with numpy, the MJX env wit
 (per env, under ``vmap``). Choices (reward variant, corridor rule) are made when
 :func:`make_task_step` builds the step, not at every step.
 
-Observation layout (``n_targets`` = 3 gives 19 numbers)::
-
-    [0 : 3k]      target_i - position for the k future targets, times obs_pos_scale (1/3)
-    [3k : 3k+4]   orientation quaternion w, x, y, z
-    [3k+4 : 3k+7] world linear velocity times obs_vel_scale (1/2)
-    [3k+7 : 3k+10] body angular velocity times obs_ang_vel_scale (1/pi)
-    [3k+10 : 3k+13] previous target - position, times obs_pos_scale (only with
-                   TaskConfig.observe_previous_target; the reference observes it not)
-
-each clipped to [-OBS_BOUND, OBS_BOUND] (10).
+The observation layout lives in :mod:`quad_envs.task.observation` (:class:`ObsLayout`).
+Array namespace: as in :mod:`quad_envs.task.control`, ``xp`` is a required keyword argument
+of every function that calls into it.
 """
 
 from __future__ import annotations
@@ -24,7 +17,7 @@ import numpy as np
 from quad_envs.task.config import REWARD_SCALES, EnvConfig
 from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
-from quad_envs.task.xp import namespace
+from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
 
 
 class TaskState(NamedTuple):
@@ -44,23 +37,63 @@ class StepResult(NamedTuple):
     metrics: dict
 
 
-OBS_BOUND = 10.0
-"""Every observation entry is clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0."""
+STEP_METRICS = ("tracking_error", "distance_to_target", "speed", "captured", "below_floor", "out_of_corridor",
+                "completed")
+"""Keys of :attr:`StepResult.metrics`."""
+METRIC_KEYS = STEP_METRICS + ("nonfinite_action", "nonfinite_state")
+"""Every per-step metric the runtimes report: the task's, and the two flags the runtime adds."""
+BOOL_METRICS = frozenset({"captured", "below_floor", "out_of_corridor", "completed", "nonfinite_action",
+                          "nonfinite_state"})
+
+START_NOISE_DRAWS = 11
+"""Uniform draws in [-1, 1] that :func:`start_state` turns into a perturbed start."""
 
 APPROACH_EPS = 1e-4
 """A distance "decreased" when it fell by more than this in one step (m): 1 cm/s at 100 Hz."""
 
 
 def obs_size(n_targets: int, observe_previous_target: bool = False) -> int:
-    return 3 * n_targets + 10 + (3 if observe_previous_target else 0)
+    return ObsLayout(n_targets, observe_previous_target).size
 
 
-def target_points(points, n_points, target_idx, n_targets, xp):
+def start_state(start_pos, noise: float, draws, *, xp) -> QuadState:
+    """At the first waypoint, level, at rest; with ``noise`` > 0 perturbed by it times
+    ``draws`` (START_NOISE_DRAWS uniform numbers in [-1, 1]): position, velocity and body
+    rates by up to ``noise``, roll and pitch quaternion components by up to ``noise``."""
+    start_pos = xp.asarray(start_pos)
+    quat = xp.asarray([1.0, 0.0, 0.0, 0.0], dtype=start_pos.dtype)
+    zero = xp.zeros(3, dtype=start_pos.dtype)
+    if noise <= 0:
+        return QuadState(start_pos, quat, zero, zero)
+    u = xp.asarray(draws, dtype=start_pos.dtype) * noise
+    quat = xp.concatenate([quat[:1], u[9:11], quat[3:]])
+    return QuadState(start_pos + u[0:3], quat / xp.sqrt(quat @ quat), u[3:6], u[6:9])
+
+
+def unflyable_reason(points, task) -> str | None:
+    """Why the task's own rules make a trajectory unflyable (``task`` a TaskConfig), or None.
+
+    A waypoint below ``floor_height`` ends every episode in a crash before it is reached; if
+    every waypoint lies within ``capture_radius`` of the start, the drone "completes" it
+    without flying (fewer than 2 distinct points)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    low = np.flatnonzero(pts[:, 2] < task.floor_height)
+    if len(low):
+        k = int(low[0])
+        return (f"{len(low)} of its {len(pts)} points lie below the {task.floor_height:g} m floor (point {k} at "
+                f"z = {pts[k, 2]:g} m), where an episode ends in a crash")
+    if np.all(np.linalg.norm(pts - pts[0], axis=1) < task.capture_radius):
+        return (f"fewer than 2 distinct points: all {len(pts)} lie within the {task.capture_radius:g} m capture "
+                "radius of the first")
+    return None
+
+
+def target_points(points, n_points, target_idx, n_targets, *, xp):
     """(n_targets, 3) future targets; indices clamp at the last point."""
     return points[xp.minimum(target_idx + np.arange(n_targets), n_points - 1)]
 
 
-def line_and_segment_distance(pos, a, b, xp):
+def line_and_segment_distance(pos, a, b, *, xp):
     """Distances from ``pos`` to the line through a and b, and to the segment a-b.
 
     If a == b both are the distance to a.
@@ -73,25 +106,18 @@ def line_and_segment_distance(pos, a, b, xp):
     return xp.sqrt(line @ line), xp.sqrt(seg @ seg)
 
 
-def tracking_error(pos, previous_target, first_target, xp=None):
+def tracking_error(pos, previous_target, first_target, *, xp):
     """Table II's metric: perpendicular distance to the line previous -> first target (m)."""
-    if xp is None:
-        xp = namespace(pos, previous_target, first_target)
     pos, a, b = (xp.asarray(v, dtype=float) for v in (pos, previous_target, first_target))
-    return line_and_segment_distance(pos, a, b, xp)[0]
+    return line_and_segment_distance(pos, a, b, xp=xp)[0]
 
 
-def observation(targets, previous, state: QuadState, config: EnvConfig, xp):
-    t = config.task
-    parts = [(targets - state.pos).reshape(-1) * t.obs_pos_scale, state.quat, state.vel * t.obs_vel_scale,
-             state.ang_vel * t.obs_ang_vel_scale]
-    if t.observe_previous_target:
-        parts.append((previous - state.pos) * t.obs_pos_scale)
-    obs = xp.concatenate(parts)
-    return xp.minimum(xp.maximum(xp.where(xp.isfinite(obs), obs, 0.0), -OBS_BOUND), OBS_BOUND)
+def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp):
+    layout = ObsLayout.from_task(config.task)
+    return layout.build(targets - state.pos, state.quat, state.vel, state.ang_vel, previous - state.pos, xp=xp)
 
 
-def initial_task_state(start_pos, xp) -> TaskState:
+def initial_task_state(start_pos, *, xp) -> TaskState:
     return TaskState(
         target_idx=xp.asarray(1, dtype=xp.int32),
         prev_pos=start_pos,
@@ -100,66 +126,77 @@ def initial_task_state(start_pos, xp) -> TaskState:
     )
 
 
-def reset_observation(points, n_points, state: QuadState, config: EnvConfig, xp):
-    targets = target_points(points, n_points, 1, config.task.n_targets, xp)
-    return observation(targets, points[0], state, config, xp)
+def reset_observation(points, n_points, state: QuadState, config: EnvConfig, *, xp):
+    targets = target_points(points, n_points, 1, config.task.n_targets, xp=xp)
+    return observation(targets, points[0], state, config, xp=xp)
+
+
+class TermInputs(NamedTuple):
+    """What a reward variant's terms may read."""
+
+    d: object  # (n_targets,) distances to the targets
+    first: object  # (3,) the first target
+    state: QuadState
+    prev_pos: object  # (3,) position at the previous policy step
+    err: object  # tracking error (m)
+    failed: object  # the episode ends in a crash this step
 
 
 def _make_reward_terms(config: EnvConfig) -> Callable:
-    """Unweighted terms of the configured variant, as a dict of scalars."""
+    """``terms(inputs, *, xp)``: the unweighted terms of the configured variant, as a dict."""
     variant = config.reward.variant
     radius = config.task.capture_radius
 
-    def report_core(d, first, pos, prev_pos, xp):
+    def report_core(i: TermInputs, xp):
         # "Decreased" means by more than APPROACH_EPS, so float32 noise cannot flip the term.
-        proximity = (1.0 / (1.0 + d * d)).sum()
-        prev_offset = first - prev_pos
-        approach = xp.where(d[0] < xp.sqrt(prev_offset @ prev_offset) - APPROACH_EPS, proximity, 0.0)
-        closer_each_axis = (abs(first - pos) < abs(prev_offset) - APPROACH_EPS).all()
+        proximity = (1.0 / (1.0 + i.d * i.d)).sum()
+        prev_offset = i.first - i.prev_pos
+        approach = xp.where(i.d[0] < xp.sqrt(prev_offset @ prev_offset) - APPROACH_EPS, proximity, 0.0)
+        closer_each_axis = (abs(i.first - i.state.pos) < abs(prev_offset) - APPROACH_EPS).all()
         return proximity, approach, xp.where(closer_each_axis, proximity, 0.0)
 
     if variant == "report":
 
-        def terms(d, first, state, prev_pos, err, terminated, xp):
-            proximity, approach, approach_axes = report_core(d, first, state.pos, prev_pos, xp)
-            speed = xp.sqrt(state.vel @ state.vel)
+        def terms(i: TermInputs, *, xp):
+            proximity, approach, approach_axes = report_core(i, xp)
+            speed = xp.sqrt(i.state.vel @ i.state.vel)
             return {
                 "proximity": proximity,
                 "approach": approach,
                 "approach_axes": approach_axes,
-                "access": xp.where(d[0] < radius, 1.0, 0.0),
+                "access": xp.where(i.d[0] < radius, 1.0, 0.0),
                 "speed": (proximity + approach + approach_axes) * speed,
             }
 
     elif variant == "reference_code":
 
-        def terms(d, first, state, prev_pos, err, terminated, xp):
-            up = body_z_up(state.quat)
+        def terms(i: TermInputs, *, xp):
+            up = body_z_up(i.state.quat)
             return {
-                "proximity_linear": (1.0 / (1.0 + 10.0 * d)).sum() / 6.0,
+                "proximity_linear": (1.0 / (1.0 + 10.0 * i.d)).sum() / 6.0,
                 "upright": 1.0 / (1.0 + (1.0 - up) ** 2),
-                "spin": 1.0 / (1.0 + state.ang_vel[2] ** 2),
+                "spin": 1.0 / (1.0 + i.state.ang_vel[2] ** 2),
             }
 
     else:  # shaped
 
-        def terms(d, first, state, prev_pos, err, terminated, xp):
-            prev_offset = first - prev_pos
+        def terms(i: TermInputs, *, xp):
+            prev_offset = i.first - i.prev_pos
             d_prev = xp.sqrt(prev_offset @ prev_offset)
             return {
-                "proximity": (1.0 / (1.0 + d * d)).sum(),
-                "access": xp.where(d[0] < radius, 1.0, 0.0),
-                "progress": xp.clip(d_prev - d[0], -0.2, 0.2),
-                "cross_track": err,
-                "rate_penalty": state.ang_vel @ state.ang_vel,
-                "crash": xp.where(terminated, 1.0, 0.0),
+                "proximity": (1.0 / (1.0 + i.d * i.d)).sum(),
+                "access": xp.where(i.d[0] < radius, 1.0, 0.0),
+                "progress": xp.clip(d_prev - i.d[0], -0.2, 0.2),
+                "cross_track": i.err,
+                "rate_penalty": i.state.ang_vel @ i.state.ang_vel,
+                "crash": xp.where(i.failed, 1.0, 0.0),
             }
 
     return terms
 
 
 def make_task_step(config: EnvConfig) -> Callable:
-    """Build ``task_step(points, n_points, task, state, finite, xp) -> StepResult``.
+    """Build ``task_step(points, n_points, task, state, finite, *, xp) -> StepResult``.
 
     Called after the physics of one policy step. ``finite`` says whether the physics state
     is finite. Reward, tracking error and termination refer to the targets the step flew
@@ -174,20 +211,21 @@ def make_task_step(config: EnvConfig) -> Callable:
     reward_terms = _make_reward_terms(config)
     segment_corridor = t.corridor_mode == "segment"
     end_on_completion = t.end_on_completion
+    layout = ObsLayout.from_task(t)
 
-    def task_step(points, n_points, task: TaskState, state: QuadState, finite, xp) -> StepResult:
+    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
         idx = task.target_idx
-        targets = target_points(points, n_points, idx, n_targets, xp)
+        targets = target_points(points, n_points, idx, n_targets, xp=xp)
         previous = points[idx - 1]
         first = targets[0]
         offsets = targets - state.pos
         d = xp.sqrt((offsets * offsets).sum(-1))
-        err, seg = line_and_segment_distance(state.pos, previous, first, xp)
+        err, seg = line_and_segment_distance(state.pos, previous, first, xp=xp)
         corridor = seg if segment_corridor else d[0]
         below_floor = state.pos[2] < t.floor_height
         failed = (corridor > t.corridor_radius) | below_floor | xp.logical_not(finite)
 
-        raw = reward_terms(d, first, state, task.prev_pos, err, failed, xp)
+        raw = reward_terms(TermInputs(d, first, state, task.prev_pos, err, failed), xp=xp)
         terms = {k: scales[k] * raw[k] for k in term_names}
         if finite is not True:  # zero everything a non-finite state touched (a plain True skips it)
             terms = {k: xp.where(finite, v, 0.0) for k, v in terms.items()}
@@ -205,7 +243,9 @@ def make_task_step(config: EnvConfig) -> Callable:
         truncated = (step >= max_steps) & ~terminated
 
         new_task = TaskState(new_idx, state.pos, step, completed)
-        obs = observation(target_points(points, n_points, new_idx, n_targets, xp), points[new_idx - 1], state, config, xp)
+        new_targets = target_points(points, n_points, new_idx, n_targets, xp=xp)
+        obs = layout.build(new_targets - state.pos, state.quat, state.vel, state.ang_vel,
+                           points[new_idx - 1] - state.pos, xp=xp)
         metrics = {
             "tracking_error": err,
             "distance_to_target": d0,
