@@ -17,14 +17,17 @@ import argparse
 import numpy as np
 
 from quad_envs import bench
+from quad_envs.task.observation import ObsLayout
 
 MASS, MAX_THRUST, G = 0.028, 0.6, 9.81  # kg, N (four rotors), m/s^2: the default vehicle
 MAX_RATE = np.array([10.0, 10.0, 5.0])  # rad/s at action +-1
 
 
 class ChaseFirstTarget:
-    """obs -> CTBR action. Observation layout: docs/env.md (target offsets x 1/3, quaternion
-    w x y z, velocity x 1/2, body rates x 1/pi)."""
+    """obs -> CTBR action. The observation's named parts (target offsets, quaternion w x y z,
+    velocity, body rates) come from the env's ObsLayout, unscaled (docs/env.md)."""
+
+    layout = ObsLayout()  # the default 19-number observation
 
     def __init__(self, kp: float = 6.0, kd: float = 3.5, k_att: float = 10.0):
         self.kp, self.kd, self.k_att = kp, kd, k_att
@@ -33,7 +36,8 @@ class ChaseFirstTarget:
         pass
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        rel, (w, x, y, z), vel = obs[0:3] * 3.0, obs[9:13], obs[13:16] * 2.0
+        parts = self.layout.decode(np.asarray(obs, dtype=np.float64))
+        rel, (w, x, y, z), vel = parts.targets[0], parts.quat, parts.vel
         accel = self.kp * rel - self.kd * vel + np.array([0.0, 0.0, G])
         R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                       [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
