@@ -36,13 +36,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from quad_envs.benchmark.policy_file import MLPPolicy
+from quad_envs.agents.options import TrainOptions
+from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON, MLPPolicy
 
-DEFAULT_HIDDEN = (128, 256, 128)
+DEFAULT_HIDDEN = TrainOptions.net_arch
 """PPO's policy MLP (report Table I; agents/train.py's ``--net-arch``)."""
-OBS_CLIP = 10.0
-OBS_EPSILON = 1e-8
-"""Observation normalisation of the cloned policy, as SB3's VecNormalize (clip_obs, epsilon)."""
 NOISE_SCALE = np.array([1.0, 1.0, 0.5, 0.5])
 """Relative action noise per entry (roll rate, pitch rate, yaw rate, thrust): yaw does not
 matter to the task and thrust noise moves the drone most."""
@@ -64,6 +62,48 @@ def _beta_for(schedule, episode: int, n_episodes: int) -> float:
     if not 0.0 <= beta <= 1.0:
         raise ValueError(f"beta must be in [0, 1], got {beta}")
     return beta
+
+
+class DaggerActor:
+    """The policy flown while collecting: at each call it records the observation and the
+    expert's (clean) action there, then returns the expert's action with probability ``beta``,
+    else the learner's, plus AR(1) exploration noise, clipped to [-1, 1]. ``reset()`` starts an
+    episode: it draws the episode's noise std from [0, action_noise] and resets both policies."""
+
+    def __init__(self, expert, learner, rng, action_noise: float, noise_correlation: float, n_expert_obs: int):
+        self.expert, self.learner, self.rng = expert, learner, rng
+        self.action_noise, self.noise_correlation = float(action_noise), float(noise_correlation)
+        self.innovation = math.sqrt(1.0 - noise_correlation**2)
+        self.n_expert_obs = int(n_expert_obs)
+        self.beta = 1.0
+        self.observations: list[np.ndarray] = []
+        self.labels: list[np.ndarray] = []
+        self.expert_steps = 0
+        self._sigma = None
+        self._noise = np.zeros(4)
+
+    def reset(self) -> None:
+        rng = self.rng
+        self._sigma = rng.uniform(0.0, self.action_noise) * NOISE_SCALE if self.action_noise > 0 else None
+        self._noise = np.zeros(4)
+        for policy in (self.expert, self.learner):
+            if hasattr(policy, "reset"):
+                policy.reset()
+
+    def __call__(self, obs) -> np.ndarray:
+        a_exp = np.asarray(self.expert(obs[: self.n_expert_obs]), dtype=np.float32)
+        self.observations.append(obs)
+        self.labels.append(a_exp)
+        if self.learner is None or self.beta >= 1.0 or self.rng.random() < self.beta:
+            a = a_exp.astype(np.float64)
+            self.expert_steps += 1
+        else:
+            a = np.asarray(self.learner(obs), dtype=np.float64)
+        if self._sigma is not None:
+            self._noise = (self.noise_correlation * self._noise
+                           + self.innovation * self.rng.normal(0.0, 1.0, 4) * self._sigma)
+            a = a + self._noise
+        return np.clip(a, -1.0, 1.0)
 
 
 def collect_dagger(
@@ -103,8 +143,10 @@ def collect_dagger(
     Episode ``k`` of trajectory ``i`` resets with seed ``seed + 1000 i + k``: deterministic.
     """
     from quad_envs.agents.baseline import BaselineController
+    from quad_envs.benchmark.evaluate import episode_steps, start_episode
     from quad_envs.dataset import resolve_trajectories
     from quad_envs.runtimes.cpu_env import QuadTrackEnv
+    from quad_envs.task.tracking import obs_size
 
     episodes_per_trajectory = int(episodes_per_trajectory)
     if episodes_per_trajectory < 1:
@@ -116,61 +158,32 @@ def collect_dagger(
                        observe_previous_target=observe_previous_target)
     if expert is None:
         expert = BaselineController.from_env_config(env.config)
-    n_ref = 3 * env.config.task.n_targets + 10  # the reference observation, what the expert reads
-    rng = np.random.default_rng(seed)
+    actor = DaggerActor(expert, learner, np.random.default_rng(seed), action_noise, noise_correlation,
+                        n_expert_obs=obs_size(env.config.task.n_targets))  # the expert reads the reference's
     n_episodes = len(specs) * episodes_per_trajectory
-    innovation = math.sqrt(1.0 - noise_correlation**2)
-    obs_buf: list[np.ndarray] = []
-    act_buf: list[np.ndarray] = []
     counts = {"episodes": 0, "completed": 0, "crashed": 0, "steps": 0, "expert_steps": 0}
     t0 = time.perf_counter()
     try:
         episode = 0
         for i, spec in enumerate(specs):
             for k in range(episodes_per_trajectory):
-                beta = _beta_for(beta_schedule, episode, n_episodes) if learner is not None else 1.0
-                sigma = rng.uniform(0.0, action_noise) * NOISE_SCALE if action_noise > 0 else None
-                noise = np.zeros(4)
-                if hasattr(expert, "reset"):
-                    expert.reset()
-                if hasattr(learner, "reset"):
-                    learner.reset()
-                obs, _ = env.reset(seed=seed + 1000 * i + k, options={"trajectory": spec})
-                while True:
-                    a_exp = np.asarray(expert(obs[:n_ref]), dtype=np.float32)
-                    obs_buf.append(obs)
-                    act_buf.append(a_exp)
-                    if learner is None or beta >= 1.0 or rng.random() < beta:
-                        a = a_exp.astype(np.float64)
-                        counts["expert_steps"] += 1
-                    else:
-                        a = np.asarray(learner(obs), dtype=np.float64)
-                    if sigma is not None:
-                        noise = noise_correlation * noise + innovation * rng.normal(0.0, 1.0, 4) * sigma
-                        a = a + noise
-                    obs, _, terminated, truncated, info = env.step(np.clip(a, -1.0, 1.0))
-                    if info["completed"] or terminated or truncated:
-                        counts["completed"] += bool(info["completed"])
-                        counts["crashed"] += bool(terminated) and not info["completed"]
-                        break
+                actor.beta = _beta_for(beta_schedule, episode, n_episodes) if learner is not None else 1.0
+                obs = start_episode(env, actor, spec, seed + 1000 * i + k)
+                for step in episode_steps(env, actor, obs, spec):
+                    pass
+                counts["completed"] += step.completed
+                counts["crashed"] += step.terminated and not step.completed
                 counts["episodes"] += 1
                 episode += 1
     finally:
         env.close()
+    obs_buf, act_buf = actor.observations, actor.labels
+    counts["expert_steps"] = actor.expert_steps
     counts["steps"] = len(obs_buf)
     counts["seconds"] = round(time.perf_counter() - t0, 2)
     if stats is not None:
         stats.update(counts)
     return np.asarray(obs_buf, dtype=np.float32), np.asarray(act_buf, dtype=np.float32)
-
-
-def _activation_module(name: str):
-    import torch
-
-    table = {"elu": torch.nn.ELU, "tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
-    if name not in table:
-        raise ValueError(f"unknown activation {name!r}; known: {sorted(table)}")
-    return table[name]
 
 
 def fit_mlp(
@@ -225,7 +238,9 @@ def fit_mlp(
     n_val = int(round(val_fraction * len(obs))) if val_fraction > 0 else 0
     val_idx, train_idx = order[:n_val], order[n_val:]
 
-    act = _activation_module(activation)
+    from quad_envs.agents.nets import torch_activation
+
+    act = torch_activation(activation)
     sizes = [obs.shape[1], *[int(h) for h in hidden], actions.shape[1]]
     layers: list = []
     for i in range(len(sizes) - 1):

@@ -150,17 +150,18 @@ def train():
 def test_init_policy_loads_into_sb3_exactly(train, tmp_path):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    opts = dict(train.PRESETS["reference"], num_envs=1, n_steps=16)
+    opts = train.preset_options("reference", num_envs=1, n_steps=16)
     venv = VecNormalize(DummyVecEnv([lambda: QuadTrackEnv(trajectory="line_x", observe_previous_target=True)]),
                         norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=0.98)
     model = train.build_model(opts, venv, "cpu", 0)
     policy = _random_policy(22, seed=4)
     policy.weights[-1] *= 10.0  # outputs beyond [-1, 1] too, so that clipping is compared
-    run_opts = dict(opts, observe_previous_target=True, action_mode="ctbr")
+    run_opts = train.preset_options("reference", num_envs=1, n_steps=16, observe_previous_target=True,
+                                    action_mode="ctbr")
     assert train.init_policy_problem(policy.save(tmp_path / "p.npz"), run_opts) is None
     train.load_init_policy(model, venv, policy, -1.6)
     np.testing.assert_allclose(model.policy.log_std.detach().numpy(), -1.6)
-    assert venv.obs_rms.count == train.DEFAULT_INIT_OBS_COUNT
+    assert venv.obs_rms.count == 1e9  # the default --init-obs-count
     rng = np.random.default_rng(0)
     std = np.sqrt(policy.obs_var)
     obs = np.concatenate([rng.uniform(-2, 2, (100, 22)), policy.obs_mean + std * rng.normal(0, 3, (100, 22)),

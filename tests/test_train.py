@@ -220,11 +220,12 @@ def test_kl_adaptive_rule():
 
 
 def test_presets_are_the_reference():
-    ref, script = train.PRESETS["reference"], train.PRESETS["reference_script"]
-    assert (ref["n_steps"], ref["gamma"], ref["gae_lambda"], ref["learning_rate"], ref["ent_coef"]) == (16, 0.98, 0.95, 3e-4, 0.01)
-    assert (ref["clip_range"], ref["clip_range_vf"], ref["n_epochs"], ref["mini_batches"], ref["max_grad_norm"]) == (0.2, 0.2, 8, 8, 1.0)
-    assert ref["net_arch"] == [128, 256, 128] and ref["activation"] == "elu" and ref["norm_obs"] and ref["norm_reward"]
-    assert (script["gamma"], script["learning_rate"], script["lr_schedule"], script["ent_coef"]) == (0.975, 1e-3, "kl_adaptive", 0.05)
+    ref, script = train.preset_options("reference"), train.preset_options("reference_script")
+    assert (ref.gamma, ref.gae_lambda, ref.learning_rate, ref.ent_coef) == (0.98, 0.95, 3e-4, 0.01)
+    assert (ref.clip_range, ref.clip_range_vf, ref.n_epochs, ref.mini_batches, ref.max_grad_norm) == (0.2, 0.2, 8, 8, 1.0)
+    assert ref.net_arch == (128, 256, 128) and ref.activation == "elu" and ref.norm_obs and ref.norm_reward
+    assert (script.gamma, script.learning_rate, script.lr_schedule, script.ent_coef) == (0.975, 1e-3, "kl_adaptive", 0.05)
+    assert train.REFERENCE_N_STEPS == 16  # n_steps on mjx; max(16, 2048 // num_envs) on cpu
 
 
 def test_every_option_has_help():

@@ -3,7 +3,7 @@
 from __future__ import annotations
 import math
 import os
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping, NamedTuple
 import numpy as np
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import EpisodeResult, TrajectoryResult, polyline_distance
@@ -41,31 +41,68 @@ def _make_env(spec: str, reset_noise: float, env_kwargs: Mapping[str, Any]):
     return QuadTrackEnv(trajectories=[spec], reset_noise=reset_noise, **env_kwargs)
 
 
-def _run_episode(env, policy, spec: str, seed: int, name: str, validate: bool) -> EpisodeResult:
+class EpisodeStep(NamedTuple):
+    """One step of :func:`episode_steps`: the action taken and what ``env.step`` returned."""
+
+    action: np.ndarray
+    obs: np.ndarray
+    reward: float
+    terminated: bool
+    truncated: bool
+    info: dict
+
+    @property
+    def completed(self) -> bool:
+        return bool(self.info.get("completed", False))
+
+    @property
+    def ended(self) -> bool:
+        return self.completed or bool(self.terminated) or bool(self.truncated)
+
+
+def start_episode(env, policy, spec, seed: int):
+    """Reset ``policy`` (when it has ``reset()``) and ``env`` on trajectory ``spec``; the first observation."""
     reset = getattr(policy, "reset", None)
     if callable(reset):
         reset()
     obs, _ = env.reset(seed=seed, options={"trajectory": spec})
-    points = np.asarray(env.trajectory.points)
-    errors, speeds, positions = [], [], [np.array(env.state().pos, dtype=np.float64)]
-    completed = crashed = truncated = False
-    nonfinite = 0
+    return obs
+
+
+def episode_steps(env, policy, obs, name: str = "the trajectory", validate: bool = False) -> Iterator[EpisodeStep]:
+    """The episode loop shared by the benchmark and the agents (imitation): act on ``obs``,
+    step, yield, until completion (the last waypoint reached; the drone is not flown on),
+    termination (a crash) or truncation (the step limit). ``validate`` refuses a non-finite
+    first action; every action must have shape (4,)."""
     steps = 0
     while True:
         action = _check_action(policy(obs.copy()), name)
         if validate and steps == 0 and not np.isfinite(action).all():
             raise ValueError(f"policy returned a non-finite action {action.tolist()} of shape (4,) on {name}")
-        obs, _, terminated, trunc, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         steps += 1
+        step = EpisodeStep(action, obs, reward, bool(terminated), bool(truncated), info)
+        yield step
+        if step.ended:
+            return
+
+
+def _run_episode(env, policy, spec: str, seed: int, name: str, validate: bool) -> EpisodeResult:
+    obs = start_episode(env, policy, spec, seed)
+    points = np.asarray(env.trajectory.points)
+    errors, speeds, positions = [], [], [np.array(env.state().pos, dtype=np.float64)]
+    nonfinite = 0
+    steps = 0
+    for step in episode_steps(env, policy, obs, name, validate):
+        steps += 1
+        info = step.info
         nonfinite += bool(info.get("nonfinite_action", False))
         errors.append(100.0 * info["tracking_error"])
         speeds.append(info["speed"])
         positions.append(np.array(env.state().pos, dtype=np.float64))
-        completed = bool(info.get("completed", False))
-        if completed or terminated or trunc:
-            crashed = bool(terminated) and not completed
-            truncated = bool(trunc) and not (completed or terminated)
-            break
+    completed = step.completed
+    crashed = step.terminated and not completed
+    truncated = step.truncated and not (completed or step.terminated)
     pos = np.asarray(positions)
     if not np.isfinite(pos).all():  # a non-finite state ends the episode; keep the traces usable
         pos = np.where(np.isfinite(pos), pos, np.nan)

@@ -5,6 +5,7 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Mapping
 import numpy as np
+from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON
 from quad_envs.benchmark.results import PRETRAINED_FILE, UntrustedCheckpointError
 
 POLICY_ENTRY_POINTS = "quadtrack.policies"
@@ -43,7 +44,7 @@ class SB3Policy:
         self.path = Path(path)
         self.model = PPO.load(str(self.path), device="cpu")
         self.obs_mean = self.obs_var = None
-        self.clip_obs, self.epsilon = 10.0, 1e-8
+        self.clip_obs, self.epsilon = OBS_CLIP, OBS_EPSILON
         vn_path = self.path.parent / "vecnormalize.pkl"
         if vn_path.is_file():
             with open(vn_path, "rb") as f:  # trusted: the user passed --trust-checkpoint
@@ -51,8 +52,8 @@ class SB3Policy:
             if getattr(vecnorm, "norm_obs", True) and getattr(vecnorm, "obs_rms", None) is not None:
                 self.obs_mean = np.asarray(vecnorm.obs_rms.mean, dtype=np.float64)
                 self.obs_var = np.asarray(vecnorm.obs_rms.var, dtype=np.float64)
-                self.clip_obs = float(getattr(vecnorm, "clip_obs", 10.0))
-                self.epsilon = float(getattr(vecnorm, "epsilon", 1e-8))
+                self.clip_obs = float(getattr(vecnorm, "clip_obs", OBS_CLIP))
+                self.epsilon = float(getattr(vecnorm, "epsilon", OBS_EPSILON))
         self.normalised = self.obs_mean is not None
 
     def __call__(self, obs) -> np.ndarray:

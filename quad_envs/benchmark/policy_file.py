@@ -22,11 +22,16 @@ from typing import Any, Sequence
 import numpy as np
 
 FORMAT = "quadtrack-policy-v1"
+OBS_CLIP = 10.0
+OBS_EPSILON = 1e-8
+"""Observation normalisation defaults (clip of the normalised values, epsilon under the square
+root): those of SB3's VecNormalize, which the trainer uses and a policy file records."""
 ACTIVATIONS = {
     "elu": lambda x: np.where(x > 0, x, np.expm1(np.minimum(x, 0))),
     "tanh": np.tanh,
     "relu": lambda x: np.maximum(x, 0),
 }
+"""The hidden activations a policy file may name; every framework's table is keyed by these names."""
 
 
 class PolicyFileError(ValueError):
@@ -37,7 +42,7 @@ class MLPPolicy:
     """A deterministic policy from a weights-only file: ``policy(obs) -> action`` in [-1, 1]^4."""
 
     def __init__(self, weights: Sequence[np.ndarray], biases: Sequence[np.ndarray], activation: str,
-                 obs_mean=None, obs_var=None, obs_clip: float = 10.0, obs_epsilon: float = 1e-8,
+                 obs_mean=None, obs_var=None, obs_clip: float = OBS_CLIP, obs_epsilon: float = OBS_EPSILON,
                  meta: dict | None = None):
         if activation not in ACTIVATIONS:
             raise PolicyFileError(f"unknown activation {activation!r}; known: {sorted(ACTIVATIONS)}")
@@ -152,8 +157,8 @@ def load_policy(path: str | os.PathLike) -> MLPPolicy:
             meta.get("activation", "elu"),
             arrays.get("obs_mean") if norm else None,
             arrays.get("obs_var") if norm else None,
-            obs_clip=(norm or {}).get("clip", 10.0),
-            obs_epsilon=(norm or {}).get("epsilon", 1e-8),
+            obs_clip=(norm or {}).get("clip", OBS_CLIP),
+            obs_epsilon=(norm or {}).get("epsilon", OBS_EPSILON),
             meta=meta,
         )
     except PolicyFileError as exc:

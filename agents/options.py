@@ -1,0 +1,351 @@
+"""The options of ``quadtrack-train``: one frozen dataclass, the single source of every default.
+
+CleanRL-style: each field of :class:`TrainOptions` has a docstring under it; the command line
+(:func:`build_train_parser`) is generated from the fields, their docstrings (the help text) and
+their ``metadata`` (the parse-time check, choices, group). A field's default is appended to its
+help from the field itself, and the presets are the field values that :data:`PRESETS` names.
+
+Fields whose default is ``None`` are resolved when a run starts (see their docstrings and
+:func:`quad_envs.agents.train.resolve_options`); the resolved options are what run.json records.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import math
+import textwrap
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, Mapping, Sequence
+
+from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
+
+PROG = "quadtrack-train"
+
+
+# ============================================================================ parse-time checks
+def _number_type(cast, accept, expected: str, must: str):
+    """An argparse type: parse with ``cast`` ("_" allowed in integers), then require ``accept``."""
+
+    def parse(text: str):
+        try:
+            value = cast(text.replace("_", "")) if cast is int else cast(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if not accept(value):
+            raise argparse.ArgumentTypeError(f"must be {must}, got {value if cast is int else text}")
+        return value
+
+    return parse
+
+
+positive_int = _number_type(int, lambda v: v >= 1, "a positive integer", "a positive integer")
+nonneg_int = _number_type(int, lambda v: v >= 0, "an integer >= 0", "an integer >= 0")
+positive_float = _number_type(float, lambda v: v > 0 and math.isfinite(v), "a positive number",
+                              "a positive finite number")
+finite_float = _number_type(float, math.isfinite, "a number", "a finite number")
+nonneg_float = _number_type(float, lambda v: v >= 0 and math.isfinite(v), "a number >= 0",
+                            "a finite number >= 0")
+
+
+def unit_float(text: str) -> float:
+    value = positive_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
+    return value
+
+
+def comma_list(text: str) -> list[str]:
+    """The non-empty, stripped items of a comma-separated list (the one parser of comma specs)."""
+    return [item.strip() for item in str(text).split(",") if item.strip()]
+
+
+def layer_sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(s) for s in comma_list(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated layer widths like 128,256,128, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"layer widths must be positive integers, got {text!r}")
+    return sizes
+
+
+def trajectory_spec(text: str) -> str | list[str]:
+    """A ``--trajectories`` text as :func:`quad_envs.dataset.resolve_trajectories` takes it."""
+    return comma_list(text) if "," in text else text
+
+
+def _opt(default, group: str, *, type: Callable | None = None, choices: Sequence | None = None,
+         metavar: str | None = None, flag: str = "optional", cli: bool = True, invocation: bool = False,
+         default_text: str | None = None):
+    """A field with its command-line description (``flag``: optional / bool / store_true)."""
+    meta = dict(group=group, type=type, choices=tuple(choices) if choices else None, metavar=metavar,
+                flag=flag, cli=cli, invocation=invocation, default_text=default_text)
+    return field(default=default, metadata=meta)
+
+
+LEARNERS = ("sb3", "jax")
+BACKENDS = ("auto", "mjx", "cpu")
+MJX_DEFAULT_ENVS = 1000
+CPU_MAX_DEFAULT_ENVS = 8
+REFERENCE_N_STEPS = 16  # report Table I's rollout length per env
+CPU_ROLLOUT_SAMPLES = 2048  # cpu backend default: n_steps = max(16, 2048 // num_envs)
+DEFAULT_INIT_LOG_STD = -1.6  # std 0.2 of the actions around a warm-started actor's mean
+DEFAULT_INIT_OBS_COUNT = 1e9  # VecNormalize count given to a warm start's statistics
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """Every option of a training run. The defaults are the reference (report Table I) on 1000
+    MJX envs; ``--preset reference_script`` changes the fields in :data:`PRESETS`."""
+
+    # ---------------------------------------------------------------- environment
+    learner: str = _opt("sb3", "environment", choices=LEARNERS)
+    """PPO implementation: sb3 (Stable-Baselines3, torch) or jax (quad_envs.agents.ppo_jax, on the MJX batch)"""
+    backend: str = _opt("auto", "environment", choices=BACKENDS)
+    """mjx: one batched MJX env (JAX); cpu: MuJoCo envs in subprocesses; auto: mjx, on the GPU when JAX sees
+    one, else on the CPU (measured ~10x faster end to end than the cpu backend on a 2-core machine); cpu only
+    if JAX is unusable"""
+    num_envs: int | None = _opt(None, "environment", type=positive_int, metavar="N",
+                                default_text=f"{MJX_DEFAULT_ENVS} on mjx, the CPU count capped at "
+                                f"{CPU_MAX_DEFAULT_ENVS} on cpu")
+    """parallel envs"""
+    trajectories: str = _opt("train", "environment", metavar="SPEC")
+    """trajectory pool drawn from at each reset: a name, a tag (train, common, held_out, all, a family) or
+    comma-separated names (train: one universal policy)"""
+    reward_variant: str = _opt("report", "environment", choices=("report", "reference_code", "shaped"))
+    """reward of the report (eqs. 3-7), of the reference code, or QuadTrack's shaped one"""
+    action_mode: str = _opt("ctbr", "environment", choices=("ctbr", "rotor_thrust", "body_torque"))
+    """policy output: collective thrust and body rates, rotor thrusts, or body torque"""
+    reset_noise: float = _opt(0.0, "environment", type=nonneg_float, metavar="M")
+    """uniform start perturbation (m, and proportional velocity/attitude noise); 0 is the reference start"""
+    observe_previous_target: bool = _opt(False, "environment", flag="bool")
+    """append previous target - position to the observation (22 numbers instead of the reference's 19; the
+    start of the segment the tracking error is measured from)"""
+    end_on_completion: bool = _opt(False, "environment", flag="bool")
+    """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
+    reference holds the final point)"""
+
+    # ---------------------------------------------------------------- warm start
+    init_policy: str | None = _opt(None, "warm start", type=str, metavar="PATH.npz", default_text="none, a fresh actor")
+    """start PPO's actor from this weights-only policy file (e.g. from `imitate`; never unpickled): its layers
+    and observation statistics are copied in; architecture and observation size must match the run's"""
+    init_log_std: float | None = _opt(None, "warm start", type=finite_float, metavar="X",
+                                      default_text=f"{DEFAULT_INIT_LOG_STD}, std 0.2, with --init-policy; SB3's 0 otherwise")
+    """initial log std of PPO's Gaussian actions"""
+    init_obs_count: float | None = _opt(None, "warm start", type=positive_float, metavar="N",
+                                        default_text=f"{DEFAULT_INIT_OBS_COUNT:g} with --init-policy")
+    """sample count credited to the file's observation statistics: the running mean/var then drift by about
+    steps / (N + steps); drifted statistics change what the cloned actor computes, so the default keeps them
+    practically fixed"""
+    critic_warmup_steps: int = _opt(0, "warm start", type=nonneg_int, metavar="N")
+    """keep the actor (and its log std) frozen for the PPO updates of the first N env steps, so the value
+    function fits before the policy moves"""
+
+    # ---------------------------------------------------------------- PPO
+    preset: str = _opt("reference", "PPO (each overrides the preset)", choices=("reference", "reference_script"))
+    """reference: report Table I; reference_script: the training script's variants (gamma 0.975, lr 1e-3
+    KL-adaptive, ent_coef 0.05)"""
+    n_steps: int | None = _opt(None, "PPO (each overrides the preset)", type=positive_int, metavar="N",
+                               default_text=f"{REFERENCE_N_STEPS} on mjx; max({REFERENCE_N_STEPS}, "
+                               f"{CPU_ROLLOUT_SAMPLES} // num_envs) on cpu")
+    """rollout length per env"""
+    gamma: float = _opt(0.98, "PPO (each overrides the preset)", type=unit_float)
+    """discount"""
+    gae_lambda: float = _opt(0.95, "PPO (each overrides the preset)", type=unit_float)
+    """GAE lambda"""
+    learning_rate: float = _opt(3e-4, "PPO (each overrides the preset)", type=positive_float, metavar="LR")
+    """Adam learning rate"""
+    lr_schedule: str = _opt("constant", "PPO (each overrides the preset)", choices=("constant", "kl_adaptive"))
+    """constant, or skrl-style KL-adaptive after each update"""
+    kl_threshold: float = _opt(0.016, "PPO (each overrides the preset)", type=positive_float)
+    """KL-adaptive target: lr / 1.5 above 2x, lr x 1.5 below 1/2 of it"""
+    ent_coef: float = _opt(0.01, "PPO (each overrides the preset)", type=nonneg_float)
+    """entropy coefficient"""
+    vf_coef: float = _opt(0.5, "PPO (each overrides the preset)", type=positive_float)
+    """value-loss coefficient"""
+    clip_range: float = _opt(0.2, "PPO (each overrides the preset)", type=positive_float)
+    """policy ratio clip"""
+    clip_range_vf: float = _opt(0.2, "PPO (each overrides the preset)", type=nonneg_float)
+    """value clip around the old value, in normalised-reward units; 0 disables"""
+    n_epochs: int = _opt(8, "PPO (each overrides the preset)", type=positive_int)
+    """epochs per update"""
+    mini_batches: int = _opt(8, "PPO (each overrides the preset)", type=positive_int)
+    """mini-batches per epoch: batch_size = num_envs * n_steps / this"""
+    max_grad_norm: float = _opt(1.0, "PPO (each overrides the preset)", type=positive_float)
+    """gradient-norm clip"""
+    target_kl: float | None = _opt(None, "PPO (each overrides the preset)", type=positive_float, metavar="KL",
+                                   default_text="none, as the reference")
+    """early stop: end an update's epochs once its approx_kl exceeds 1.5 x KL; a guard for fine-tuning a
+    warm-started actor"""
+    net_arch: tuple[int, ...] = _opt((128, 256, 128), "PPO (each overrides the preset)", type=layer_sizes,
+                                     metavar="W,W,...")
+    """hidden widths of the policy and of the (separate) value MLP"""
+    activation: str = _opt("elu", "PPO (each overrides the preset)", choices=tuple(ACTIVATIONS))
+    """hidden activation"""
+    norm_obs: bool = _opt(True, "PPO (each overrides the preset)", flag="bool")
+    """running observation normalisation (VecNormalize)"""
+    norm_reward: bool = _opt(True, "PPO (each overrides the preset)", flag="bool")
+    """running reward normalisation, standing in for skrl's value normalisation"""
+    clip_obs: float = _opt(OBS_CLIP, "PPO (each overrides the preset)", type=positive_float)
+    """clip of normalised observations"""
+
+    # ---------------------------------------------------------------- run
+    seed: int = _opt(0, "run", type=nonneg_int)
+    """seed of torch, the policy and env i (seed + i)"""
+    total_steps: int = _opt(2_000_000, "run", type=positive_int, metavar="N")
+    """stop when this many env steps were trained on in all"""
+    time_budget: float | None = _opt(None, "run", type=positive_float, metavar="S", default_text="none")
+    """wall-clock seconds for this invocation; stops at the first rollout boundary past it"""
+    out: str | None = _opt(None, "run", type=str, metavar="DIR", invocation=True, default_text="runs/<timestamp>")
+    """run folder"""
+    checkpoint_every: int = _opt(200_000, "run", type=positive_int, metavar="N")
+    """env steps between checkpoints"""
+    resume: bool = _opt(False, "run", flag="store_true", invocation=True)
+    """continue the run in --out from its last checkpoint, with the options of its run.json"""
+    resume_previous: bool = _opt(False, "run", flag="store_true", invocation=True)
+    """with --resume: continue from the previous (older, intact) checkpoint, which every checkpoint write keeps
+    until the new one is complete; for when the latest one is damaged"""
+    trust_checkpoint: bool = _opt(False, "run", flag="store_true", invocation=True)
+    """allow unpickling checkpoint files whose SHA-256 is not the one this program recorded in the run's
+    checkpoint.json (a run folder written before digests were recorded, or files changed since): only for
+    files you trust, unpickling can run arbitrary code"""
+    device: str = _opt("auto", "run", choices=("auto", "cpu", "cuda"))
+    """torch device (auto = cuda with the mjx backend when available, else cpu)"""
+    torch_threads: int | None = _opt(None, "run", type=positive_int, metavar="N",
+                                     default_text="min(4, CPU count // 2), at least 1")
+    """torch CPU threads (tiny MLP updates slow down with more threads on a busy machine)"""
+    progress_bar: bool | None = _opt(None, "run", flag="bool", default_text="on when stdout is a terminal")
+    """SB3's progress bar"""
+    tensorboard: bool = _opt(True, "run", flag="bool")
+    """TensorBoard logs in DIR/tensorboard"""
+
+    # ---------------------------------------------------------------- resolved when a run starts
+    trajectory_names: tuple[str, ...] | None = _opt(None, "", cli=False)
+    """the trajectories that ``trajectories`` selects, resolved once when the run is created"""
+
+    # ---------------------------------------------------------------- records
+    def record(self) -> dict[str, Any]:
+        """The run's options as run.json records them (JSON types; no per-invocation flags)."""
+        out = {}
+        for f in fields(self):
+            if f.metadata["invocation"]:
+                continue
+            value = getattr(self, f.name)
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    @classmethod
+    def from_record(cls, record: Mapping[str, Any]) -> "TrainOptions":
+        """Options from a run.json ``options`` dict, also one written by an older version (fields it
+        lacks take their defaults, keys that are no field are ignored)."""
+        known = {f.name: f for f in fields(cls) if not f.metadata["invocation"]}
+        values = {}
+        for key, value in record.items():
+            if key in known:
+                values[key] = tuple(value) if isinstance(value, list) else value
+        return cls(**values)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "reference": {},  # the defaults above are report Table I
+    "reference_script": {"gamma": 0.975, "learning_rate": 1e-3, "lr_schedule": "kl_adaptive", "ent_coef": 0.05},
+}
+"""The fields each ``--preset`` changes from the :class:`TrainOptions` defaults."""
+
+RUN_CONTROL = ("total_steps", "time_budget", "checkpoint_every", "device", "torch_threads", "progress_bar",
+               "tensorboard")
+"""Options that may change when a run is resumed; all others are taken from run.json."""
+
+
+def preset_options(name: str = "reference", **changes) -> TrainOptions:
+    """The defaults with preset ``name`` applied, then ``changes``."""
+    return dataclasses.replace(TrainOptions(), **{**PRESETS[name], "preset": name, **changes})
+
+
+def _field_docs(cls) -> dict[str, str]:
+    """The docstring under each field of a dataclass (the help texts), read from its source."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for node, nxt in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr)
+                and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
+            docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+FIELD_DOCS = _field_docs(TrainOptions)
+
+
+def _show(value) -> str:
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if isinstance(value, tuple):
+        return ",".join(map(str, value))
+    if isinstance(value, int):
+        return f"{value:_}" if value >= 10_000 else str(value)
+    return str(value)
+
+
+def field_help(f: dataclasses.Field) -> str:
+    """A field's docstring plus its default (and what a preset changes it to)."""
+    default = f.metadata["default_text"] or _show(f.default)
+    others = [f"{name}: {_show(changes[f.name])}" for name, changes in PRESETS.items() if f.name in changes]
+    return f"{FIELD_DOCS[f.name]} (default: {default}{'; ' + '; '.join(others) if others else ''})"
+
+
+def add_field_arguments(parser: argparse.ArgumentParser, cls=TrainOptions) -> None:
+    """One option per CLI field of ``cls``, in groups; its default is argparse.SUPPRESS, so the
+    parsed namespace holds exactly the options given (see :func:`given_options`)."""
+    groups: dict[str, Any] = {}
+    for f in fields(cls):
+        m = f.metadata
+        if not m["cli"]:
+            continue
+        group = groups.get(m["group"]) or groups.setdefault(m["group"], parser.add_argument_group(m["group"]))
+        flag = "--" + f.name.replace("_", "-")
+        kwargs: dict[str, Any] = dict(dest=f.name, default=argparse.SUPPRESS, help=field_help(f))
+        if m["flag"] == "bool":
+            kwargs["action"] = argparse.BooleanOptionalAction
+        elif m["flag"] == "store_true":
+            kwargs["action"] = "store_true"
+        else:
+            if m["type"] is not None:
+                kwargs["type"] = m["type"]
+            if m["choices"]:
+                kwargs["choices"] = m["choices"]
+            if m["metavar"]:
+                kwargs["metavar"] = m["metavar"]
+        group.add_argument(flag, **kwargs)
+
+
+def build_train_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=f"{PROG} [train]",
+        description="Train a PPO policy on QuadTrack. Defaults are the reference's hyper-parameters "
+        "(report Table I) on 1000 MJX envs, with Stable-Baselines3.",
+        epilog=f"Export a checkpoint to a weights-only policy: {PROG} export RUN_DIR --out policy.npz "
+        f"(see {PROG} export --help). Clone the classical controller as a warm start: {PROG} imitate --out "
+        f"bc.npz (see {PROG} imitate --help). Details: docs/training.md.",
+    )
+    add_field_arguments(p)
+    return p
+
+
+def given_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The options given on the command line, by field name."""
+    return dict(vars(args))
+
+
+def options_from_given(given: Mapping[str, Any]) -> TrainOptions:
+    """The defaults, the preset given (or the default one), then the options given; not resolved."""
+    values = {k: v for k, v in given.items()}
+    return preset_options(values.pop("preset", TrainOptions.preset), **values)
+
+
+__all__ = ["BACKENDS", "LEARNERS", "PRESETS", "RUN_CONTROL", "TrainOptions", "add_field_arguments",
+           "build_train_parser", "comma_list", "given_options", "layer_sizes", "options_from_given",
+           "preset_options", "trajectory_spec"]

@@ -1,0 +1,252 @@
+"""A training run's folder: file names, run.json, versions and hardware, and checkpoints that are
+kept safe and verified.
+
+Checkpoints. Every checkpoint write records the SHA-256 of the files it writes (the SB3 model
+``checkpoint.zip`` and the pickled running statistics ``vecnormalize.pkl``) in
+``checkpoint.json``. Both files are unpickled when loaded, which can run code, so export and
+``--resume`` load one only if its digest is the one recorded (or the user passes
+``--trust-checkpoint``). Before a new checkpoint is written, the current one is copied to
+``checkpoint.prev.zip`` / ``vecnormalize.prev.pkl`` / ``checkpoint.prev.json``, so that a kill at
+any moment leaves at least one intact checkpoint; ``--resume --resume-previous`` continues from
+the previous one when the latest is damaged. All writes are atomic (quad_envs._files).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from quad_envs._files import atomic_write, sha256_file, write_json
+
+CHECKPOINT = "checkpoint.zip"
+VECNORMALIZE = "vecnormalize.pkl"
+CHECKPOINT_INFO = "checkpoint.json"
+RUN_INFO = "run.json"
+POLICY = "policy.npz"
+
+
+class RunFolderError(ValueError):
+    """A run folder's file is missing, damaged or untrusted; the message is one line naming it."""
+
+
+@dataclass(frozen=True)
+class CheckpointFiles:
+    """The three files of one checkpoint."""
+
+    info: str
+    model: str
+    vecnormalize: str
+
+    def paths(self, out: Path) -> tuple[Path, Path, Path]:
+        return out / self.info, out / self.model, out / self.vecnormalize
+
+    def write_order(self, out: Path) -> tuple[Path, Path, Path]:
+        """Model, statistics, then the info that vouches for them."""
+        info, model, vecnormalize = self.paths(out)
+        return model, vecnormalize, info
+
+
+LATEST = CheckpointFiles(CHECKPOINT_INFO, CHECKPOINT, VECNORMALIZE)
+PREVIOUS = CheckpointFiles("checkpoint.prev.json", "checkpoint.prev.zip", "vecnormalize.prev.pkl")
+
+
+def now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def default_out() -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out, k = Path("runs") / stamp, 1
+    while out.exists():
+        k += 1
+        out = Path("runs") / f"{stamp}-{k}"
+    return out
+
+
+def read_json(path: Path) -> dict:
+    """A JSON object file; RunFolderError (one line naming the file) if it is unreadable or damaged."""
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except FileNotFoundError:
+        raise RunFolderError(f"{path} is missing") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise RunFolderError(f"{path} is damaged or unreadable ({' '.join(str(exc).split())})") from None
+    if not isinstance(data, dict):
+        raise RunFolderError(f"{path} is damaged: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
+def has_checkpoint(out: Path, files: CheckpointFiles = LATEST) -> bool:
+    return all(p.is_file() for p in files.paths(out))
+
+
+# ============================================================================ writing
+def _copy_checkpoint(out: Path, src: CheckpointFiles, dst: CheckpointFiles) -> None:
+    for a, b in zip(src.write_order(out), dst.write_order(out)):
+        data = a.read_bytes()
+        atomic_write(b, lambda f, data=data: f.write(data))
+
+
+def write_checkpoint(out: Path, save_model: Callable, save_vecnormalize: Callable, info: dict) -> dict:
+    """Write a checkpoint: ``save_model(file)`` and ``save_vecnormalize(file)`` write the two binary
+    files; ``info`` goes to checkpoint.json with their digests. The current checkpoint, if
+    intact, first becomes the previous one. Returns the info written."""
+    if verify_checkpoint(out, LATEST, trust=False, quiet=True) is not None:
+        _copy_checkpoint(out, LATEST, PREVIOUS)
+    info_path, model_path, vn_path = LATEST.paths(out)
+    atomic_write(model_path, save_model)
+    atomic_write(vn_path, save_vecnormalize)
+    info = dict(info, files=[LATEST.model, LATEST.vecnormalize],
+                sha256={"model": sha256_file(model_path), "vecnormalize": sha256_file(vn_path)})
+    write_json(info_path, info)
+    return info
+
+
+# ============================================================================ verifying
+def verify_checkpoint(out: Path, files: CheckpointFiles = LATEST, trust: bool = False,
+                      quiet: bool = False) -> dict | None:
+    """The checkpoint info of ``files`` in ``out`` if its files are intact and the ones this
+    program recorded (their SHA-256 equals the one in the info file). Otherwise RunFolderError
+    naming the file and the problem, or None with ``quiet``. ``trust`` accepts files without a
+    recorded digest (run folders written before digests were recorded)."""
+    try:
+        info_path, model_path, vn_path = files.paths(out)
+        info = read_json(info_path)
+        if not isinstance(info.get("num_timesteps"), int):
+            raise RunFolderError(f"{info_path} is damaged: no integer num_timesteps")
+        digests = info.get("sha256")
+        for role, path in (("model", model_path), ("vecnormalize", vn_path)):
+            if not path.is_file():
+                raise RunFolderError(f"{path} is missing")
+            if isinstance(digests, dict) and role in digests:
+                if sha256_file(path) != digests[role]:
+                    raise RunFolderError(f"{path} does not match the SHA-256 recorded in {info_path} "
+                                         "(truncated, damaged or replaced); refusing to unpickle it")
+            elif not trust:
+                raise RunFolderError(f"{info_path} records no SHA-256 for {path.name}, so it cannot be verified as "
+                                     "written by quadtrack-train; unpickling can run code: pass --trust-checkpoint "
+                                     "if you trust this run folder")
+        return info
+    except RunFolderError:
+        if quiet:
+            return None
+        raise
+
+
+def resume_checkpoint(out: Path, previous: bool, trust: bool) -> dict:
+    """The checkpoint info to resume from (the latest, or with ``previous`` the previous one,
+    which then replaces the latest); RunFolderError with a one-line reason otherwise, which
+    names an intact previous checkpoint when there is one."""
+    if previous:
+        info = verify_checkpoint(out, PREVIOUS, trust)
+        _copy_checkpoint(out, PREVIOUS, LATEST)
+        return info
+    try:
+        return verify_checkpoint(out, LATEST, trust)
+    except RunFolderError as exc:
+        older = verify_checkpoint(out, PREVIOUS, trust, quiet=True)
+        if older is not None:
+            raise RunFolderError(f"{exc}; the previous checkpoint ({older['num_timesteps']:,} steps, "
+                                 f"{PREVIOUS.model}) is intact: add --resume-previous to continue from it") from None
+        raise
+
+
+def trusted_model_files(zip_path: Path, vecnormalize: Path | None, trust: bool) -> tuple[dict | None, Path]:
+    """For export: (checkpoint info, statistics path) of a checkpoint ``zip_path`` whose digest
+    (and that of the statistics, beside it or at ``vecnormalize``) is recorded in its run
+    folder's checkpoint info; RunFolderError if not, unless ``trust`` (info then may be None)."""
+    folder = zip_path.parent
+    files = next((f for f in (LATEST, PREVIOUS) if f.model == zip_path.name), None)
+    vn_path = Path(vecnormalize) if vecnormalize is not None else folder / (files or LATEST).vecnormalize
+    if files is None:
+        if trust:
+            return None, vn_path
+        raise RunFolderError(f"{zip_path} is not the checkpoint of a quadtrack-train run folder ({CHECKPOINT}); "
+                             "unpickling it can run code: pass --trust-checkpoint if you trust it")
+    if trust:
+        return verify_checkpoint(folder, files, trust=True, quiet=True), vn_path
+    info = verify_checkpoint(folder, files)
+    if vn_path != folder / files.vecnormalize and sha256_file(vn_path) != info["sha256"]["vecnormalize"]:
+        raise RunFolderError(f"{vn_path} is not the statistics recorded in {folder / files.info}; "
+                             "pass --trust-checkpoint if you trust it")
+    return info, vn_path
+
+
+def read_verified(path: Path, digest: str | None) -> bytes:
+    """The bytes of ``path``, checked against ``digest`` (when given) after reading, so that what
+    is unpickled is exactly what was verified."""
+    import hashlib
+
+    data = path.read_bytes()
+    if digest is not None and hashlib.sha256(data).hexdigest() != digest:
+        raise RunFolderError(f"{path} changed since it was verified; refusing to unpickle it")
+    return data
+
+
+# ============================================================================ run.json
+def versions() -> dict[str, str | None]:
+    from importlib import metadata
+
+    import quad_envs
+
+    out: dict[str, str | None] = {"python": platform.python_version(), "quad_envs": quad_envs.__version__}
+    for dist in ("quadtrack", "stable-baselines3", "torch", "jax", "jaxlib", "mujoco", "mujoco-mjx", "gymnasium", "numpy"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    out["git_commit"] = _git_commit(Path(quad_envs.__file__).resolve().parent.parent)
+    return out
+
+
+def _git_commit(folder: Path) -> str | None:
+    if not (folder / ".git").exists():
+        return None
+    import subprocess
+
+    try:
+        res = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        return res.stdout.strip() or None if res.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def hardware(device) -> dict[str, Any]:
+    import torch
+
+    info: dict[str, Any] = {
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or None,
+        "cpu_count": os.cpu_count(),
+        "torch_device": str(device),
+        "torch_threads": torch.get_num_threads(),
+        "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+    }
+    if "jax" in sys.modules:  # imported by the mjx backend or by --backend auto's GPU check
+        try:
+            import jax
+
+            info["jax_devices"] = [str(d) for d in jax.devices()]
+        except Exception as exc:  # JAX without a usable backend
+            info["jax_devices"] = f"unavailable ({type(exc).__name__})"
+    else:
+        info["jax_devices"] = "not initialised (cpu backend chosen explicitly)"
+    return info
+
+
+def write_run_info(out: Path, run: dict) -> None:
+    write_json(out / RUN_INFO, run)
+
+
+__all__ = ["CHECKPOINT", "CHECKPOINT_INFO", "LATEST", "POLICY", "PREVIOUS", "RUN_INFO", "RunFolderError",
+           "VECNORMALIZE", "default_out", "has_checkpoint", "hardware", "now", "read_json", "read_verified",
+           "resume_checkpoint", "trusted_model_files", "verify_checkpoint", "versions", "write_checkpoint",
+           "write_run_info"]
