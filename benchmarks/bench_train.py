@@ -51,19 +51,17 @@ def main(argv=None) -> int:
     p.add_argument("extra", nargs="*", help="further quadtrack-train options, after --")
     args = p.parse_args(argv)
 
-    if args.learner != "sb3":
-        p.error("only --learner sb3 exists yet")
     train = _train_module()
     with tempfile.TemporaryDirectory(prefix="quadtrack-bench-") as tmp:
         out = args.keep or Path(tmp) / "run"
-        targs = ["--backend", args.backend, "--trajectories", args.trajectories, "--out", str(out),
+        targs = ["--learner", args.learner, "--backend", args.backend, "--trajectories", args.trajectories, "--out", str(out),
                  "--no-progress-bar", "--no-tensorboard", "--checkpoint-every", str(10**12)]
         if args.num_envs:
             targs += ["--num-envs", str(args.num_envs)]
         if args.steps is None:  # 20 rollouts of the resolved geometry
-            probe = train.build_train_parser().parse_args(targs + list(args.extra))
-            opts, _ = train.resolve_options(probe, train.build_train_parser())
-            args.steps = 20 * opts["num_envs"] * opts["n_steps"]
+            parser = train.build_train_parser()
+            opts = train.resolve_options(parser.parse_args(targs + list(args.extra)), parser).options
+            args.steps = 20 * opts.num_envs * opts.n_steps
         targs += ["--total-steps", str(args.steps)] + list(args.extra)
         train.main(targs)
         run = json.loads((out / "run.json").read_text())

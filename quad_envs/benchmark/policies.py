@@ -87,8 +87,9 @@ def load_policy_spec(policy, env_config=None, trust_checkpoint: bool = False) ->
         if not trust_checkpoint:
             raise UntrustedCheckpointError(
                 f"refusing to load {path}: a Stable-Baselines3 .zip checkpoint is unpickled when loaded and can "
-                f"run arbitrary code; export it to a weights-only file with `quadtrack-train export {path} "
-                "--out policy.npz` and pass that, or pass --trust-checkpoint if you trust where it came from"
+                f"run arbitrary code; if quadtrack-train wrote it into a run folder, export it to a weights-only "
+                f"file with `quadtrack-train export {path} --out policy.npz` (it checks the SHA-256 recorded at "
+                "training time) and pass that; otherwise pass --trust-checkpoint only if you trust where it came from"
             )
         if not path.is_file():
             raise FileNotFoundError(f"policy file not found: {path}")

@@ -1,0 +1,233 @@
+"""quadtrack-train's options (one dataclass, the single source of every default), its parse-time
+errors, the learner dispatch, and the safety of its run folders: nothing is unpickled unless its
+SHA-256 is the one the trainer recorded (or --trust-checkpoint), and a damaged checkpoint gives a
+one-line error and the previous intact one to resume from."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pickle
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+from conftest import train_module  # noqa: E402
+
+train = train_module()
+from quad_envs.agents import options as options_module  # noqa: E402
+from quad_envs.agents.options import PRESETS, TrainOptions  # noqa: E402
+
+
+def parse(argv):
+    parser = train.build_train_parser()
+    return options_module.options_from_given(options_module.given_options(parser.parse_args(argv)))
+
+
+def exit_2(argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exc:
+        train.main([str(a) for a in argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err and not any("Traceback" in line for line in err), err
+    return err[-1]
+
+
+# ------------------------------------------------------------------------------ one source of defaults
+def test_parser_defaults_are_the_dataclass_defaults():
+    assert parse([]) == TrainOptions()
+    parser = train.build_train_parser()
+    flags = {a.dest: a for a in parser._actions if a.option_strings}
+    for f in dataclasses.fields(TrainOptions):
+        if not f.metadata["cli"]:
+            assert f.name not in flags
+            continue
+        action = flags[f.name]
+        assert action.option_strings[0] == "--" + f.name.replace("_", "-")
+        assert options_module.FIELD_DOCS[f.name] in action.help  # the docstring is the help
+        assert "(default: " in action.help
+
+
+def test_every_field_has_a_docstring():
+    assert set(options_module.FIELD_DOCS) == {f.name for f in dataclasses.fields(TrainOptions)}
+    assert all(len(doc) > 5 for doc in options_module.FIELD_DOCS.values())
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_a_preset_changes_only_the_fields_it_names(name):
+    base, preset = TrainOptions(), parse(["--preset", name])
+    changed = {f.name for f in dataclasses.fields(TrainOptions) if getattr(base, f.name) != getattr(preset, f.name)}
+    assert changed == set(PRESETS[name]) | ({"preset"} if name != base.preset else set())
+    for key, value in PRESETS[name].items():
+        assert getattr(preset, key) == value
+    # An option given explicitly wins over the preset.
+    assert parse(["--preset", name, "--gamma", "0.5"]).gamma == 0.5
+
+
+def test_options_are_frozen_and_round_trip_through_run_json():
+    opts = parse(["--net-arch", "64,32", "--seed", "3", "--out", "x"])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        opts.gamma = 0.1
+    record = json.loads(json.dumps(opts.record()))
+    assert "out" not in record and "resume" not in record  # per-invocation flags are not run options
+    assert TrainOptions.from_record(record) == dataclasses.replace(opts, out=None)
+
+
+def test_an_old_run_json_options_dict_is_read():
+    """run.json as written before the options dataclass: a plain dict, lists, no learner field."""
+    old = {"backend": "cpu", "num_envs": 2, "trajectories": "line_x", "trajectory_names": ["line_x"],
+           "reward_variant": "report", "action_mode": "ctbr", "reset_noise": 0.0, "preset": "reference",
+           "n_steps": 32, "gamma": 0.98, "net_arch": [128, 256, 128], "activation": "elu", "seed": 5,
+           "total_steps": 1000, "time_budget": None, "checkpoint_every": 64, "device": "auto",
+           "torch_threads": None, "progress_bar": None, "tensorboard": False, "init_policy": None,
+           "critic_warmup_steps": 0, "target_kl": None, "some_removed_option": 1}
+    opts = TrainOptions.from_record(old)
+    assert opts.learner == "sb3" and opts.net_arch == (128, 256, 128) and opts.trajectory_names == ("line_x",)
+    assert opts.observe_previous_target is False and opts.num_envs == 2 and opts.seed == 5
+
+
+# ------------------------------------------------------------------------------ parse-time errors
+@pytest.mark.parametrize("argv, message", [
+    (["--seed", "-1"], "--seed: must be an integer >= 0, got -1"),
+    (["--gamma", "2"], "(0, 1]"),
+    (["--trajectories", "nope"], "unknown trajectory"),
+    (["--resume-previous"], "--resume-previous goes with --resume"),
+    (["--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
+])
+def test_parse_errors_exit_2_and_leave_no_out_folder(argv, message, tmp_path, capsys):
+    out = tmp_path / "new_run"
+    last = exit_2([*argv, "--out", out], capsys)
+    assert last.startswith("quadtrack-train") and "error:" in last and message in last, last
+    assert not out.exists()
+
+
+def test_jax_learner_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "quad_envs.agents.ppo_jax", None)  # import fails as if not installed
+    out = tmp_path / "run"
+    last = exit_2(["--learner", "jax", "--backend", "cpu", "--trajectories", "line_x", "--out", out], capsys)
+    assert "--learner jax: the JAX learner is not installed" in last
+    assert not out.exists()
+
+
+def test_jax_learner_gets_the_options(monkeypatch, tmp_path):
+    calls = []
+    fake = types.ModuleType("quad_envs.agents.ppo_jax")
+    fake.train = lambda options, out, resume: calls.append((options, out, resume)) or {"status": "finished"}
+    monkeypatch.setitem(sys.modules, "quad_envs.agents.ppo_jax", fake)
+    import quad_envs.agents
+
+    monkeypatch.setattr(quad_envs.agents, "ppo_jax", fake, raising=False)
+    out = tmp_path / "run"
+    assert train.main(["--learner", "jax", "--backend", "cpu", "--num-envs", "4", "--trajectories", "line_x",
+                       "--gamma", "0.9", "--out", str(out)]) == 0
+    (options, got_out, resume), = calls
+    assert isinstance(options, TrainOptions) and options.learner == "jax" and got_out == out and resume is False
+    assert options.gamma == 0.9 and options.num_envs == 4 and options.trajectory_names == ("line_x",)
+
+
+# ------------------------------------------------------------------------------ run folders
+class WritesMarker:
+    """A pickle payload: unpickling it creates the file ``path`` (standing in for any code)."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """A finished 64-step CPU run with a checkpoint at 32 (the previous one) and at 64."""
+    out = tmp_path_factory.mktemp("train") / "run"
+    assert train.main(["--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "64",
+                       "--checkpoint-every", "32", "--trajectories", "line_x", "--out", str(out),
+                       "--no-tensorboard", "--no-progress-bar"]) == 0
+    return out
+
+
+def copy_run(run_dir: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    dst = tmp_path / "run"
+    shutil.copytree(run_dir, dst)
+    return dst
+
+
+def test_checkpoints_record_digests_and_keep_the_previous(run_dir):
+    from quad_envs._files import sha256_file
+
+    latest, prev = (json.loads((run_dir / n).read_text()) for n in ("checkpoint.json", "checkpoint.prev.json"))
+    assert latest["num_timesteps"] == 64 and prev["num_timesteps"] == 32
+    assert latest["sha256"] == {"model": sha256_file(run_dir / "checkpoint.zip"),
+                                "vecnormalize": sha256_file(run_dir / "vecnormalize.pkl")}
+    assert prev["sha256"]["model"] == sha256_file(run_dir / "checkpoint.prev.zip")
+
+
+def test_a_crafted_pickle_is_refused_and_never_runs(run_dir, tmp_path, capsys):
+    run = copy_run(run_dir, tmp_path)
+    marker = tmp_path / "pwned"
+    (run / "vecnormalize.pkl").write_bytes(pickle.dumps(WritesMarker(marker)))
+    for argv in (["export", run, "--out", tmp_path / "p.npz"], ["--resume", "--out", run, "--total-steps", "96"]):
+        last = exit_2(argv, capsys)
+        assert "vecnormalize.pkl does not match the SHA-256" in last, last
+        assert not marker.exists()
+    # The payload is live: with the user's explicit consent it runs (what export did before).
+    assert train.main(["export", str(run), "--out", str(tmp_path / "p.npz"), "--trust-checkpoint"]) == 0
+    assert marker.exists()
+    marker.unlink()
+    # A foreign checkpoint (no run folder record): refused without --trust-checkpoint.
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "model.zip").write_bytes(pickle.dumps(WritesMarker(marker)))
+    last = exit_2(["export", foreign / "model.zip"], capsys)
+    assert "--trust-checkpoint" in last and not marker.exists()
+    # --init-policy reads weights-only files only: a pickle is refused, not run.
+    (tmp_path / "init.npz").write_bytes(pickle.dumps(WritesMarker(marker)))
+    last = exit_2(["--backend", "cpu", "--trajectories", "line_x", "--init-policy", tmp_path / "init.npz",
+                   "--out", tmp_path / "r2"], capsys)
+    assert "--init-policy" in last and not marker.exists()
+
+
+def test_an_old_run_folder_without_digests_resumes_with_trust(run_dir, tmp_path, capsys):
+    run = copy_run(run_dir, tmp_path)
+    for name in ("checkpoint.json", "checkpoint.prev.json"):
+        info = json.loads((run / name).read_text())
+        del info["sha256"]
+        (run / name).write_text(json.dumps(info))
+    last = exit_2(["--resume", "--out", run, "--total-steps", "96"], capsys)
+    assert "records no SHA-256" in last and "--trust-checkpoint" in last
+    assert train.main(["--resume", "--out", str(run), "--total-steps", "96", "--trust-checkpoint"]) == 0
+    assert json.loads((run / "checkpoint.json").read_text())["num_timesteps"] == 96
+    assert train.main(["export", str(run)]) == 0  # the new checkpoint records its digests
+
+
+@pytest.mark.parametrize("damage, name", [("json", "checkpoint.json"), ("zip", "checkpoint.zip")])
+def test_a_damaged_checkpoint_names_the_file_and_offers_the_previous(run_dir, tmp_path, capsys, damage, name):
+    run = copy_run(run_dir, tmp_path)
+    path = run / name
+    if damage == "json":
+        path.write_text(path.read_text()[:40])
+    else:
+        path.write_bytes(path.read_bytes()[:1000])  # truncated
+    last = exit_2(["--resume", "--out", run, "--total-steps", "96"], capsys)
+    assert str(path) in last and "--resume-previous" in last and "32 steps" in last, last
+    assert train.main(["--resume", "--resume-previous", "--out", str(run), "--total-steps", "96"]) == 0
+    run_json = json.loads((run / "run.json").read_text())
+    assert [s["start_steps"] for s in run_json["segments"]] == [0, 32]
+    assert json.loads((run / "checkpoint.json").read_text())["num_timesteps"] == 96
+
+
+def test_damaged_checkpoint_without_an_intact_previous_is_a_one_line_error(run_dir, tmp_path, capsys):
+    run = copy_run(run_dir, tmp_path)
+    (run / "checkpoint.json").write_text("{not json")
+    (run / "checkpoint.prev.json").write_text("[]")
+    last = exit_2(["--resume", "--out", run], capsys)
+    assert "checkpoint.json is damaged" in last and "--resume-previous" not in last
+    last = exit_2(["--resume", "--resume-previous", "--out", run], capsys)
+    assert "checkpoint.prev.json is damaged" in last
