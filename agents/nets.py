@@ -1,5 +1,6 @@
-"""The torch side of the policy-file activations: one table keyed by the names of
-:data:`quad_envs.benchmark.policy_file.ACTIVATIONS`. torch is imported only when a function runs."""
+"""The policy-file activations in torch and JAX: one table per framework, keyed by the names of
+:data:`quad_envs.benchmark.policy_file.ACTIVATIONS` (the numpy one). torch / JAX are imported only
+when a function runs."""
 
 from __future__ import annotations
 
@@ -26,3 +27,17 @@ def activation_name(module) -> str | None:
         if type(module).__name__ == cls_name and getattr(module, "alpha", 1.0) == 1.0:
             return name
     return None
+
+
+JAX_ACTIVATIONS = {"elu": "elu", "tanh": "tanh", "relu": "relu"}
+"""Policy-file activation name -> ``jax.nn`` function name (for the JAX learner)."""
+assert set(JAX_ACTIVATIONS) == set(ACTIVATIONS), "every policy-file activation needs its JAX function"
+
+
+def jax_activation(name: str):
+    """The ``jax.nn`` function of a policy-file activation name."""
+    import jax
+
+    if name not in JAX_ACTIVATIONS:
+        raise ValueError(f"unknown activation {name!r}; known: {sorted(JAX_ACTIVATIONS)}")
+    return getattr(jax.nn, JAX_ACTIVATIONS[name])

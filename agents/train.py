@@ -103,17 +103,21 @@ class Resolved:
     checkpoint: dict | None = None
 
 
-def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOptions:
-    """Fill the options whose default depends on others (backend, num_envs, n_steps, warm start)."""
+def _trajectory_names(spec: str, parser: argparse.ArgumentParser) -> list[str]:
     from quad_envs.dataset import resolve_trajectories
 
-    spec = opts.trajectories
     try:
         names = resolve_trajectories(trajectory_spec(spec))
     except (ValueError, FileNotFoundError, OSError, KeyError) as exc:
         parser.error(f"--trajectories {spec!r}: {exc}".splitlines()[0])
     if not names:
         parser.error(f"--trajectories {spec!r} selects no trajectory")
+    return names
+
+
+def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOptions:
+    """Fill the options whose default depends on others (backend, num_envs, n_steps, warm start)."""
+    names = _trajectory_names(opts.trajectories, parser)
     backend = opts.backend
     if backend == "auto":
         backend = "mjx" if _jax_usable() else "cpu"
@@ -160,6 +164,8 @@ def _resolve_resume(given: dict, parser: argparse.ArgumentParser) -> Resolved:
             print(f"{PROG}: warning: --{key.replace('_', '-')} {value!r} ignored: the run in {out} was started with "
                   f"{getattr(recorded, key)!r} and resumes with its recorded options", file=sys.stderr)
     opts = dataclasses.replace(recorded, **control)
+    if opts.trajectory_names is None:  # a run.json that records only the spec
+        opts = dataclasses.replace(opts, trajectory_names=tuple(_trajectory_names(opts.trajectories, parser)))
     checkpoint = None
     if opts.learner == "sb3":
         try:
@@ -232,7 +238,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 __all__ = ["PRESETS", "Resolved", "TrainOptions", "build_export_parser", "build_imitate_parser", "build_model",
-           "build_train_parser", "export_checkpoint", "init_policy_problem", "kl_adaptive_lr", "load_init_policy",
+           "build_train_parser", "export_checkpoint", "init_policy_problem", "load_init_policy",
            "main", "preset_options", "resolve_options"]
 
 if __name__ == "__main__":
