@@ -387,12 +387,13 @@ def behaviour_clone(
             + (f"; learner MSE on the new data before refit {stats['learner_mse_on_new_data']:.4f}"
                if "learner_mse_on_new_data" in stats else ""))
     from quad_envs.dataset import resolve_trajectories
+    from quad_envs.task.config import TaskConfig
 
     policy.meta = {
         "env": {
             "observe_previous_target": bool(observe_previous_target),
-            "n_targets": 3,
-            "action_mode": "ctbr",
+            "n_targets": TaskConfig().n_targets,
+            "action_mode": "ctbr",  # collect_dagger's env: the default action mode
             "trajectories": resolve_trajectories(trajectories),
             "reset_noise": reset_noise,
         },

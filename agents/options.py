@@ -86,6 +86,7 @@ def _opt(default, group: str, *, type: Callable | None = None, choices: Sequence
     return field(default=default, metadata=meta)
 
 
+PPO = "PPO (each overrides the preset)"  # a group of options
 LEARNERS = ("sb3", "jax")
 BACKENDS = ("auto", "mjx", "cpu")
 MJX_DEFAULT_ENVS = 1000
@@ -101,9 +102,11 @@ class TrainOptions:
     """Every option of a training run. The defaults are the reference (report Table I) on 1000
     MJX envs; ``--preset reference_script`` changes the fields in :data:`PRESETS`."""
 
-    # ---------------------------------------------------------------- environment
-    learner: str = _opt("sb3", "environment", choices=LEARNERS)
+    # ---------------------------------------------------------------- learner
+    learner: str = _opt("sb3", "learner", choices=LEARNERS)
     """PPO implementation: sb3 (Stable-Baselines3, torch) or jax (quad_envs.agents.ppo_jax, on the MJX batch)"""
+
+    # ---------------------------------------------------------------- environment
     backend: str = _opt("auto", "environment", choices=BACKENDS)
     """mjx: one batched MJX env (JAX); cpu: MuJoCo envs in subprocesses; auto: mjx, on the GPU when JAX sees
     one, else on the CPU (measured ~10x faster end to end than the cpu backend on a 2-core machine); cpu only
@@ -145,51 +148,51 @@ class TrainOptions:
     function fits before the policy moves"""
 
     # ---------------------------------------------------------------- PPO
-    preset: str = _opt("reference", "PPO (each overrides the preset)", choices=("reference", "reference_script"))
+    preset: str = _opt("reference", PPO, choices=("reference", "reference_script"))
     """reference: report Table I; reference_script: the training script's variants (gamma 0.975, lr 1e-3
     KL-adaptive, ent_coef 0.05)"""
-    n_steps: int | None = _opt(None, "PPO (each overrides the preset)", type=positive_int, metavar="N",
+    n_steps: int | None = _opt(None, PPO, type=positive_int, metavar="N",
                                default_text=f"{REFERENCE_N_STEPS} on mjx; max({REFERENCE_N_STEPS}, "
                                f"{CPU_ROLLOUT_SAMPLES} // num_envs) on cpu")
     """rollout length per env"""
-    gamma: float = _opt(0.98, "PPO (each overrides the preset)", type=unit_float)
+    gamma: float = _opt(0.98, PPO, type=unit_float)
     """discount"""
-    gae_lambda: float = _opt(0.95, "PPO (each overrides the preset)", type=unit_float)
+    gae_lambda: float = _opt(0.95, PPO, type=unit_float)
     """GAE lambda"""
-    learning_rate: float = _opt(3e-4, "PPO (each overrides the preset)", type=positive_float, metavar="LR")
+    learning_rate: float = _opt(3e-4, PPO, type=positive_float, metavar="LR")
     """Adam learning rate"""
-    lr_schedule: str = _opt("constant", "PPO (each overrides the preset)", choices=("constant", "kl_adaptive"))
+    lr_schedule: str = _opt("constant", PPO, choices=("constant", "kl_adaptive"))
     """constant, or skrl-style KL-adaptive after each update"""
-    kl_threshold: float = _opt(0.016, "PPO (each overrides the preset)", type=positive_float)
+    kl_threshold: float = _opt(0.016, PPO, type=positive_float)
     """KL-adaptive target: lr / 1.5 above 2x, lr x 1.5 below 1/2 of it"""
-    ent_coef: float = _opt(0.01, "PPO (each overrides the preset)", type=nonneg_float)
+    ent_coef: float = _opt(0.01, PPO, type=nonneg_float)
     """entropy coefficient"""
-    vf_coef: float = _opt(0.5, "PPO (each overrides the preset)", type=positive_float)
+    vf_coef: float = _opt(0.5, PPO, type=positive_float)
     """value-loss coefficient"""
-    clip_range: float = _opt(0.2, "PPO (each overrides the preset)", type=positive_float)
+    clip_range: float = _opt(0.2, PPO, type=positive_float)
     """policy ratio clip"""
-    clip_range_vf: float = _opt(0.2, "PPO (each overrides the preset)", type=nonneg_float)
+    clip_range_vf: float = _opt(0.2, PPO, type=nonneg_float)
     """value clip around the old value, in normalised-reward units; 0 disables"""
-    n_epochs: int = _opt(8, "PPO (each overrides the preset)", type=positive_int)
+    n_epochs: int = _opt(8, PPO, type=positive_int)
     """epochs per update"""
-    mini_batches: int = _opt(8, "PPO (each overrides the preset)", type=positive_int)
+    mini_batches: int = _opt(8, PPO, type=positive_int)
     """mini-batches per epoch: batch_size = num_envs * n_steps / this"""
-    max_grad_norm: float = _opt(1.0, "PPO (each overrides the preset)", type=positive_float)
+    max_grad_norm: float = _opt(1.0, PPO, type=positive_float)
     """gradient-norm clip"""
-    target_kl: float | None = _opt(None, "PPO (each overrides the preset)", type=positive_float, metavar="KL",
+    target_kl: float | None = _opt(None, PPO, type=positive_float, metavar="KL",
                                    default_text="none, as the reference")
     """early stop: end an update's epochs once its approx_kl exceeds 1.5 x KL; a guard for fine-tuning a
     warm-started actor"""
-    net_arch: tuple[int, ...] = _opt((128, 256, 128), "PPO (each overrides the preset)", type=layer_sizes,
+    net_arch: tuple[int, ...] = _opt((128, 256, 128), PPO, type=layer_sizes,
                                      metavar="W,W,...")
     """hidden widths of the policy and of the (separate) value MLP"""
-    activation: str = _opt("elu", "PPO (each overrides the preset)", choices=tuple(ACTIVATIONS))
+    activation: str = _opt("elu", PPO, choices=tuple(ACTIVATIONS))
     """hidden activation"""
-    norm_obs: bool = _opt(True, "PPO (each overrides the preset)", flag="bool")
+    norm_obs: bool = _opt(True, PPO, flag="bool")
     """running observation normalisation (VecNormalize)"""
-    norm_reward: bool = _opt(True, "PPO (each overrides the preset)", flag="bool")
+    norm_reward: bool = _opt(True, PPO, flag="bool")
     """running reward normalisation, standing in for skrl's value normalisation"""
-    clip_obs: float = _opt(OBS_CLIP, "PPO (each overrides the preset)", type=positive_float)
+    clip_obs: float = _opt(OBS_CLIP, PPO, type=positive_float)
     """clip of normalised observations"""
 
     # ---------------------------------------------------------------- run
@@ -267,7 +270,10 @@ def preset_options(name: str = "reference", **changes) -> TrainOptions:
 
 def _field_docs(cls) -> dict[str, str]:
     """The docstring under each field of a dataclass (the help texts), read from its source."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError):  # no source shipped: the help shows field names only
+        return {f.name: f.name.replace("_", " ") for f in fields(cls)}
     body = tree.body[0].body
     docs = {}
     for node, nxt in zip(body, body[1:]):

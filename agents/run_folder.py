@@ -97,8 +97,8 @@ def _copy_checkpoint(out: Path, src: CheckpointFiles, dst: CheckpointFiles) -> N
 def write_checkpoint(out: Path, save_model: Callable, save_vecnormalize: Callable, info: dict) -> dict:
     """Write a checkpoint: ``save_model(file)`` and ``save_vecnormalize(file)`` write the two binary
     files; ``info`` goes to checkpoint.json with their digests. The current checkpoint, if
-    intact, first becomes the previous one. Returns the info written."""
-    if verify_checkpoint(out, LATEST, trust=False, quiet=True) is not None:
+    intact (copying unpickles nothing), first becomes the previous one. Returns the info written."""
+    if verify_checkpoint(out, LATEST, trust=True, quiet=True) is not None:
         _copy_checkpoint(out, LATEST, PREVIOUS)
     info_path, model_path, vn_path = LATEST.paths(out)
     atomic_write(model_path, save_model)

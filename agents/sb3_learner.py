@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from quad_envs.agents.options import DEFAULT_INIT_OBS_COUNT, PROG, TrainOptions
-from quad_envs.agents.run_folder import (CHECKPOINT, POLICY, RUN_INFO, hardware, now, read_json, read_verified,
+from quad_envs.agents.run_folder import (CHECKPOINT, POLICY, RUN_INFO, RunFolderError, hardware, now, read_json, read_verified,
                                          versions, write_checkpoint, write_run_info)
 
 
@@ -216,10 +216,17 @@ def _load_checkpoint(s: Session, ckpt: dict, device: str, seed: int):
     from quad_envs.agents.run_folder import VECNORMALIZE
 
     digests = ckpt.get("sha256") or {}
-    s.venv = pickle.loads(read_verified(s.out / VECNORMALIZE, digests.get("vecnormalize")))
-    s.venv.set_venv(s.timer)
-    s.venv.training = True
-    model = PPO.load(io.BytesIO(read_verified(s.out / CHECKPOINT, digests.get("model"))), env=s.venv, device=device)
+    path = s.out / VECNORMALIZE
+    try:
+        s.venv = pickle.loads(read_verified(path, digests.get("vecnormalize")))
+        s.venv.set_venv(s.timer)
+        s.venv.training = True
+        path = s.out / CHECKPOINT
+        model = PPO.load(io.BytesIO(read_verified(path, digests.get("model"))), env=s.venv, device=device)
+    except RunFolderError:
+        raise
+    except Exception as exc:  # a damaged file let through by --trust-checkpoint: pickle, zipfile, torch errors
+        raise RunFolderError(f"{path} cannot be loaded ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") from None
     model.set_random_seed(seed)
     if s.opts.lr_schedule == "kl_adaptive" and "learning_rate" in ckpt:
         set_learning_rate(model, float(ckpt["learning_rate"]))

@@ -227,6 +227,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             run = run_training(opts, out, opts.resume, t_invocation, command=[PROG, *argv],
                                checkpoint=resolved.checkpoint)
+    except RunFolderError as exc:  # a trusted checkpoint that does not load
+        parser.error(f"--resume: {exc}")
     except BaseException:
         if created and out.is_dir() and not any(out.iterdir()):
             out.rmdir()  # leave no empty run folder behind

@@ -202,6 +202,11 @@ def test_an_old_run_folder_without_digests_resumes_with_trust(run_dir, tmp_path,
         (run / name).write_text(json.dumps(info))
     last = exit_2(["--resume", "--out", run, "--total-steps", "96"], capsys)
     assert "records no SHA-256" in last and "--trust-checkpoint" in last
+    good = (run / "checkpoint.zip").read_bytes()
+    (run / "checkpoint.zip").write_bytes(good[:1000])  # truncated, and no digest to tell
+    last = exit_2(["--resume", "--out", run, "--total-steps", "96", "--trust-checkpoint"], capsys)
+    assert f"{run / 'checkpoint.zip'} cannot be loaded" in last, last
+    (run / "checkpoint.zip").write_bytes(good)
     assert train.main(["--resume", "--out", str(run), "--total-steps", "96", "--trust-checkpoint"]) == 0
     assert json.loads((run / "checkpoint.json").read_text())["num_timesteps"] == 96
     assert train.main(["export", str(run)]) == 0  # the new checkpoint records its digests
