@@ -104,7 +104,7 @@ class TrainOptions:
 
     # ---------------------------------------------------------------- learner
     learner: str = _opt("sb3", "learner", choices=LEARNERS)
-    """PPO implementation: sb3 (Stable-Baselines3, torch) or jax (quad_envs.agents.ppo_jax, on the MJX batch)"""
+    """PPO implementation: sb3 (Stable-Baselines3, torch) or jax (quad_envs.agents.jax_learner, on the MJX batch)"""
 
     # ---------------------------------------------------------------- environment
     backend: str = _opt("auto", "environment", choices=BACKENDS)

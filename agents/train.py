@@ -7,11 +7,11 @@
     quadtrack-train export runs/20250101-120000 --out policy.npz
     quadtrack-train imitate --out bc.npz                 # clone the classical controller (DAgger)
     quadtrack-train --observe-previous-target --init-policy bc.npz --critic-warmup-steps 200_000
-    quadtrack-train --learner jax                        # the JAX PPO (quad_envs.agents.ppo_jax)
+    quadtrack-train --learner jax                        # the JAX PPO (quad_envs.agents.jax_learner)
 
 Every option and default is a field of :class:`quad_envs.agents.options.TrainOptions`; this module
 checks them (one-line errors, exit 2, before anything is written) and hands them to a learner:
-:mod:`quad_envs.agents.sb3_learner` (Stable-Baselines3) or ``quad_envs.agents.ppo_jax``.
+:mod:`quad_envs.agents.sb3_learner` (Stable-Baselines3) or :mod:`quad_envs.agents.jax_learner`.
 
 A run folder (``--out``) receives ``checkpoint.zip`` (SB3 model), ``vecnormalize.pkl``
 (running statistics), ``checkpoint.json`` (with the SHA-256 of both), the previous checkpoint
@@ -87,10 +87,11 @@ def _jax_usable() -> bool:
 
 
 def jax_learner():
-    """The JAX PPO module, or ImportError when it (or JAX) is not installed."""
-    from quad_envs.agents import ppo_jax
+    """The JAX learner's module (``train(options, out, resume)``), or ImportError when it (or
+    JAX, optax) is not installed."""
+    from quad_envs.agents import jax_learner as module
 
-    return ppo_jax
+    return module
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,16 +145,20 @@ def _resolve_resume(given: dict, parser: argparse.ArgumentParser) -> Resolved:
     if given.get("out") is None:
         parser.error("--resume needs --out DIR, the folder of the run to continue")
     out = Path(given["out"])
-    if not (has_checkpoint(out) or has_checkpoint(out, PREVIOUS)):
-        parser.error(f"--resume: no checkpoint in {out} (needs {CHECKPOINT}, {VECNORMALIZE} and {CHECKPOINT_INFO})")
+    no_checkpoint = f"--resume: no checkpoint in {out} (needs {CHECKPOINT}, {VECNORMALIZE} and {CHECKPOINT_INFO})"
+    sb3_checkpoint = has_checkpoint(out) or has_checkpoint(out, PREVIOUS)
     if not (out / RUN_INFO).is_file():
-        parser.error(f"--resume: {out / RUN_INFO} is missing, so the run's options are unknown")
+        parser.error(f"--resume: {out / RUN_INFO} is missing, so the run's options are unknown"
+                     if sb3_checkpoint else no_checkpoint)
     try:
-        recorded = TrainOptions.from_record(read_json(out / RUN_INFO)["options"])
+        run = read_json(out / RUN_INFO)
+        recorded = TrainOptions.from_record({"learner": run.get("learner", "sb3"), **run["options"]})
     except RunFolderError as exc:
         parser.error(f"--resume: {exc}")
     except (KeyError, TypeError, AttributeError) as exc:
         parser.error(f"--resume: cannot read the options in {out / RUN_INFO} ({type(exc).__name__}: {exc})")
+    if recorded.learner == "sb3" and not sb3_checkpoint:
+        parser.error(no_checkpoint)
     control = {}
     for key, value in given.items():
         if key in ("out", "resume", "resume_previous", "trust_checkpoint") or key in RUN_CONTROL:
@@ -221,7 +226,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     created = not out.exists()
     try:
         if opts.learner == "jax":
-            run = jax_learner().train(opts, out, opts.resume)
+            module = jax_learner()
+            try:
+                run = module.train(opts, out, opts.resume)
+            except getattr(module, "CheckpointError", ()) as exc:
+                parser.error(f"--resume: {exc}")
         else:
             from quad_envs.agents.sb3_learner import run_training
 

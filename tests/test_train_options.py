@@ -107,7 +107,7 @@ def test_parse_errors_exit_2_and_leave_no_out_folder(argv, message, tmp_path, ca
 
 
 def test_jax_learner_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):
-    monkeypatch.setitem(sys.modules, "quad_envs.agents.ppo_jax", None)  # import fails as if not installed
+    monkeypatch.setitem(sys.modules, "quad_envs.agents.jax_learner", None)  # import fails as if not installed
     out = tmp_path / "run"
     last = exit_2(["--learner", "jax", "--backend", "cpu", "--trajectories", "line_x", "--out", out], capsys)
     assert "--learner jax: the JAX learner is not installed" in last
@@ -116,12 +116,12 @@ def test_jax_learner_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):
 
 def test_jax_learner_gets_the_options(monkeypatch, tmp_path):
     calls = []
-    fake = types.ModuleType("quad_envs.agents.ppo_jax")
+    fake = types.ModuleType("quad_envs.agents.jax_learner")
     fake.train = lambda options, out, resume: calls.append((options, out, resume)) or {"status": "finished"}
-    monkeypatch.setitem(sys.modules, "quad_envs.agents.ppo_jax", fake)
+    monkeypatch.setitem(sys.modules, "quad_envs.agents.jax_learner", fake)
     import quad_envs.agents
 
-    monkeypatch.setattr(quad_envs.agents, "ppo_jax", fake, raising=False)
+    monkeypatch.setattr(quad_envs.agents, "jax_learner", fake, raising=False)
     out = tmp_path / "run"
     assert train.main(["--learner", "jax", "--backend", "cpu", "--num-envs", "4", "--trajectories", "line_x",
                        "--gamma", "0.9", "--out", str(out)]) == 0
