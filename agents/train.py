@@ -89,9 +89,9 @@ def _jax_usable() -> bool:
 def jax_learner():
     """The JAX learner's module (``train(options, out, resume)``), or ImportError when it (or
     JAX, optax) is not installed."""
-    from quad_envs.agents import jax_learner as module
+    import importlib
 
-    return module
+    return importlib.import_module("quad_envs.agents.jax_learner")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,7 +120,11 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
     """Fill the options whose default depends on others (backend, num_envs, n_steps, warm start)."""
     names = _trajectory_names(opts.trajectories, parser)
     backend = opts.backend
-    if backend == "auto":
+    if opts.learner == "jax":  # the JAX learner steps the MJX batch inside its compiled rollout
+        if backend == "cpu":
+            parser.error("--learner jax runs on the MJX batch; --backend cpu is for --learner sb3")
+        backend = "mjx"
+    elif backend == "auto":
         backend = "mjx" if _jax_usable() else "cpu"
     num_envs = opts.num_envs or (MJX_DEFAULT_ENVS if backend == "mjx" else min(os.cpu_count() or 1, CPU_MAX_DEFAULT_ENVS))
     n_steps = opts.n_steps or (REFERENCE_N_STEPS if backend == "mjx"

@@ -107,9 +107,12 @@ def test_parse_errors_exit_2_and_leave_no_out_folder(argv, message, tmp_path, ca
 
 
 def test_jax_learner_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):
+    import quad_envs.agents
+
     monkeypatch.setitem(sys.modules, "quad_envs.agents.jax_learner", None)  # import fails as if not installed
+    monkeypatch.delattr(quad_envs.agents, "jax_learner", raising=False)
     out = tmp_path / "run"
-    last = exit_2(["--learner", "jax", "--backend", "cpu", "--trajectories", "line_x", "--out", out], capsys)
+    last = exit_2(["--learner", "jax", "--trajectories", "line_x", "--out", out], capsys)
     assert "--learner jax: the JAX learner is not installed" in last
     assert not out.exists()
 
@@ -123,11 +126,12 @@ def test_jax_learner_gets_the_options(monkeypatch, tmp_path):
 
     monkeypatch.setattr(quad_envs.agents, "jax_learner", fake, raising=False)
     out = tmp_path / "run"
-    assert train.main(["--learner", "jax", "--backend", "cpu", "--num-envs", "4", "--trajectories", "line_x",
+    assert train.main(["--learner", "jax", "--num-envs", "4", "--trajectories", "line_x",
                        "--gamma", "0.9", "--out", str(out)]) == 0
     (options, got_out, resume), = calls
     assert isinstance(options, TrainOptions) and options.learner == "jax" and got_out == out and resume is False
     assert options.gamma == 0.9 and options.num_envs == 4 and options.trajectory_names == ("line_x",)
+    assert options.backend == "mjx" and options.n_steps == 16
 
 
 # ------------------------------------------------------------------------------ run folders
