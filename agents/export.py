@@ -62,10 +62,10 @@ def normalisation_of(vecnorm) -> tuple[Any, float, float]:
 
 def n_targets_of(n_obs: int, observe_previous_target: bool) -> int | None:
     """The number of future targets an observation of size ``n_obs`` holds, or None if no
-    layout of :func:`quad_envs.task.tracking.obs_size` has that size."""
-    from quad_envs.task.tracking import obs_size
+    :class:`quad_envs.task.observation.ObsLayout` has that size."""
+    from quad_envs.task.observation import ObsLayout
 
-    return next((k for k in range(1, n_obs + 1) if obs_size(k, observe_previous_target) == n_obs), None)
+    return next((k for k in range(1, n_obs + 1) if ObsLayout(k, observe_previous_target).size == n_obs), None)
 
 
 def export_meta(model, opts: TrainOptions | None, run_id: str | None, checkpoint: str | None) -> dict:

@@ -14,10 +14,10 @@ or ``quadtrack-train imitate --out bc.npz`` (agents/train.py). The steps:
 1. :func:`collect_dagger` flies the CPU env. At every step it records the observation and the
    expert's action there; it *executes* the expert's action with probability ``beta``, else
    the learner's (DAgger), plus temporally correlated Gaussian noise so that the data also
-   covers states a little off the expert's path. The expert is fed the reference's
-   19-number observation (the first ``3 k + 10`` entries; with ``observe_previous_target``
-   the learner additionally sees the previous target, which the controller reconstructs from
-   memory) and is reset at every episode start.
+   covers states a little off the expert's path. The expert reads the same observation
+   through the env's :class:`~quad_envs.task.observation.ObsLayout` (it ignores the previous
+   target that ``observe_previous_target`` adds, which it reconstructs from memory) and is
+   reset at every episode start.
 2. :func:`fit_mlp` regresses the (clipped) expert actions on the observations, normalised
    with the data's mean and variance (stored as the policy's ``obs_mean`` / ``obs_var``,
    clip 10, epsilon 1e-8: the convention of ``VecNormalize``), by mean squared error with a
@@ -70,11 +70,10 @@ class DaggerActor:
     else the learner's, plus AR(1) exploration noise, clipped to [-1, 1]. ``reset()`` starts an
     episode: it draws the episode's noise std from [0, action_noise] and resets both policies."""
 
-    def __init__(self, expert, learner, rng, action_noise: float, noise_correlation: float, n_expert_obs: int):
+    def __init__(self, expert, learner, rng, action_noise: float, noise_correlation: float):
         self.expert, self.learner, self.rng = expert, learner, rng
         self.action_noise, self.noise_correlation = float(action_noise), float(noise_correlation)
         self.innovation = math.sqrt(1.0 - noise_correlation**2)
-        self.n_expert_obs = int(n_expert_obs)
         self.beta = 1.0
         self.observations: list[np.ndarray] = []
         self.labels: list[np.ndarray] = []
@@ -91,7 +90,7 @@ class DaggerActor:
                 policy.reset()
 
     def __call__(self, obs) -> np.ndarray:
-        a_exp = np.asarray(self.expert(obs[: self.n_expert_obs]), dtype=np.float32)
+        a_exp = np.asarray(self.expert(obs), dtype=np.float32)
         self.observations.append(obs)
         self.labels.append(a_exp)
         if self.learner is None or self.beta >= 1.0 or self.rng.random() < self.beta:
@@ -146,8 +145,6 @@ def collect_dagger(
     from quad_envs.benchmark.evaluate import episode_steps, start_episode
     from quad_envs.dataset import resolve_trajectories
     from quad_envs.runtimes.cpu_env import QuadTrackEnv
-    from quad_envs.task.tracking import obs_size
-
     episodes_per_trajectory = int(episodes_per_trajectory)
     if episodes_per_trajectory < 1:
         raise ValueError(f"episodes_per_trajectory must be >= 1, got {episodes_per_trajectory}")
@@ -158,8 +155,7 @@ def collect_dagger(
                        observe_previous_target=observe_previous_target)
     if expert is None:
         expert = BaselineController.from_env_config(env.config)
-    actor = DaggerActor(expert, learner, np.random.default_rng(seed), action_noise, noise_correlation,
-                        n_expert_obs=obs_size(env.config.task.n_targets))  # the expert reads the reference's
+    actor = DaggerActor(expert, learner, np.random.default_rng(seed), action_noise, noise_correlation)
     n_episodes = len(specs) * episodes_per_trajectory
     counts = {"episodes": 0, "completed": 0, "crashed": 0, "steps": 0, "expert_steps": 0}
     t0 = time.perf_counter()

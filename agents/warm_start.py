@@ -11,14 +11,15 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
     """Why the policy file at ``path`` cannot start this run's actor, or None if it can."""
     from quad_envs.benchmark.policy_file import load_policy
     from quad_envs.task.config import TaskConfig
-    from quad_envs.task.tracking import obs_size
+    from quad_envs.task.control import ACTION_SIZE
+    from quad_envs.task.observation import ObsLayout
 
     try:
         policy = load_policy(path)
     except (OSError, ValueError) as exc:
         return " ".join(str(exc).split())
     prev = bool(opts.observe_previous_target)
-    n_obs = obs_size(TaskConfig().n_targets, prev)
+    n_obs = ObsLayout(TaskConfig().n_targets, prev).size
     env_meta = policy.meta.get("env") or {}
     if policy.obs_size != n_obs:
         hint = ""
@@ -27,9 +28,8 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
         elif prev and env_meta.get("observe_previous_target") is False:
             hint = " (it was made without observe_previous_target: drop --observe-previous-target)"
         return f"it takes observations of size {policy.obs_size}, the run's are {n_obs}{hint}"
-    n_act = 4  # every action mode has 4 entries (rates + thrust, rotor thrusts, torque + thrust)
-    if policy.action_size != n_act:
-        return f"it outputs {policy.action_size} actions, the run's action space has {n_act}"
+    if policy.action_size != ACTION_SIZE:
+        return f"it outputs {policy.action_size} actions, the run's action space has {ACTION_SIZE}"
     hidden = [w.shape[0] for w in policy.weights[:-1]]
     if hidden != list(opts.net_arch):
         return f"its hidden layers are {hidden}, the run's --net-arch is {list(opts.net_arch)}"

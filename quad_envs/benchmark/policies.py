@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 import numpy as np
 from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON
+from quad_envs.task.control import ACTION_SIZE
 from quad_envs.benchmark.results import PRETRAINED_FILE, UntrustedCheckpointError
 
 POLICY_ENTRY_POINTS = "quadtrack.policies"
@@ -126,7 +127,7 @@ def policy_env_kwargs(policy) -> dict[str, Any]:
 
 def _check_action(action, name: str) -> np.ndarray:
     arr = np.asarray(action, dtype=np.float64)
-    if arr.shape != (4,):
-        raise ValueError(f"policy returned an action of shape {arr.shape} on {name}; expected shape (4,) "
+    if arr.shape != (ACTION_SIZE,):
+        raise ValueError(f"policy returned an action of shape {arr.shape} on {name}; expected shape ({ACTION_SIZE},) "
                          "(body rates x, y, z and collective thrust, each in [-1, 1])")
     return arr

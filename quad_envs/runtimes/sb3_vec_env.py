@@ -11,18 +11,18 @@ from __future__ import annotations
 import time
 from typing import Any, Sequence
 
-import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from quad_envs.runtimes.mjx_batch import METRIC_KEYS, MjxBatch
-from quad_envs.task.tracking import OBS_BOUND
+from quad_envs.runtimes.mjx_batch import MjxBatch
+from quad_envs.runtimes.spaces import spaces
+from quad_envs.task.control import ACTION_SIZE
+from quad_envs.task.tracking import METRIC_KEYS
 
 
 class MjxSB3VecEnv(VecEnv):
     def __init__(self, batch: MjxBatch):
-        obs_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (batch.obs_size,), np.float32)
-        act_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        obs_space, act_space = spaces(batch.config)
         self.render_mode = None
         super().__init__(batch.num_envs, obs_space, act_space)
         self.batch = batch
@@ -32,13 +32,18 @@ class MjxSB3VecEnv(VecEnv):
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if getattr(self, "_seeds", None) and self._seeds[0] is not None else None
-        obs = self.batch.reset(seed)
+        options = getattr(self, "_options", None) or [{}]
+        if hasattr(self, "_reset_options"):  # set_options(...) applies to the next reset only
+            self._reset_options()
+        if any(o != options[0] for o in options):
+            raise ValueError("the MJX batch takes one set of reset options for all its envs")
+        obs = self.batch.reset(seed, options[0] or None)  # set_options({"trajectory": ...})
         if hasattr(self, "_reset_seeds"):
             self._reset_seeds()
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, 4)
+        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, ACTION_SIZE)
 
     def step_wait(self):
         out = self.batch.step(self._actions)
