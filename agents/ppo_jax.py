@@ -28,10 +28,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from quad_envs.benchmark.policy_file import MLPPolicy
+from quad_envs.agents.nets import JAX_ACTIVATIONS, jax_activation
+from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON, MLPPolicy
 
-ACTIVATIONS = {"elu": jax.nn.elu, "tanh": jnp.tanh, "relu": jax.nn.relu}
-OBS_CLIP_DEFAULT, NORM_EPS = 10.0, 1e-8
+ACTIVATIONS = {name: jax_activation(name) for name in JAX_ACTIVATIONS}  # keyed by the policy file's names
+OBS_CLIP_DEFAULT, NORM_EPS = OBS_CLIP, OBS_EPSILON
 KL_FACTOR, LR_FACTOR, MIN_LR, MAX_LR = 2.0, 1.5, 1e-6, 1e-2  # skrl's KLAdaptiveLR
 
 

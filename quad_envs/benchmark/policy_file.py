@@ -36,6 +36,7 @@ ACTIVATIONS = {
     "tanh": np.tanh,
     "relu": lambda x: np.maximum(x, 0),
 }
+"""The hidden activations a policy file may name; every framework's table is keyed by these names."""
 
 
 class PolicyFileError(ValueError):
