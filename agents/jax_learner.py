@@ -51,6 +51,8 @@ def _get(options, name, default=None):
 
 
 def options_dict(options) -> dict:
+    if hasattr(options, "record"):  # TrainOptions
+        return options.record()
     if dataclasses.is_dataclass(options):
         return dataclasses.asdict(options)
     return dict(options) if isinstance(options, dict) else dict(vars(options))
@@ -64,13 +66,10 @@ def make_learner(options, devices: int | None = None):
 
     settings = PPOSettings.from_options(options)
     env_kwargs = {k: _get(options, k) for k in ENV_KEYS if _get(options, k) is not None}
-    config = None
-    if _get(options, "reward_scales") is not None:  # custom weights of the variant's terms
-        from quad_envs.task.config import EnvConfig, RewardConfig
-
-        config = EnvConfig(reward=RewardConfig(env_kwargs.pop("reward_variant", "report"), dict(_get(options, "reward_scales"))))
-    env = MjxQuadTrack(_get(options, "trajectories", "train"), config=config, physics=_get(options, "physics", "mjx"),
-                       **env_kwargs)
+    if _get(options, "reward_scales"):  # ((term, weight), ...) or a mapping
+        env_kwargs["reward_scales"] = dict(_get(options, "reward_scales"))
+    env = MjxQuadTrack(_get(options, "trajectory_names") or _get(options, "trajectories", "train"),
+                       physics=_get(options, "physics", "mjx"), **env_kwargs)
     reset_fn, step_fn = batched(env)
     n_dev = devices or _get(options, "devices") or len(jax.local_devices())
     if n_dev > len(jax.local_devices()):

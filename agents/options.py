@@ -72,6 +72,23 @@ def layer_sizes(text: str) -> tuple[int, ...]:
     return sizes
 
 
+def reward_scales(text: str) -> tuple[tuple[str, float], ...]:
+    """``TERM=W,...`` as ((term, weight), ...)."""
+    out = []
+    for item in comma_list(text):
+        name, sep, value = item.partition("=")
+        try:
+            weight = float(value)
+        except ValueError:
+            weight = math.nan
+        if not sep or not name.strip() or not math.isfinite(weight):
+            raise argparse.ArgumentTypeError(f"expected TERM=WEIGHT items like proximity=0,crash=-50, got {item!r}")
+        out.append((name.strip(), weight))
+    if not out:
+        raise argparse.ArgumentTypeError("expected at least one TERM=WEIGHT")
+    return tuple(out)
+
+
 def trajectory_spec(text: str) -> str | list[str]:
     """A ``--trajectories`` text as :func:`quad_envs.dataset.resolve_trajectories` takes it."""
     return comma_list(text) if "," in text else text
@@ -130,6 +147,11 @@ class TrainOptions:
     end_on_completion: bool = _opt(False, "environment", flag="bool")
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""
+
+    reward_scales: tuple[tuple[str, float], ...] | None = _opt(None, "environment", type=reward_scales, metavar="TERM=W,...",
+                                                                default_text="the variant's own weights")
+    """weights of some of the reward variant's terms, e.g. proximity=0,crash=-50 (the other terms keep the
+    variant's defaults; an unknown term is refused)"""
 
     # ---------------------------------------------------------------- warm start
     init_policy: str | None = _opt(None, "warm start", type=str, metavar="PATH.npz", default_text="none, a fresh actor")
@@ -194,6 +216,19 @@ class TrainOptions:
     """running reward normalisation, standing in for skrl's value normalisation"""
     clip_obs: float = _opt(OBS_CLIP, PPO, type=positive_float)
     """clip of normalised observations"""
+
+    # ---------------------------------------------------------------- JAX learner
+    physics: str = _opt("mjx", "JAX learner", choices=("mjx", "rigid_body"))
+    """env physics of the JAX learner's batch: mjx.step, or the hand-written rigid-body step of the same
+    dynamics (quad_envs.task.rigid_body; tested against mj_step, several times faster on the CPU)"""
+    shared_trunk: bool = _opt(False, "JAX learner", flag="bool")
+    """one trunk (net_arch) for policy and value, with two linear heads, as the reference's skrl model"""
+    value_norm: bool = _opt(False, "JAX learner", flag="bool")
+    """running standardiser for value targets (skrl's value preprocessor)"""
+    devices: int | None = _opt(None, "JAX learner", type=positive_int, metavar="N", default_text="all local devices")
+    """JAX devices to shard the env batch and the update over (data-parallel)"""
+    log_every: int = _opt(10, "JAX learner", type=positive_int, metavar="K")
+    """updates between the transfers of logged scalars to the host"""
 
     # ---------------------------------------------------------------- run
     seed: int = _opt(0, "run", type=nonneg_int)

@@ -25,7 +25,8 @@ def env_options(opts: TrainOptions) -> dict:
     """The env keywords of a run's options, the same for both backends."""
     return dict(reward_variant=opts.reward_variant, action_mode=opts.action_mode, reset_noise=opts.reset_noise,
                 observe_previous_target=bool(opts.observe_previous_target),
-                end_on_completion=bool(opts.end_on_completion))
+                end_on_completion=bool(opts.end_on_completion),
+                **({"reward_scales": dict(opts.reward_scales)} if opts.reward_scales else {}))
 
 
 def make_cpu_env(trajectories: Sequence[str], env_kwargs: dict, in_subprocess: bool):
