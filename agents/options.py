@@ -170,9 +170,9 @@ class TrainOptions:
     function fits before the policy moves"""
 
     # ---------------------------------------------------------------- PPO
-    preset: str = _opt("reference", PPO, choices=("reference", "reference_script"))
+    preset: str = _opt("reference", PPO, choices=("reference", "reference_script", "recipe"))
     """reference: report Table I; reference_script: the training script's variants (gamma 0.975, lr 1e-3
-    KL-adaptive, ent_coef 0.05)"""
+    KL-adaptive, ent_coef 0.05); recipe: QuadTrack's from-scratch recipe with the JAX learner"""
     n_steps: int | None = _opt(None, PPO, type=positive_int, metavar="N",
                                default_text=f"{REFERENCE_N_STEPS} on mjx; max({REFERENCE_N_STEPS}, "
                                f"{CPU_ROLLOUT_SAMPLES} // num_envs) on cpu")
@@ -290,6 +290,13 @@ class TrainOptions:
 PRESETS: dict[str, dict[str, Any]] = {
     "reference": {},  # the defaults above are report Table I
     "reference_script": {"gamma": 0.975, "learning_rate": 1e-3, "lr_schedule": "kl_adaptive", "ent_coef": 0.05},
+    # QuadTrack's from-scratch recipe (docs/training.md, "The recipe"): the JAX learner, the shaped reward
+    # without its hover-paying proximity term, the previous target observed, episodes ending on completion.
+    "recipe": {"learner": "jax", "physics": "rigid_body", "num_envs": 1024, "reward_variant": "shaped",
+               "reward_scales": (("proximity", 0.0), ("cross_track", -10.0), ("crash", -50.0)),
+               "observe_previous_target": True, "end_on_completion": True, "reset_noise": 0.02,
+               "learning_rate": 1e-3, "ent_coef": 0.0, "gamma": 0.99, "n_epochs": 5, "net_arch": (128, 128),
+               "time_budget": 1500.0, "total_steps": 10**9, "checkpoint_every": 2_000_000},
 }
 """The fields each ``--preset`` changes from the :class:`TrainOptions` defaults."""
 

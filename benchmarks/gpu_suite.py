@@ -54,7 +54,7 @@ def _stages(small: bool, out: Path) -> list[tuple[str, list[str], int]]:
     budget = "20" if small else "120"
     stages.append(("time_to_quality", [py, str(BENCH / "time_to_quality.py"), "--time-budget", budget,
                                        "--out", str(out / "ttq_run"), "--json", str(out / "time_to_quality.json")]
-                   + (["--small"] if small else []), 420))
+                   + (["--small"] if small else ["--", "--num-envs", "4096"]), 420))
     return stages
 
 

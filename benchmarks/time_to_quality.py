@@ -1,4 +1,4 @@
-"""Time to quality: the training recipe (``quadtrack-train``'s defaults, the JAX learner) run
+"""Time to quality: the training recipe (``quadtrack-train --preset recipe``, the JAX learner) run
 with a wall-clock budget, then ``quadtrack-bench`` on the CPU env on the common 14 and the
 held-out split. Writes one JSON with the training time, both benchmark summaries and the goals.
 
@@ -30,8 +30,8 @@ def main(argv=None) -> int:
     from quad_envs.agents import train
     from quad_envs.bench import evaluate, summarize
 
-    targs = ["--learner", "jax", "--out", str(args.out), "--time-budget", str(args.time_budget),
-             "--total-steps", str(10**12), "--no-progress-bar", "--no-tensorboard", *args.extra]
+    targs = ["--preset", "recipe", "--out", str(args.out), "--time-budget", str(args.time_budget),
+             "--no-progress-bar", "--no-tensorboard", *args.extra]
     if args.small:
         targs += ["--num-envs", "64", "--trajectories", "line_x"]
     t0 = time.perf_counter()
