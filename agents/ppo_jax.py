@@ -41,40 +41,44 @@ class PPOSettings:
     """The PPO numbers the JAX learner reads from the training options (same names and
     meanings as the SB3 learner's options; see agents/options.py)."""
 
-    num_envs: int = 1000
-    n_steps: int = 16
-    gamma: float = 0.98
-    gae_lambda: float = 0.95
-    learning_rate: float = 3e-4
-    lr_schedule: str = "constant"  # or "kl_adaptive"
-    kl_threshold: float = 0.016
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    clip_range: float = 0.2
-    clip_range_vf: float = 0.2
-    n_epochs: int = 8
-    mini_batches: int = 8
-    max_grad_norm: float = 1.0
-    target_kl: float | None = None
-    net_arch: tuple[int, ...] = (128, 256, 128)
-    activation: str = "elu"
-    norm_obs: bool = True
-    norm_reward: bool = True
-    clip_obs: float = OBS_CLIP_DEFAULT
-    shared_trunk: bool = False
-    value_norm: bool = False
-    init_log_std: float | None = None
+    num_envs: int
+    n_steps: int
+    gamma: float
+    gae_lambda: float
+    learning_rate: float
+    lr_schedule: str  # "constant" or "kl_adaptive"
+    kl_threshold: float
+    ent_coef: float
+    vf_coef: float
+    clip_range: float
+    clip_range_vf: float
+    n_epochs: int
+    mini_batches: int
+    max_grad_norm: float
+    target_kl: float | None
+    net_arch: tuple[int, ...]
+    activation: str
+    norm_obs: bool
+    norm_reward: bool
+    clip_obs: float
+    shared_trunk: bool
+    value_norm: bool
+    init_log_std: float | None
 
     @classmethod
     def from_options(cls, options: Any) -> "PPOSettings":
-        """Read every field that ``options`` (a dataclass, namespace or mapping) has; the rest
-        keep their defaults."""
+        """The fields of ``options`` (TrainOptions, a namespace or a mapping); fields it lacks or
+        leaves None take :class:`quad_envs.agents.options.TrainOptions`' defaults, the one home of
+        every default (num_envs and n_steps: the MJX batch's)."""
+        from quad_envs.agents.options import MJX_DEFAULT_ENVS, REFERENCE_N_STEPS, TrainOptions
+
+        defaults = dict(TrainOptions().record(), num_envs=MJX_DEFAULT_ENVS, n_steps=REFERENCE_N_STEPS)
         get = options.get if isinstance(options, dict) else (lambda k, d: getattr(options, k, d))
         values = {}
         for f in fields(cls):
             v = get(f.name, None)
-            if v is not None:
-                values[f.name] = tuple(v) if f.name == "net_arch" else v
+            v = defaults.get(f.name) if v is None else v
+            values[f.name] = tuple(v) if f.name == "net_arch" else v
         return cls(**values)
 
     def __post_init__(self):

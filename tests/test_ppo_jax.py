@@ -124,7 +124,7 @@ def test_damaged_checkpoint_is_refused_with_its_name(tmp_path):
 
 def test_settings_refuse_an_uneven_minibatch_split():
     with pytest.raises(ValueError, match="divisible by mini_batches"):
-        PPOSettings(num_envs=10, n_steps=3, mini_batches=4)
+        PPOSettings.from_options(dict(num_envs=10, n_steps=3, mini_batches=4))
 
 
 def test_short_training_on_line_x_raises_the_return(tmp_path):
