@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parent.parent
 BENCH = REPO / "benchmarks"
 
 
-def _stages(small: bool, out: Path) -> list[tuple[str, list[str], int]]:
+def _stages(small: bool, out: Path, ttq_budget: float = 120.0) -> list[tuple[str, list[str], int]]:
     """(name, argv, time limit in s). ``small`` shrinks every size for a CPU smoke run."""
     py = sys.executable
     ns = ["64", "128"] if small else ["1024", "4096", "16384", "65536", "262144"]
@@ -51,7 +51,7 @@ def _stages(small: bool, out: Path) -> list[tuple[str, list[str], int]]:
         if small:
             argv += ["--steps", "2048"]
         stages.append((name, argv, 180))
-    budget = "20" if small else "120"
+    budget = "20" if small else str(ttq_budget)
     stages.append(("time_to_quality", [py, str(BENCH / "time_to_quality.py"), "--time-budget", budget,
                                        "--out", str(out / "ttq_run"), "--json", str(out / "time_to_quality.json")]
                    + (["--small"] if small else ["--", "--num-envs", "4096"]), 420))
@@ -126,11 +126,12 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("out_dir", type=Path)
     p.add_argument("--small", action="store_true", help="tiny sizes, for a CPU smoke run")
+    p.add_argument("--ttq-budget", type=float, default=120.0, help="time-to-quality training seconds (default 120)")
     p.add_argument("--only", default=None, help="comma-separated stage names (default: all)")
     args = p.parse_args(argv)
     out = args.out_dir
     out.mkdir(parents=True, exist_ok=True)
-    stages = _stages(args.small, out)
+    stages = _stages(args.small, out, args.ttq_budget)
     if args.only:
         wanted = set(args.only.split(","))
         unknown = {w for w in wanted if not any(s[0].startswith(w) for s in stages)}
