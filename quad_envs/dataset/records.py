@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Sequence
 import numpy as np
 from quad_envs.dataset import shapes as _shapes
+from quad_envs.dataset.procedural import MIXED_FRACTION, PROCEDURAL
 from quad_envs._resources import data_root
 
 COMMON_NAMES: tuple[str, ...] = _shapes.COMMON_NAMES
@@ -258,9 +259,16 @@ def _all_numbers(fields: Sequence[str]) -> bool:
 
 def resolve_trajectories(spec: str | Sequence[str] | None) -> list[str]:
     """Entries to draw from: a dataset name or CSV path (exact names win), a tag ("all",
-    "common", "train", "held_out", a family), or a list of those."""
+    "common", "train", "held_out", a family), ``"procedural"`` (a new random path at every
+    reset, see :mod:`quad_envs.dataset.procedural`), a mix joined by ``+`` such as
+    ``"train+procedural"``, or a list of those. ``"procedural"`` stays in the list once as a
+    token; :func:`split_pool` separates it."""
     if spec is None or (isinstance(spec, str) and spec == "all"):
         return names()
+    if isinstance(spec, str) and spec == PROCEDURAL:
+        return [PROCEDURAL]
+    if isinstance(spec, str) and "+" in spec and not os.path.exists(spec):
+        return resolve_trajectories([s.strip() for s in spec.split("+") if s.strip()])
     if isinstance(spec, str):
         if spec in names() or spec.lower().endswith(".csv") or os.path.exists(spec):
             return [spec]
@@ -272,4 +280,14 @@ def resolve_trajectories(spec: str | Sequence[str] | None) -> list[str]:
     out = [s for item in spec for s in resolve_trajectories(item)]
     if not out:
         raise ValueError("no trajectories selected")
+    if PROCEDURAL in out:  # one token, wherever it came from
+        out = [s for s in out if s != PROCEDURAL] + [PROCEDURAL]
     return out
+
+
+def split_pool(entries: Sequence[str]) -> tuple[list[str], float]:
+    """(dataset entries, probability that a reset draws a procedural path) of a resolved pool."""
+    fixed = [e for e in entries if e != PROCEDURAL]
+    if len(fixed) == len(entries):
+        return fixed, 0.0
+    return fixed, (MIXED_FRACTION if fixed else 1.0)

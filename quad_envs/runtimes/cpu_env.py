@@ -18,6 +18,10 @@ from quad_envs import dataset as trajectory_data
 from quad_envs.task.config import EnvConfig, make_config
 from quad_envs.task.control import make_actuation, sanitize_action
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
+from quad_envs.dataset.procedural import PROCEDURAL
+from quad_envs.dataset.procedural import draw as draw_procedural
+from quad_envs.task import randomization as dr
+from quad_envs.task.timed import draw_speed
 from quad_envs.task.tracking import OBS_BOUND, initial_task_state, make_task_step, obs_size, reset_observation
 
 
@@ -43,12 +47,15 @@ class QuadTrackEnv(gym.Env):
     Args:
         trajectory: fix one trajectory (dataset name or CSV path) for every episode.
         trajectories: otherwise the pool to draw from at each reset: a tag ("all",
-            "common", "train", "held_out", a family), a name, a path, or a list.
+            "common", "train", "held_out", a family), a name, a path, ``"procedural"`` (a new
+            random path each reset), a mix such as ``"train+procedural"``, or a list.
         config: an :class:`EnvConfig`; keyword overrides (see
             :func:`quad_envs.task.config.make_config`) change parts of it: ``action_mode`` ("ctbr",
             "rotor_thrust", "body_torque"), ``reward_variant`` ("report", "reference_code",
             "shaped"), ``max_steps``, ``n_targets``, ``reset_noise``,
-            ``observe_previous_target``, ``end_on_completion``.
+            ``observe_previous_target``, ``end_on_completion``, ``domain_randomization`` (None,
+            "train", "eval", a DRConfig), ``reference_mode`` ("waypoints", "timed"),
+            ``reference_speed`` (m/s or a (lo, hi) range).
         render_mode: None, "rgb_array" (off-screen) or "human" (MuJoCo viewer).
     """
 
@@ -75,12 +82,18 @@ class QuadTrackEnv(gym.Env):
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.ctrl_dt)))
         self._actuate = make_actuation(self.config, self.vehicle)
-        self._task_step = make_task_step(self.config)
+        self._task_step = make_task_step(self.config, self.ctrl_dt)
+        self._dr = dr.resolve_dr(self.config.domain_randomization)
+        if self._dr is not None:
+            self._actuate_dr = dr.make_randomized_actuation(
+                self._actuate, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
+        self._dr_state = None
         self._n_substeps = self.config.timing.n_substeps
         self._body = self.vehicle.body_id
 
         self._fixed = trajectory_data.load(trajectory) if trajectory is not None else None
         self._pool = [trajectory] if self._fixed is not None else trajectory_data.resolve_trajectories(trajectories)
+        self._pool, self._procedural_fraction = trajectory_data.split_pool(self._pool)
         for entry in self._pool:  # fail at construction on a bad name or file
             trajectory_data.load(entry)
 
@@ -88,7 +101,7 @@ class QuadTrackEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (n_obs,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
 
-        self.trajectory = self._fixed or trajectory_data.load(self._pool[0])
+        self.trajectory = self._fixed or self._draw_trajectory()
         self._points = np.asarray(self.trajectory.points)
         self._task = None
         self._renderer = None
@@ -104,27 +117,58 @@ class QuadTrackEnv(gym.Env):
         elif self._fixed is not None:
             self.trajectory = self._fixed
         else:
-            self.trajectory = trajectory_data.load(self._pool[self.np_random.integers(len(self._pool))])
+            self.trajectory = self._draw_trajectory()
         self._points = np.asarray(self.trajectory.points)
         state = start_state(self._points[0], self.config.task.reset_noise, self.np_random)
+        speed = 0.0
+        if self.config.task.reference_mode == "timed":
+            speed = float(draw_speed(self.np_random.uniform(), self.config.task.reference_speed))
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[0:3] = state.pos
         self.data.qpos[3:7] = state.quat
         self.data.qvel[0:3] = state.vel
         self.data.qvel[3:6] = state.ang_vel
         mujoco.mj_forward(self.model, self.data)
-        self._task = initial_task_state(state.pos.copy(), np)
-        obs = reset_observation(self._points, len(self._points), state, self.config, np)
+        self._task = initial_task_state(state.pos.copy(), np, speed)
+        obs = reset_observation(self._points, len(self._points), state, self.config, np, speed)
         info = {"trajectory": self.trajectory.name, "target_index": 1, "tracking_error": 0.0}
+        if self.config.task.reference_mode == "timed":
+            info["reference_speed"] = speed
+        if self._dr is not None:
+            params = options.get("domain_params")
+            if params is None:
+                params = dr.draw_params(self.np_random.uniform(size=dr.N_DR_UNIFORMS), self._dr, np)
+            self._dr_state = dr.initial_dr_state(params, self._dr, self.vehicle, np)
+            obs = self._noisy(obs)
+            info.update(dr.params_info(params))
         return obs.astype(np.float32), info
+
+    def _draw_trajectory(self) -> "trajectory_data.Trajectory":
+        rng = self.np_random
+        if self._procedural_fraction and (not self._pool or rng.uniform() < self._procedural_fraction):
+            points, family = draw_procedural(rng)
+            return trajectory_data.Trajectory(PROCEDURAL, points, ("procedural", family))
+        return trajectory_data.load(self._pool[rng.integers(len(self._pool))])
+
+    def _noisy(self, obs):
+        t = self.config.task
+        noise = dr.observation_noise(self.np_random.standard_normal(dr.N_DR_NORMALS), self._dr, t.n_targets,
+                                     t.observe_previous_target, (t.obs_pos_scale, t.obs_vel_scale, t.obs_ang_vel_scale), np)
+        return np.clip(obs + noise, -OBS_BOUND, OBS_BOUND)
 
     def step(self, action):
         if self._task is None:
             raise RuntimeError("call reset() before step()")
         action, nonfinite_action = sanitize_action(np.asarray(action, dtype=np.float64).reshape(4), np)
-        finite = self._simulate(action)
+        if self._dr is not None:
+            action, self._dr_state = dr.delayed_action(action, self._dr_state, np)
+            finite = self._simulate_randomized(action)
+        else:
+            finite = self._simulate(action)
         state = self.state()
         res = self._task_step(self._points, len(self._points), self._task, state, finite, np)
+        if self._dr is not None:
+            res = res._replace(obs=self._noisy(res.obs))
         self._task = res.task
         info = {f"reward_{k}": float(v) for k, v in res.terms.items()}
         info.update({k: (bool(v) if v.dtype == bool else float(v)) for k, v in res.metrics.items()})
@@ -148,6 +192,19 @@ class QuadTrackEnv(gym.Env):
             xfrc[:3] = inputs.force
             if inputs.torque is not None:
                 xfrc[3:] = inputs.torque
+            mujoco.mj_step(model, data)
+        return bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
+
+    def _simulate_randomized(self, action) -> bool:
+        """:meth:`_simulate` under this episode's domain-randomisation draw."""
+        model, data = self.model, self.data
+        xfrc = data.xfrc_applied[self._body]
+        step = self._task.step
+        for _ in range(self._n_substeps):
+            inputs, self._dr_state = self._actuate_dr(action, self.state(), self._dr_state, step, np)
+            data.ctrl[:] = inputs.ctrl
+            xfrc[:3] = inputs.force
+            xfrc[3:] = inputs.torque
             mujoco.mj_step(model, data)
         return bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
 

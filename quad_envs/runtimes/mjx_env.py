@@ -27,7 +27,12 @@ from quad_envs.task.control import make_actuation, sanitize_action
 from quad_envs.dataset import resolve_trajectories
 from quad_envs.task.model import QuadState, VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
 from quad_envs.task.rigid_body import rigid_body_step
-from quad_envs.task.tracking import TaskState, initial_task_state, make_task_step, obs_size, reset_observation
+from quad_envs.dataset.procedural import N_UNIFORMS, PROCEDURAL, ProceduralConfig, max_points, procedural_path
+from quad_envs.task import randomization as dr
+from quad_envs.task.randomization import DRState
+from quad_envs.task.timed import draw_speed
+from quad_envs.task.tracking import (OBS_BOUND, TaskState, initial_task_state, make_task_step, obs_size,
+                                     reset_observation, term_names)
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
@@ -45,6 +50,8 @@ class EnvState(NamedTuple):
     terms: dict  # weighted reward terms of the last step
     metrics: dict  # tracking error, target index, flags of the last step
     key: jax.Array
+    path: tuple | None = None  # (points (P, 3), n_points) when the pool has procedural paths
+    dr: DRState | None = None  # domain-randomisation draw, motor and action-queue state
 
 
 class TrajectoryTable(NamedTuple):
@@ -55,9 +62,11 @@ class TrajectoryTable(NamedTuple):
     names: tuple[str, ...]
 
     @classmethod
-    def from_entries(cls, entries: Sequence[str]) -> "TrajectoryTable":
+    def from_entries(cls, entries: Sequence[str], min_width: int = 0) -> "TrajectoryTable":
         trajs = [trajectory_data.load(e) for e in entries]
-        width = max(len(t.points) for t in trajs)
+        if not trajs:  # procedural only: one placeholder row
+            trajs = [trajectory_data.Trajectory(PROCEDURAL, np.zeros((2, 3)))]
+        width = max([len(t.points) for t in trajs] + [min_width])
         pts = np.stack([np.concatenate([t.points, np.repeat(t.points[-1:], width - len(t.points), 0)]) for t in trajs])
         return cls(jnp.asarray(pts, jnp.float32), jnp.asarray([len(t.points) for t in trajs], jnp.int32),
                    tuple(t.name for t in trajs))
@@ -84,20 +93,54 @@ class MjxQuadTrack:
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.mjx_model = mjx.put_model(self.model)
         self._data0 = mjx.make_data(self.mjx_model)
-        self.table = TrajectoryTable.from_entries(resolve_trajectories(trajectories))
+        entries, self._procedural_fraction = trajectory_data.split_pool(resolve_trajectories(trajectories))
+        self.table = TrajectoryTable.from_entries(entries, max_points() if self._procedural_fraction else 0)
+        if self._procedural_fraction:  # procedural paths get the id after the dataset rows
+            self.table = self.table._replace(names=tuple(t for t in self.table.names if entries) + (PROCEDURAL,))
+        self._n_fixed = len(entries)
         self._actuate = make_actuation(self.config, self.vehicle)
-        self._task_step = make_task_step(self.config)
+        self._task_step = make_task_step(self.config, self.ctrl_dt)
+        self._timed = self.config.task.reference_mode == "timed"
+        self._dr = dr.resolve_dr(self.config.domain_randomization)
+        if self._dr is not None:
+            self._actuate_dr = dr.make_randomized_actuation(
+                self._actuate, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
         self.obs_size = obs_size(self.config.task.n_targets, self.config.task.observe_previous_target)
         self.action_size = 4
 
     # ------------------------------------------------------------------ pure API
-    def reset(self, key: jax.Array, traj_id: jax.Array | None = None) -> EnvState:
+    def reset(self, key: jax.Array, traj_id: jax.Array | None = None, dr_params: dr.DRParams | None = None) -> EnvState:
+        """``dr_params`` fixes the domain-randomisation draw (the parity test passes the CPU env's)."""
         key, k_traj, k_noise = jax.random.split(key, 3)
-        if traj_id is None:
+        if traj_id is None and self._procedural_fraction and self._n_fixed:
+            k_traj, k_mix = jax.random.split(k_traj)
+            fixed_id = jax.random.randint(k_traj, (), 0, self._n_fixed)
+            traj_id = jnp.where(jax.random.uniform(k_mix) < self._procedural_fraction, self._n_fixed, fixed_id)
+        elif traj_id is None:
             traj_id = jax.random.randint(k_traj, (), 0, len(self.table.names))
         traj_id = jnp.asarray(traj_id, jnp.int32)
         points, n_points = self.table.points[traj_id], self.table.n_points[traj_id]
+        path = None
+        if self._procedural_fraction:
+            key, k_path = jax.random.split(key)
+            drawn, n_drawn, _ = procedural_path(jax.random.uniform(k_path, (N_UNIFORMS,)), ProceduralConfig(), jnp)
+            drawn = jnp.concatenate([drawn, jnp.repeat(drawn[-1:], points.shape[0] - drawn.shape[0], 0)])
+            is_proc = traj_id == self._n_fixed
+            points = jnp.where(is_proc, drawn.astype(points.dtype), points)
+            n_points = jnp.where(is_proc, n_drawn, n_points)
+            path = (points, n_points)
         state = self._start_state(points[0], k_noise)
+        speed = 0.0
+        if self._timed:
+            key, k_speed = jax.random.split(key)
+            speed = draw_speed(jax.random.uniform(k_speed), self.config.task.reference_speed)
+        dr_state, obs_noise = None, 0.0
+        if self._dr is not None:
+            key, k_dr, k_obs = jax.random.split(key, 3)
+            if dr_params is None:
+                dr_params = dr.draw_params(jax.random.uniform(k_dr, (dr.N_DR_UNIFORMS,)), self._dr, jnp)
+            dr_state = dr.initial_dr_state(jax.tree.map(jnp.asarray, dr_params), self._dr, self.vehicle, jnp)
+            obs_noise = self._obs_noise(k_obs)
         qpos, qvel = qpos_qvel_from_state(state, jnp)
         zero = jnp.zeros(())
         metrics = {
@@ -111,20 +154,31 @@ class MjxQuadTrack:
             "nonfinite_action": jnp.zeros((), bool),
             "nonfinite_state": jnp.zeros((), bool),
         }
-        terms = {k: zero for k in self.config.reward.resolved_scales()}
+        terms = {k: zero for k in term_names(self.config)}
         return EnvState(
             qpos=qpos,
             qvel=qvel,
-            task=initial_task_state(state.pos, jnp),
+            task=initial_task_state(state.pos, jnp, speed),
             traj_id=traj_id,
-            obs=reset_observation(points, n_points, state, self.config, jnp).astype(jnp.float32),
+            obs=self._clip(reset_observation(points, n_points, state, self.config, jnp, speed) + obs_noise),
             reward=zero,
             terminated=jnp.zeros((), bool),
             truncated=jnp.zeros((), bool),
             terms=terms,
             metrics=metrics,
             key=key,
+            path=path,
+            dr=dr_state,
         )
+
+    def _obs_noise(self, key):
+        t = self.config.task
+        return dr.observation_noise(jax.random.normal(key, (dr.N_DR_NORMALS,)), self._dr, t.n_targets,
+                                    t.observe_previous_target, (t.obs_pos_scale, t.obs_vel_scale, t.obs_ang_vel_scale), jnp)
+
+    @staticmethod
+    def _clip(obs):
+        return jnp.clip(obs, -OBS_BOUND, OBS_BOUND).astype(jnp.float32)
 
     def _start_state(self, start_pos, key) -> QuadState:
         noise = self.config.task.reset_noise
@@ -135,41 +189,65 @@ class MjxQuadTrack:
         quat = jnp.array([1.0, 0.0, 0.0, 0.0]).at[1:3].set(u[9:11])
         return QuadState(start_pos + u[0:3], quat / jnp.linalg.norm(quat), u[3:6], u[6:9])
 
-    def physics(self, qpos, qvel, action):
-        """n_substeps of (controller, drag) -> mjx.step, in a lax.scan."""
+    def physics(self, qpos, qvel, action, dr_state=None, step=None):
+        """n_substeps of (controller, drag) -> mjx.step, in a lax.scan; with domain
+        randomisation, of :func:`quad_envs.task.randomization.make_randomized_actuation`."""
         body = self.vehicle.body_id
         nbody = self.model.nbody
 
         dt = self.vehicle.sim_dt
 
-        def substep(carry, _):
-            qpos, qvel = carry
-            inputs = self._actuate(action, state_from_qpos_qvel(qpos, qvel), jnp)
+        def advance(qpos, qvel, inputs):
             if self.physics_kind == "rigid_body":
-                return rigid_body_step(qpos, qvel, inputs.ctrl, inputs.force, inputs.torque, self.vehicle, dt, jnp), None
+                return rigid_body_step(qpos, qvel, inputs.ctrl, inputs.force, inputs.torque, self.vehicle, dt, jnp)
             torque = jnp.zeros(3) if inputs.torque is None else inputs.torque
             xfrc = jnp.zeros((nbody, 6)).at[body].set(jnp.concatenate([inputs.force, torque]))
             d = self._data0.replace(qpos=qpos, qvel=qvel, ctrl=inputs.ctrl, xfrc_applied=xfrc)
             d = mjx.step(self.mjx_model, d)
-            return (d.qpos, d.qvel), None
+            return d.qpos, d.qvel
 
-        (qpos, qvel), _ = jax.lax.scan(
-            substep, (qpos, qvel), None, length=self.config.timing.n_substeps, unroll=True
-        )
+        def substep(carry, _):
+            qpos, qvel = carry
+            return advance(qpos, qvel, self._actuate(action, state_from_qpos_qvel(qpos, qvel), jnp)), None
+
+        def substep_dr(carry, _):
+            qpos, qvel, drs = carry
+            inputs, drs = self._actuate_dr(action, state_from_qpos_qvel(qpos, qvel), drs, step, jnp)
+            return (*advance(qpos, qvel, inputs), drs), None
+
+        n = self.config.timing.n_substeps
+        if dr_state is not None:
+            (qpos, qvel, dr_state), _ = jax.lax.scan(substep_dr, (qpos, qvel, dr_state), None, length=n, unroll=True)
+            return qpos, qvel, dr_state
+        (qpos, qvel), _ = jax.lax.scan(substep, (qpos, qvel), None, length=n, unroll=True)
         return qpos, qvel
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         action, nonfinite_action = sanitize_action(jnp.asarray(action, jnp.float32), jnp)
-        qpos, qvel = self.physics(state.qpos, state.qvel, action)
+        key, dr_state, obs = state.key, state.dr, None
+        if dr_state is not None:
+            action, dr_state = dr.delayed_action(action, dr_state, jnp)
+            qpos, qvel, dr_state = self.physics(state.qpos, state.qvel, action, dr_state, state.task.step)
+        else:
+            qpos, qvel = self.physics(state.qpos, state.qvel, action)
         finite = jnp.isfinite(qpos).all() & jnp.isfinite(qvel).all()
-        points, n_points = self.table.points[state.traj_id], self.table.n_points[state.traj_id]
+        if state.path is not None:
+            points, n_points = state.path
+        else:
+            points, n_points = self.table.points[state.traj_id], self.table.n_points[state.traj_id]
         res = self._task_step(points, n_points, state.task, state_from_qpos_qvel(qpos, qvel), finite, jnp)
+        obs = res.obs
+        if dr_state is not None:
+            key, k_obs = jax.random.split(key)
+            obs = obs + self._obs_noise(k_obs)
         metrics = dict(res.metrics, nonfinite_action=nonfinite_action, nonfinite_state=~finite)
         return state._replace(
             qpos=qpos,
             qvel=qvel,
             task=res.task,
-            obs=res.obs.astype(jnp.float32),
+            key=key,
+            dr=dr_state,
+            obs=self._clip(obs),
             reward=jnp.asarray(res.reward, jnp.float32),
             terminated=res.terminated,
             truncated=res.truncated,
@@ -210,7 +288,8 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         key, k_reset = jax.random.split(s.key)
         fresh = reset_one(k_reset)
         # Keep this step's outputs (reward, flags, metrics); restart the dynamic state.
-        restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs)
+        restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
+                               path=fresh.path, dr=fresh.dr)
         out = jax.tree.map(lambda a, b: jnp.where(done, a, b), restarted, s)
         return out._replace(key=key), s.obs, done
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+
+import numpy as np
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
@@ -15,6 +17,7 @@ from typing import Mapping
 ACTION_MODES = ("ctbr", "rotor_thrust", "body_torque")
 REWARD_VARIANTS = ("report", "reference_code", "shaped")
 CORRIDOR_MODES = ("segment", "first_target")
+REFERENCE_MODES = ("waypoints", "timed")
 
 
 def _frozen(d: Mapping[str, float]) -> Mapping[str, float]:
@@ -98,6 +101,12 @@ class TaskConfig:
     obs_pos_scale: float = 1.0 / 3.0
     obs_vel_scale: float = 0.5
     obs_ang_vel_scale: float = 1.0 / math.pi
+    reference_mode: str = "waypoints"
+    """'waypoints': targets advance when reached (the reference); 'timed': the target moves
+    along the path at ``reference_speed`` (see :mod:`quad_envs.task.timed`)."""
+    reference_speed: float | tuple[float, float] = 1.0
+    """Timed mode: speed of the reference along the path (m/s), or a (lo, hi) range drawn
+    per episode."""
     reset_noise: float = 0.0
     """Std of a uniform start-position perturbation (m) and proportional velocity/attitude noise.
     0 gives the reference start: at the first point, level, at rest."""
@@ -120,8 +129,17 @@ class EnvConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
+    domain_randomization: object = None
+    """None, "train", "eval" or a :class:`quad_envs.task.randomization.DRConfig`."""
 
     def __post_init__(self):
+        from quad_envs.task.randomization import resolve_dr
+        from quad_envs.task.timed import speed_range
+
+        if self.task.reference_mode not in REFERENCE_MODES:
+            raise ValueError(f"reference_mode must be one of {REFERENCE_MODES}, got {self.task.reference_mode!r}")
+        speed_range(self.task.reference_speed)
+        resolve_dr(self.domain_randomization)
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.reward.variant not in REWARD_VARIANTS:
@@ -150,6 +168,9 @@ def make_config(
     reset_noise: float | None = None,
     observe_previous_target: bool | None = None,
     end_on_completion: bool | None = None,
+    domain_randomization=False,
+    reference_mode: str | None = None,
+    reference_speed=None,
 ) -> EnvConfig:
     """An EnvConfig from a base config and the env constructors' keyword shortcuts."""
     cfg = config or EnvConfig()
@@ -168,6 +189,12 @@ def make_config(
         task_changes["observe_previous_target"] = bool(observe_previous_target)
     if end_on_completion is not None:
         task_changes["end_on_completion"] = bool(end_on_completion)
+    if reference_mode is not None:
+        task_changes["reference_mode"] = reference_mode
+    if reference_speed is not None:
+        task_changes["reference_speed"] = reference_speed if np.isscalar(reference_speed) else tuple(reference_speed)
+    if domain_randomization is not False:  # None switches it off
+        cfg = dataclasses.replace(cfg, domain_randomization=domain_randomization)
     if task_changes:
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task_changes))
     return cfg

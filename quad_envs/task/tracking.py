@@ -24,6 +24,7 @@ import numpy as np
 from quad_envs.task.config import REWARD_SCALES, EnvConfig
 from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
+from quad_envs.task.timed import TIMED_SCALES, make_timed_task_step, timed_reset_targets
 from quad_envs.task.xp import namespace
 
 
@@ -32,6 +33,7 @@ class TaskState(NamedTuple):
     prev_pos: object  # (3,) position at the previous policy step
     step: object  # policy steps taken this episode
     completed: object  # the last waypoint has been reached
+    speed: object = 0.0  # timed mode: the reference's speed along the path (m/s)
 
 
 class StepResult(NamedTuple):
@@ -91,18 +93,29 @@ def observation(targets, previous, state: QuadState, config: EnvConfig, xp):
     return xp.minimum(xp.maximum(xp.where(xp.isfinite(obs), obs, 0.0), -OBS_BOUND), OBS_BOUND)
 
 
-def initial_task_state(start_pos, xp) -> TaskState:
+def initial_task_state(start_pos, xp, speed=0.0) -> TaskState:
     return TaskState(
         target_idx=xp.asarray(1, dtype=xp.int32),
         prev_pos=start_pos,
         step=xp.asarray(0, dtype=xp.int32),
         completed=xp.asarray(False),
+        speed=xp.asarray(speed, dtype=start_pos.dtype),
     )
 
 
-def reset_observation(points, n_points, state: QuadState, config: EnvConfig, xp):
+def reset_observation(points, n_points, state: QuadState, config: EnvConfig, xp, speed=None):
+    if config.task.reference_mode == "timed":
+        targets, previous = timed_reset_targets(points, n_points, speed, config.task.n_targets, xp)
+        return observation(targets, previous, state, config, xp)
     targets = target_points(points, n_points, 1, config.task.n_targets, xp)
     return observation(targets, points[0], state, config, xp)
+
+
+def term_names(config: EnvConfig) -> tuple[str, ...]:
+    """Names of the reward terms the step returns."""
+    if config.task.reference_mode == "timed":
+        return tuple(TIMED_SCALES)
+    return tuple(config.reward.resolved_scales())
 
 
 def _make_reward_terms(config: EnvConfig) -> Callable:
@@ -158,14 +171,20 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
     return terms
 
 
-def make_task_step(config: EnvConfig) -> Callable:
+def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     """Build ``task_step(points, n_points, task, state, finite, xp) -> StepResult``.
+
+    The timed reference mode (:mod:`quad_envs.task.timed`) needs the policy step ``ctrl_dt``.
 
     Called after the physics of one policy step. ``finite`` says whether the physics state
     is finite. Reward, tracking error and termination refer to the targets the step flew
     towards; the targets then advance if the first one was reached, and the observation
     shows the new ones.
     """
+    if config.task.reference_mode == "timed":
+        if ctrl_dt is None:
+            raise ValueError("the timed reference mode needs ctrl_dt")
+        return make_timed_task_step(config, ctrl_dt, observation)
     t = config.task
     n_targets = t.n_targets
     max_steps = config.timing.max_steps
@@ -204,7 +223,7 @@ def make_task_step(config: EnvConfig) -> Callable:
         step = task.step + 1
         truncated = (step >= max_steps) & ~terminated
 
-        new_task = TaskState(new_idx, state.pos, step, completed)
+        new_task = TaskState(new_idx, state.pos, step, completed, task.speed)
         obs = observation(target_points(points, n_points, new_idx, n_targets, xp), points[new_idx - 1], state, config, xp)
         metrics = {
             "tracking_error": err,

@@ -1,0 +1,230 @@
+"""Domain randomisation: per-episode draws of the vehicle and its surroundings.
+
+``EnvConfig.domain_randomization`` is None (off), ``"train"``, ``"eval"`` (a wider set, so
+that evaluation measures robustness beyond training) or a :class:`DRConfig`. Per episode:
+
+- mass and inertia scales (the true vehicle; the controller keeps the nominal values);
+- a scale on every rotor's thrust (so on the maximum thrust);
+- a scale on the drag coefficient;
+- a first-order motor lag of time constant ``motor_tau`` (0 = today's instant rotors);
+- an action delay of 0..N policy steps (the env starts with zero actions in the queue);
+- observation noise (Gaussian, std per part: position, velocity, attitude, body rates);
+- a constant external force (wind) and a push of ``push_steps`` policy steps at a random step.
+
+The physics is one pure function, :func:`make_randomized_actuation`, called by the CPU env
+and the MJX env alike: rotor thrusts pass through the motor lag to the actuators, and one
+world wrench on the body turns MuJoCo's nominal rigid body into the drawn one. With mass
+scale s_m, inertia scale s_J (one scalar, so w x Jw scales with it) and thrust scale s_T::
+
+    xfrc_force  = (s_T F_rotor + F_drag + F_ext) / s_m - F_rotor
+    xfrc_torque = (s_T tau_rotor + tau_body) / s_J - tau_rotor
+
+which gives exactly a = F_true / (s_m m) - g and s_J J dw/dt + w x (s_J J w) = tau_true.
+All randomness enters through uniforms (:data:`N_DR_UNIFORMS`) and normals, so both runtimes
+give the same episode for the same numbers (the parity test passes them in).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from quad_envs.task.control import SubstepInputs, drag_force, quat_to_rotmat
+
+
+def _range(name, value, lo_bound=0.0):
+    lo, hi = value
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"domain randomisation {name} must be finite, got {value}")
+    if lo > hi:
+        raise ValueError(f"domain randomisation {name} range is inverted: ({lo}, {hi})")
+    if lo < lo_bound:
+        raise ValueError(f"domain randomisation {name} must be >= {lo_bound}, got {value}")
+
+
+@dataclass(frozen=True)
+class DRConfig:
+    """Ranges (lo, hi) drawn uniformly once per episode; the defaults are nominal (no effect)."""
+
+    mass_scale: tuple[float, float] = (1.0, 1.0)
+    inertia_scale: tuple[float, float] = (1.0, 1.0)
+    thrust_scale: tuple[float, float] = (1.0, 1.0)
+    """Scale on the thrust every rotor delivers (so on the 0.15 N maximum)."""
+    drag_scale: tuple[float, float] = (1.0, 1.0)
+    motor_tau: tuple[float, float] = (0.0, 0.0)
+    """First-order motor time constant (s); 0 is the instant rotor of the reference."""
+    action_delay: tuple[int, int] = (0, 0)
+    """Policy steps between an action and its effect (integers)."""
+    obs_noise_pos: float = 0.0
+    obs_noise_vel: float = 0.0
+    obs_noise_att: float = 0.0
+    obs_noise_rate: float = 0.0
+    """Std of Gaussian noise on the observed position (m), velocity (m/s), quaternion entries
+    and body rates (rad/s), drawn at every step."""
+    wind_force: tuple[float, float] = (0.0, 0.0)
+    """Magnitude (N) of a constant external force of random direction."""
+    push_force: tuple[float, float] = (0.0, 0.0)
+    """Magnitude (N) of a push of random direction at a random step."""
+    push_steps: int = 20
+    """Duration of the push (policy steps)."""
+    push_window: tuple[int, int] = (100, 800)
+    """Policy steps between which the push starts."""
+
+    def __post_init__(self):
+        for name in ("mass_scale", "inertia_scale", "thrust_scale"):
+            _range(name, getattr(self, name), 1e-3)
+        for name in ("drag_scale", "motor_tau", "action_delay", "wind_force", "push_force", "push_window"):
+            _range(name, getattr(self, name))
+        for name in ("obs_noise_pos", "obs_noise_vel", "obs_noise_att", "obs_noise_rate", "push_steps"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"domain randomisation {name} must be >= 0, got {getattr(self, name)}")
+        if any(int(v) != v for v in self.action_delay):
+            raise ValueError(f"domain randomisation action_delay must be whole steps, got {self.action_delay}")
+
+    def is_nominal(self) -> bool:
+        return self == DRConfig(push_steps=self.push_steps, push_window=self.push_window)
+
+    @property
+    def max_delay(self) -> int:
+        return int(self.action_delay[1])
+
+
+DR_PRESETS = {
+    # What a universal policy trains on: moderate spread around the Crazyflie.
+    "train": DRConfig(mass_scale=(0.9, 1.1), inertia_scale=(0.9, 1.1), thrust_scale=(0.95, 1.05),
+                      drag_scale=(0.5, 2.0), motor_tau=(0.0, 0.02), action_delay=(0, 1),
+                      obs_noise_pos=0.002, obs_noise_vel=0.01, obs_noise_att=0.005, obs_noise_rate=0.02,
+                      wind_force=(0.0, 0.03), push_force=(0.0, 0.1)),
+    # Wider on purpose: robustness beyond what was trained.
+    "eval": DRConfig(mass_scale=(0.8, 1.2), inertia_scale=(0.8, 1.2), thrust_scale=(0.9, 1.1),
+                     drag_scale=(0.0, 3.0), motor_tau=(0.0, 0.03), action_delay=(0, 2),
+                     obs_noise_pos=0.005, obs_noise_vel=0.02, obs_noise_att=0.01, obs_noise_rate=0.05,
+                     wind_force=(0.0, 0.06), push_force=(0.0, 0.3)),
+}
+
+
+def resolve_dr(value) -> DRConfig | None:
+    """None, "train", "eval" or a DRConfig -> a DRConfig (None when off or nominal)."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value not in DR_PRESETS:
+            raise ValueError(f"domain_randomization must be None, {sorted(DR_PRESETS)} or a DRConfig, got {value!r}")
+        value = DR_PRESETS[value]
+    if not isinstance(value, DRConfig):
+        raise ValueError(f"domain_randomization must be None, {sorted(DR_PRESETS)} or a DRConfig, got {value!r}")
+    return None if value.is_nominal() else value
+
+
+class DRParams(NamedTuple):
+    """One episode's draw (numpy or JAX scalars/arrays)."""
+
+    mass_scale: object
+    inertia_scale: object
+    thrust_scale: object
+    drag_scale: object
+    motor_tau: object
+    action_delay: object  # int
+    wind: object  # (3,) N, world frame
+    push: object  # (3,) N, world frame
+    push_start: object  # int, policy step
+
+
+class DRState(NamedTuple):
+    params: DRParams
+    motor: object  # (4,) rotor thrusts the motors deliver now (N)
+    queue: object  # (max_delay, 4) actions not yet applied, newest first
+
+
+N_DR_UNIFORMS = 14
+N_DR_NORMALS = 13
+
+
+def _direction(u_z, u_phi, xp):
+    z = 2.0 * u_z - 1.0
+    r = xp.sqrt(xp.maximum(1.0 - z * z, 0.0))
+    phi = 2.0 * math.pi * u_phi
+    return xp.stack([r * xp.cos(phi), r * xp.sin(phi), z])
+
+
+def draw_params(u, cfg: DRConfig, xp=np) -> DRParams:
+    """An episode's parameters from ``N_DR_UNIFORMS`` uniforms in [0, 1)."""
+
+    def between(i, lo_hi):
+        return lo_hi[0] + (lo_hi[1] - lo_hi[0]) * u[i]
+
+    lo, hi = cfg.action_delay
+    delay = xp.minimum(xp.floor(lo + (hi - lo + 1) * u[5]), hi).astype(xp.int32)
+    wlo, whi = cfg.push_window
+    return DRParams(
+        mass_scale=between(0, cfg.mass_scale), inertia_scale=between(1, cfg.inertia_scale),
+        thrust_scale=between(2, cfg.thrust_scale), drag_scale=between(3, cfg.drag_scale),
+        motor_tau=between(4, cfg.motor_tau), action_delay=delay,
+        wind=between(6, cfg.wind_force) * _direction(u[7], u[8], xp),
+        push=between(9, cfg.push_force) * _direction(u[10], u[11], xp),
+        push_start=xp.floor(wlo + (whi - wlo) * u[12]).astype(xp.int32),
+    )
+
+
+def initial_dr_state(params: DRParams, cfg: DRConfig, vehicle, xp=np) -> DRState:
+    """Motors start at the nominal hover thrust; the action queue holds zeros."""
+    return DRState(params, xp.full(4, vehicle.hover_thrust / 4.0), xp.zeros((cfg.max_delay, 4)))
+
+
+def delayed_action(action, dr: DRState, xp):
+    """(action applied this step, new state): the queue shifts by one; delay d applies the
+    action given d steps ago."""
+    history = xp.concatenate([action[None], dr.queue], axis=0)
+    applied = history[dr.params.action_delay]
+    return applied, dr._replace(queue=history[:-1])
+
+
+def make_randomized_actuation(actuate: Callable, cfg: DRConfig, k_drag: float, vehicle, sim_dt: float) -> Callable:
+    """Wrap ``actuate`` (from :func:`quad_envs.task.control.make_actuation`):
+    ``(action, state, dr, step, xp) -> (SubstepInputs, new DRState)``, ``step`` the policy step."""
+    torque_rows = vehicle.mixer[:3]
+    push_steps = int(cfg.push_steps)
+
+    def actuate_dr(action, state, dr: DRState, step, xp):
+        p = dr.params
+        nominal = actuate(action, state, xp)
+        alpha = 1.0 - xp.exp(-sim_dt / xp.maximum(p.motor_tau, 1e-9))
+        motor = dr.motor + alpha * (nominal.ctrl - dr.motor)
+        rot = quat_to_rotmat(state.quat, xp)
+        f_rotor = rot[:, 2] * motor.sum()
+        tau_rotor = rot @ (torque_rows @ motor)
+        pushing = (step >= p.push_start) & (step < p.push_start + push_steps)
+        external = p.wind + xp.where(pushing, 1.0, 0.0) * p.push
+        other = nominal.force + (p.drag_scale - 1.0) * drag_force(state.vel, k_drag, xp) + external
+        force = (p.thrust_scale * f_rotor + other) / p.mass_scale - f_rotor
+        tau_body = 0.0 if nominal.torque is None else nominal.torque
+        torque = (p.thrust_scale * tau_rotor + tau_body) / p.inertia_scale - tau_rotor
+        return SubstepInputs(motor, force, torque), dr._replace(motor=motor)
+
+    return actuate_dr
+
+
+def observation_noise(normals, cfg: DRConfig, n_targets: int, observe_previous: bool, obs_scales, xp):
+    """Additive observation noise in the layout of :func:`quad_envs.task.tracking.observation`,
+    from ``N_DR_NORMALS`` standard normals; one position error shifts every relative target."""
+    pos_scale, vel_scale, rate_scale = obs_scales
+    pos = -normals[0:3] * (cfg.obs_noise_pos * pos_scale)
+    parts = [xp.tile(pos, n_targets), normals[3:7] * cfg.obs_noise_att, normals[7:10] * (cfg.obs_noise_vel * vel_scale),
+             normals[10:13] * (cfg.obs_noise_rate * rate_scale)]
+    if observe_previous:
+        parts.append(pos)
+    return xp.concatenate(parts)
+
+
+def params_info(params: DRParams) -> dict:
+    """The drawn parameters as plain Python numbers, for ``info``."""
+    out = {}
+    for name in DRParams._fields:
+        v = np.asarray(getattr(params, name))
+        out[f"dr_{name}"] = v.tolist() if v.ndim else (int(v) if v.dtype.kind in "iu" else float(v))
+    return out
+
+
