@@ -214,3 +214,29 @@ def test_rigid_body_env_matches_mjx_env_rollout(mjx_env):
             b = step(b, jnp.asarray(acts[t]))
         out.append(np.asarray(b.env.obs))
     np.testing.assert_allclose(out[0], out[1], atol=1e-3)
+
+
+def test_cpu_and_mjx_agree_with_domain_randomisation_in_timed_mode():
+    """Every DR effect at a non-nominal value (the MJX env takes the CPU env's draw; the
+    observation noise is off, being per-step random numbers), timed reference at 0.5 m/s."""
+    from quad_envs.task.randomization import DRConfig
+
+    cfg = DRConfig(mass_scale=(1.15, 1.15), inertia_scale=(0.85, 0.85), thrust_scale=(0.93, 0.93),
+                   drag_scale=(2.5, 2.5), motor_tau=(0.02, 0.02), action_delay=(2, 2), wind_force=(0.05, 0.05),
+                   push_force=(0.2, 0.2), push_steps=10, push_window=(20, 20))
+    kw = dict(max_steps=MAX_STEPS, domain_randomization=cfg, reference_mode="timed", reference_speed=0.5)
+    cpu = QuadTrackEnv(trajectory="circle", **kw)
+    cpu_obs, info0 = cpu.reset(seed=0)
+    env = MjxQuadTrack(["circle"], **kw)
+    s = env.reset(jax.random.PRNGKey(0), 0, cpu._dr_state.params)
+    np.testing.assert_allclose(np.asarray(s.obs), cpu_obs, atol=1e-6)
+    step = jax.jit(env.step)
+    acts = action_sequences(1, 60)[:, 0]
+    for t, a in enumerate(acts):
+        s = step(s, jnp.asarray(a))
+        obs, r, term, trunc, info = cpu.step(a)
+        np.testing.assert_allclose(np.asarray(s.obs), obs, atol=OBS_ATOL, err_msg=str(t))
+        assert float(s.reward) == pytest.approx(r, rel=REWARD_RTOL, abs=REWARD_ATOL), t
+        assert bool(s.terminated) == term and bool(s.truncated) == trunc, t
+        assert float(s.metrics["tracking_error"]) == pytest.approx(info["tracking_error"], abs=OBS_ATOL), t
+    assert info0["dr_push_start"] == 20 and info0["reference_speed"] == 0.5 and info0["dr_action_delay"] == 2

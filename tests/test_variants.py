@@ -1,0 +1,178 @@
+"""Task variants: procedural paths, domain randomisation, the timed reference (CPU side).
+
+The CPU-vs-MJX parity of the variants is in tests/test_mjx.py.
+"""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from quad_envs import trajectories
+from quad_envs.dataset import resolve_trajectories, split_pool
+from quad_envs.dataset.procedural import FAMILIES, N_UNIFORMS, ProceduralConfig, draw, max_points, procedural_path
+from quad_envs.runtimes.cpu_env import QuadTrackEnv
+from quad_envs.task import randomization as dr
+from quad_envs.task.config import make_config
+from quad_envs.task.control import CTBRController
+from quad_envs.task.timed import SCHEDULE_DT
+
+
+@pytest.fixture(scope="module")
+def draws():
+    rng = np.random.default_rng(0)
+    return [draw(rng) for _ in range(1000)]
+
+
+def test_procedural_paths_respect_their_bounds_over_1000_draws(draws):
+    cfg = ProceduralConfig()
+    assert {f for _, f in draws} == set(FAMILIES)
+    for points, family in draws:
+        chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        assert points[:, 2].min() >= cfg.z_min - 1e-9 > 0.8 and points[:, 2].max() <= cfg.z_max + 1e-9, family
+        # arc spacing is in [0.05, 0.25]; a chord is shorter only across a corner of the lines family
+        assert chords.max() <= cfg.spacing_max + 1e-9 and chords.min() >= 0.7 * cfg.spacing_min, family
+        assert 0.95 * cfg.length_min <= chords.sum() <= cfg.length_max, family
+        assert np.allclose(points[0, :2], 0.0) and len(points) <= max_points(cfg)
+
+
+def test_procedural_never_reproduces_a_held_out_or_common_trajectory(draws):
+    protected = sorted(set(trajectories.names("held_out")) | set(trajectories.names("common")))
+    for name in protected:
+        ref = trajectories.load(name).points
+        for points, _ in draws[:300]:
+            # the farthest reference point from the drawn path: > 5 cm means not the same path
+            assert cKDTree(points).query(ref)[0].max() > 0.05, name
+
+
+def test_procedural_numpy_and_jax_give_the_same_path():
+    jax = pytest.importorskip("jax")
+    jnp = jax.numpy
+    u = np.random.default_rng(3).uniform(size=(4, N_UNIFORMS))
+    u[:, 0] = (np.arange(4) + 0.5) / 4  # one of each family
+    p_all, n_all, f_all = jax.jit(jax.vmap(lambda v: procedural_path(v, xp=jnp)))(jnp.asarray(u, jnp.float32))
+    for fam, row in enumerate(u):
+        p_np, n_np, f_np = procedural_path(row, xp=np)
+        p_j, n_j, f_j = p_all[fam], n_all[fam], f_all[fam]
+        assert int(n_np) == int(n_j) and int(f_np) == int(f_j) == fam
+        np.testing.assert_allclose(np.asarray(p_j)[: int(n_np)], p_np[: int(n_np)], atol=2e-3)
+
+
+def test_procedural_specs_resolve_and_reset_a_fresh_path():
+    assert resolve_trajectories("procedural") == ["procedural"]
+    fixed, fraction = split_pool(resolve_trajectories("train+procedural"))
+    assert fixed == trajectories.names("train") and fraction == 0.5
+    env = QuadTrackEnv(trajectories="procedural")
+    a = env.reset(seed=1)[1]["trajectory"], env.trajectory.points.copy()
+    b = env.reset(seed=2)[1]["trajectory"], env.trajectory.points.copy()
+    again = env.reset(seed=1)[1]["trajectory"], env.trajectory.points.copy()
+    assert a[0] == b[0] == "procedural" and not np.array_equal(a[1], b[1])
+    np.testing.assert_array_equal(a[1], again[1])
+
+
+def test_dr_draws_lie_in_their_ranges_and_repeat_from_the_seed():
+    cfg = dr.DR_PRESETS["eval"]
+    rng = np.random.default_rng(0)
+    params = [dr.draw_params(rng.uniform(size=dr.N_DR_UNIFORMS), cfg, np) for _ in range(500)]
+    for name in ("mass_scale", "inertia_scale", "thrust_scale", "drag_scale", "motor_tau"):
+        v = np.array([getattr(p, name) for p in params])
+        lo, hi = getattr(cfg, name)
+        assert lo <= v.min() and v.max() <= hi and v.max() - v.min() > 0.8 * (hi - lo), name
+    assert {int(p.action_delay) for p in params} == {0, 1, 2}
+    wind = np.array([np.linalg.norm(p.wind) for p in params])
+    assert wind.max() <= cfg.wind_force[1] + 1e-12
+    env = QuadTrackEnv(trajectory="circle", domain_randomization="eval")
+    i1, i2 = env.reset(seed=5)[1], env.reset(seed=5)[1]
+    assert i1 == i2 and "dr_mass_scale" in i1 and i1 != env.reset(seed=6)[1]
+
+
+def test_eval_ranges_contain_the_train_ranges():
+    train, ev = dr.DR_PRESETS["train"], dr.DR_PRESETS["eval"]
+    for name in ("mass_scale", "inertia_scale", "thrust_scale", "drag_scale", "motor_tau", "action_delay",
+                 "wind_force", "push_force"):
+        (tl, th), (el, eh) = getattr(train, name), getattr(ev, name)
+        assert el <= tl and th <= eh and (el < tl or th < eh), name
+
+
+def _episode(env, seed, steps=150):
+    hover = CTBRController.from_model().hover_action()
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, r, term, trunc, _ = env.step(hover + 0.05 * rng.standard_normal(4))
+        out.append(np.append(obs, r))
+        if term or trunc:
+            break
+    return out
+
+
+def test_nominal_dr_equals_no_dr_bit_for_bit():
+    plain = _episode(QuadTrackEnv(trajectory="circle"), 3)
+    nominal = _episode(QuadTrackEnv(trajectory="circle", domain_randomization=dr.DRConfig()), 3)
+    assert len(plain) == len(nominal)
+    for a, b in zip(plain, nominal):
+        np.testing.assert_array_equal(a, b)
+    heavy = _episode(QuadTrackEnv(trajectory="circle", domain_randomization=dr.DRConfig(mass_scale=(1.2, 1.2))), 3)
+    assert not np.array_equal(plain[5], heavy[5])  # a real draw changes the flight
+
+
+def test_mass_scale_changes_the_hover_acceleration_as_physics_says():
+    # with 20 % more mass the hover thrust leaves a = g (1 / 1.2 - 1) downwards
+    env = QuadTrackEnv(trajectory="circle", domain_randomization=dr.DRConfig(mass_scale=(1.2, 1.2)))
+    env.reset(seed=0)
+    env.step(CTBRController.from_model().hover_action())
+    expected = 9.81 * (1 / 1.2 - 1.0) * env.ctrl_dt
+    assert env.state().vel[2] == pytest.approx(expected, rel=1e-3)
+
+
+def test_timed_targets_advance_at_the_commanded_speed():
+    env = QuadTrackEnv(trajectory="line_xy", reference_mode="timed", reference_speed=1.5)
+    obs, info = env.reset(seed=0)
+    assert info["reference_speed"] == 1.5
+    start = env.trajectory.points[0]
+    hover = CTBRController.from_model().hover_action()
+    for k in range(1, 6):
+        obs, *_ = env.step(hover)
+        pos = env.state().pos
+        first = obs[:3] * 3.0 + pos  # first observed schedule point, 0.1 s ahead
+        arc = np.linalg.norm(first - start)  # line_xy is straight
+        assert arc == pytest.approx(1.5 * (k * env.ctrl_dt + SCHEDULE_DT), abs=1e-5)
+        second = obs[3:6] * 3.0 + pos
+        assert np.linalg.norm(second - first) == pytest.approx(1.5 * SCHEDULE_DT, abs=1e-5)
+
+
+def test_timed_episode_completes_when_the_schedule_ends(tmp_path):
+    path = tmp_path / "short.csv"
+    path.write_text("x,y,z\n0,0,1\n0.1,0,1\n0.2,0,1\n")
+    env = QuadTrackEnv(trajectory=str(path), reference_mode="timed", reference_speed=1.0)
+    env.reset(seed=0)
+    for k in range(1, 40):
+        *_, term, trunc, info = env.step(CTBRController.from_model().hover_action())
+        if term or trunc:
+            break
+    assert term and info["completed"] and not info["out_of_corridor"]
+    assert k == 20  # 0.2 m at 1 m/s: the schedule ends after 0.2 s
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(reference_speed=-1.0), "positive"),
+    (dict(reference_speed=(3.0, 1.0)), "inverted"),
+    (dict(reference_mode="sprint"), "reference_mode"),
+    (dict(domain_randomization="wild"), "domain_randomization"),
+    (dict(domain_randomization=None), None),
+])
+def test_bad_variant_values_get_clear_errors(kwargs, message):
+    if message is None:
+        make_config(**kwargs)
+        return
+    with pytest.raises(ValueError, match=message):
+        make_config(**kwargs)
+
+
+def test_bad_dr_ranges_get_clear_errors():
+    with pytest.raises(ValueError, match="inverted"):
+        dr.DRConfig(mass_scale=(1.2, 0.8))
+    with pytest.raises(ValueError, match="motor_tau"):
+        dr.DRConfig(motor_tau=(-0.01, 0.0))
+    with pytest.raises(ValueError, match="whole steps"):
+        dr.DRConfig(action_delay=(0, 1.5))
