@@ -2,6 +2,11 @@
 JAX rigid-body step of the same dynamics, and of the SB3 adapter. Prints a table, writes JSON.
 
     python benchmarks/bench_mjx.py --num-envs 1024 4096 16384 65536 262144 --json mjx.json
+    python benchmarks/bench_mjx.py --variants --physics mjx --adapter-envs   # plain vs procedural+DR
+
+Every run record has a "variant": "plain" (the dataset, no randomisation) or "procedural+dr"
+(``--trajectories`` mixed with procedural paths drawn in the jitted reset, domain
+randomisation "train"); ``--variants`` measures both in one run and prints the ratio.
 """
 
 from __future__ import annotations
@@ -79,6 +84,8 @@ def main(argv=None):
     p.add_argument("--physics", nargs="+", default=["mjx", "rigid_body"], choices=["mjx", "rigid_body"])
     p.add_argument("--adapter-envs", type=int, nargs="*", default=[4096], help="SB3 adapter batch sizes (none to skip)")
     p.add_argument("--adapter-steps", type=int, default=50)
+    p.add_argument("--variants", action="store_true",
+                   help="also measure procedural trajectories + domain randomisation ('procedural+dr')")
     p.add_argument("--json", default=None, help="write results here")
     args = p.parse_args(argv)
     if any(n < 1 for n in args.num_envs) or args.steps < 1:
@@ -88,18 +95,27 @@ def main(argv=None):
     result = {"device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}", "jax": jax.__version__,
               "host": platform.node(), "cpu": platform.processor(), "runs": [], "adapter": []}
     print(f"device {result['device']}  jax {jax.__version__}")
+    variants = {"plain": (args.trajectories, {})}
+    if args.variants:
+        variants["procedural+dr"] = (f"{args.trajectories}+procedural", {"domain_randomization": "train"})
     for physics in args.physics:
-        env = MjxQuadTrack(args.trajectories, physics=physics)
-        for n in args.num_envs:
-            r = measure(env, n, args.steps, args.repeats)
-            r["physics"] = physics
-            result["runs"].append(r)
-            print(f"{physics:>10}  N={n:>7}  {r['steps_per_s']:>14,.0f} env steps/s  compile {r['compile_s']:.1f} s")
+        for variant, (trajectories, kw) in variants.items():
+            env = MjxQuadTrack(trajectories, physics=physics, **kw)
+            for n in args.num_envs:
+                r = measure(env, n, args.steps, args.repeats)
+                r.update(physics=physics, variant=variant)
+                result["runs"].append(r)
+                print(f"{physics:>10}  {variant:>13}  N={n:>7}  {r['steps_per_s']:>14,.0f} env steps/s  "
+                      f"compile {r['compile_s']:.1f} s")
     for n in args.adapter_envs or []:
         r = measure_adapter(n, args.adapter_steps, args.trajectories)
         result["adapter"].append(r)
         print(f"  sb3 adapter  N={n:>7}  {r['steps_per_s']:>14,.0f} env steps/s (host round trip per step)")
-    by = {(r["physics"], r["num_envs"]): r["steps_per_s"] for r in result["runs"]}
+    by = {(r["physics"], r["num_envs"]): r["steps_per_s"] for r in result["runs"] if r["variant"] == "plain"}
+    for r in result["runs"]:
+        if r["variant"] != "plain":
+            base = by[(r["physics"], r["num_envs"])]
+            print(f"  {r['physics']} N={r['num_envs']:>7}: {r['variant']} keeps {r['steps_per_s'] / base:.0%} of plain")
     for n in args.num_envs:
         if ("mjx", n) in by and ("rigid_body", n) in by:
             print(f"  N={n:>7}: MJX at {by[('mjx', n)] / by[('rigid_body', n)]:.2f} of the hand-written ceiling")

@@ -10,6 +10,9 @@ from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
 from quad_envs.benchmark.evaluate import evaluate
 from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
+from quad_envs._files import atomic_write_text
+from quad_envs._files import write_json as write_json_file
+from quad_envs.benchmark.variants import agility_markdown, parse_speeds, plot_agility, robustness_markdown
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage block
@@ -41,6 +44,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", metavar="DIR", help="write PNG pictures into this folder")
     p.add_argument("--trust-checkpoint", action="store_true",
                    help="allow loading a Stable-Baselines3 .zip checkpoint (it is unpickled: only for files you trust)")
+    p.add_argument("--domain-randomization", choices=("train", "eval"), default=None,
+                   help="fly each episode under a domain-randomisation draw; with --episodes K the table gives "
+                        "mean and worst-case error and completion over K draws per trajectory")
+    p.add_argument("--reference-mode", choices=("waypoints", "timed"), default="waypoints",
+                   help="'timed': the target moves along the path at the commanded speed (default: waypoints)")
+    p.add_argument("--speeds", default="1,2,3,4,5,6",
+                   help="timed mode: comma-separated commanded speeds, m/s; gives an agility table and, with "
+                        "--plots, agility.png (default 1,2,3,4,5,6)")
     p.add_argument("--quiet", action="store_true", help="do not print the table")
     return p
 
@@ -80,13 +91,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         from quad_envs.task.config import make_config
 
         env_kwargs = {} if args.max_steps is None else {"max_steps": args.max_steps}
+        if args.domain_randomization:
+            env_kwargs["domain_randomization"] = args.domain_randomization
         policy, description = load_policy_spec(args.policy, make_config(**env_kwargs), args.trust_checkpoint)
+        if args.reference_mode == "timed":
+            return _agility(args, policy, description, specs, env_kwargs)
         results = evaluate(policy, specs, episodes=args.episodes, seed=args.seed, reset_noise=args.reset_noise,
                            env_kwargs=env_kwargs)
         meta = {"policy": description, "trajectories": args.trajectories, "trajectory_files": list(args.trajectory_file),
                 "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
                 "max_steps": args.max_steps, "env_kwargs": {**policy_env_kwargs(policy), **env_kwargs}}
         table = to_markdown(results, title=f"QuadTrack benchmark: {description}")
+        if args.domain_randomization:
+            table += "\n" + robustness_markdown(
+                results, f"Robustness: {description}, domain randomisation {args.domain_randomization!r}, "
+                         f"{args.episodes} draws per trajectory")
         if args.json:
             write_json(results, args.json, meta)
         if args.markdown:
@@ -97,6 +116,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = " ".join(str(exc).split()) or type(exc).__name__
         print(f"{PROG}: error: {msg}", file=sys.stderr)
         return 2
+    if not args.quiet:
+        sys.stdout.write(table)
+    return 0
+
+
+def _agility(args, policy, description, specs, env_kwargs) -> int:
+    speeds = parse_speeds(args.speeds)
+    by_speed = {}
+    for speed in speeds:
+        kw = dict(env_kwargs, reference_mode="timed", reference_speed=speed)
+        by_speed[speed] = evaluate(policy, specs, episodes=args.episodes, seed=args.seed,
+                                   reset_noise=args.reset_noise, env_kwargs=kw)
+    table = agility_markdown(by_speed, f"Agility: {description}, timed reference")
+    if args.json:
+        rows = {f"{s:g}": [r.to_row() for r in rs] for s, rs in by_speed.items()}
+        write_json_file(args.json, {"policy": description, "reference_mode": "timed", "speeds": speeds,
+                                    "env_kwargs": env_kwargs, "results_by_speed": rows})
+    if args.markdown:
+        atomic_write_text(args.markdown, table)
+    if args.plots:
+        plot_agility(by_speed, args.plots)
     if not args.quiet:
         sys.stdout.write(table)
     return 0

@@ -27,6 +27,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     plots.add_argument("--dpi", type=int, default=80, help="resolution of the PNGs (default 80)")
     plots.add_argument("--names", nargs="+", metavar="NAME", default=None,
                        help="draw only these trajectories in the gallery (default: all)")
+    plots.add_argument("--procedural", type=int, default=0, metavar="N",
+                       help="also draw N procedural paths (seeds 0..N-1) into procedural_gallery.png")
     args = parser.parse_args(argv)
 
     if args.command == "regenerate":
@@ -38,6 +40,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.dpi <= 0:
         parser.error("--dpi must be positive")
+    if args.procedural < 0:
+        parser.error("--procedural must be >= 0")
     dataset = generate()
     shown = dataset
     if args.names is not None:
@@ -49,7 +53,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     gallery = plot_gallery(shown, args.out / "gallery.png", dpi=args.dpi)
     chart = plot_complexity(dataset, args.out / "complexity_common.png", dpi=max(args.dpi, 60))
     print(f"wrote {gallery} and {chart}")
+    if args.procedural:
+        print(f"wrote {plot_procedural(args.procedural, args.out / 'procedural_gallery.png', args.dpi)}")
     return 0
+
+
+def plot_procedural(n: int, path, dpi: int = 80) -> Path:
+    """A gallery of ``n`` procedural draws, draw k from ``np.random.default_rng(k)``."""
+    import numpy as np
+
+    from quad_envs.dataset.procedural import draw
+    from quad_envs.dataset.records import Trajectory
+
+    samples = {}
+    for k in range(n):
+        points, family = draw(np.random.default_rng(k))
+        samples[f"{family}_{k}"] = Trajectory(f"{family} (seed {k})", points, ("train",))
+    return plot_gallery(samples, path, dpi=dpi)
 
 
 def names_in(folder: str | os.PathLike) -> list[str]:
