@@ -155,6 +155,9 @@ def build_train_parser() -> argparse.ArgumentParser:
     env.add_argument("--reset-noise", type=_nonneg_float, default=None, metavar="M",
                      help="uniform start perturbation (m, and proportional velocity/attitude noise) "
                      "(default: 0, the reference start)")
+    env.add_argument("--domain-randomization", choices=("train", "eval"), default=None,
+                     help="per-episode draws of mass, inertia, thrust, drag, motor lag, delay, noise, wind "
+                     "(default: off; see docs/env.md)")
     env.add_argument("--observe-previous-target", action=argparse.BooleanOptionalAction, default=None,
                      help="append previous target - position to the observation (22 numbers instead of the "
                      "reference's 19; the start of the segment the tracking error is measured from) (default: off)")
@@ -430,6 +433,7 @@ def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -
             reset_noise=args.reset_noise if args.reset_noise is not None else 0.0,
             observe_previous_target=bool(args.observe_previous_target),
             end_on_completion=bool(args.end_on_completion),
+            domain_randomization=args.domain_randomization,
             preset=preset,
             **ppo,
             seed=args.seed if args.seed is not None else 0,
@@ -494,6 +498,7 @@ def env_options(opts: dict) -> dict:
         reset_noise=opts["reset_noise"],
         observe_previous_target=bool(opts.get("observe_previous_target", False)),
         end_on_completion=bool(opts.get("end_on_completion", False)),
+        domain_randomization=opts.get("domain_randomization"),
     )
 
 

@@ -1,0 +1,30 @@
+"""quadtrack-bench's robustness (--domain-randomization) and agility (--reference-mode timed) reports."""
+
+import json
+
+from quad_envs.benchmark.cli import main
+
+
+def test_robustness_report_aggregates_k_draws(tmp_path, capsys):
+    out = tmp_path / "dr.json"
+    assert main(["--trajectories", "line_x", "--domain-randomization", "eval", "--episodes", "2",
+                 "--max-steps", "150", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Robustness" in text and "worst episode mean cm" in text
+    data = json.loads(out.read_text())
+    assert data["meta"]["env_kwargs"]["domain_randomization"] == "eval"
+
+
+def test_agility_table_has_one_column_per_speed(tmp_path, capsys):
+    assert main(["--trajectories", "line_x", "--reference-mode", "timed", "--speeds", "0.5,1",
+                 "--max-steps", "150", "--plots", str(tmp_path), "--json", str(tmp_path / "a.json")]) == 0
+    text = capsys.readouterr().out
+    assert "| line_x |" in text and "0.5 m/s" in text and "1 m/s" in text
+    assert (tmp_path / "agility.png").is_file()
+    data = json.loads((tmp_path / "a.json").read_text())
+    assert data["speeds"] == [0.5, 1.0] and set(data["results_by_speed"]) == {"0.5", "1"}
+
+
+def test_bad_speeds_get_a_clear_error(capsys):
+    assert main(["--trajectories", "line_x", "--reference-mode", "timed", "--speeds", "1,-2"]) == 2
+    assert "--speeds" in capsys.readouterr().err
