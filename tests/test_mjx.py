@@ -240,3 +240,25 @@ def test_cpu_and_mjx_agree_with_domain_randomisation_in_timed_mode():
         assert bool(s.terminated) == term and bool(s.truncated) == trunc, t
         assert float(s.metrics["tracking_error"]) == pytest.approx(info["tracking_error"], abs=OBS_ATOL), t
     assert info0["dr_push_start"] == 20 and info0["reference_speed"] == 0.5 and info0["dr_action_delay"] == 2
+
+
+def test_batch_draws_procedural_paths_in_the_jitted_reset_and_auto_reset():
+    from quad_envs.dataset.procedural import max_points
+
+    env = MjxQuadTrack("procedural", max_steps=5, physics="rigid_body")  # the pool logic, not the physics
+    assert env.table.names == ("procedural",) and env.table.points.shape[1] == max_points()
+    reset, step = batched(env)
+    b = reset(jax.random.PRNGKey(0), 4)
+    first = np.asarray(b.env.path[0])
+    assert len({p.tobytes() for p in first}) == 4  # four different paths
+    n = np.asarray(b.env.path[1])
+    assert (n >= 2).all() and (n <= max_points()).all()
+    np.testing.assert_allclose(first[:, 0, :2], 0.0, atol=1e-6)
+    hover = jnp.tile(jnp.asarray(CTBRController.from_model().hover_action(), jnp.float32), (4, 1))
+    for _ in range(5):
+        b = step(b, hover)
+    assert bool(b.env.truncated.all())  # all reset in this step, each onto a new path
+    second = np.asarray(b.env.path[0])
+    assert all(not np.array_equal(a, c) for a, c in zip(first, second))
+    assert len({p.tobytes() for p in second}) == 4  # the pool holds >= 16 paths: no sharing here
+    np.testing.assert_allclose(np.asarray(b.env.qpos[:, :3]), second[:, 0], atol=1e-6)  # started at point 0

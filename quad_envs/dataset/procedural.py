@@ -39,7 +39,7 @@ N_UNIFORMS = 96
 """Uniforms one draw consumes (fixed, so the jitted reset has one shape)."""
 
 _N_WALK = 16  # random-walk vertices (spline and lines)
-_N_DENSE = 2040  # dense samples before arc-length resampling (a multiple of _N_WALK - 1)
+_N_DENSE = 480  # dense samples before arc-length resampling (a multiple of _N_WALK - 1)
 
 
 @dataclass(frozen=True)

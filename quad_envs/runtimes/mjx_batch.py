@@ -15,6 +15,7 @@ import numpy as np
 
 from quad_envs.task.config import EnvConfig
 from quad_envs.runtimes.mjx_env import BatchState, MjxQuadTrack, batched
+from quad_envs.task.tracking import term_names
 
 METRIC_KEYS = ("tracking_error", "distance_to_target", "speed", "captured", "completed", "nonfinite_action",
                "nonfinite_state")
@@ -37,7 +38,7 @@ class MjxBatch:
         self.num_envs = int(num_envs)
         self.env = MjxQuadTrack([trajectory] if trajectory is not None else trajectories, config, **overrides)
         self.config = self.env.config
-        self.term_names = tuple(sorted(self.config.reward.resolved_scales()))
+        self.term_names = tuple(sorted(term_names(self.config)))
         self._reset, self._step = batched(self.env)
         self._packed_step = jax.jit(lambda b, a: self._pack(self._step(b, a)))
         self._seed = seed
@@ -86,6 +87,13 @@ class MjxBatch:
             raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {actions.shape}")
         self._batch, packed = self._packed_step(self._batch, actions)
         return self._unpack(np.asarray(packed))
+
+    def domain_params(self) -> dict[str, np.ndarray]:
+        """Each env's current domain-randomisation draw (``dr_<name>``: (N,) or (N, 3)); {} when off."""
+        if self._batch is None or self._batch.env.dr is None:
+            return {}
+        params = self._batch.env.dr.params
+        return {f"dr_{k}": np.asarray(getattr(params, k)) for k in params._fields}
 
     def trajectory_names(self, traj_ids) -> list[str]:
         return [self.env.table.names[int(i)] for i in traj_ids]

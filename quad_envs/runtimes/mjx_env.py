@@ -109,8 +109,17 @@ class MjxQuadTrack:
         self.action_size = 4
 
     # ------------------------------------------------------------------ pure API
-    def reset(self, key: jax.Array, traj_id: jax.Array | None = None, dr_params: dr.DRParams | None = None) -> EnvState:
-        """``dr_params`` fixes the domain-randomisation draw (the parity test passes the CPU env's)."""
+    def draw_path(self, key) -> tuple[jax.Array, jax.Array]:
+        """A procedural path padded to the table's width: (points (P, 3), n_points)."""
+        drawn, n_drawn, _ = procedural_path(jax.random.uniform(key, (N_UNIFORMS,)), ProceduralConfig(), jnp)
+        width = self.table.points.shape[1]
+        drawn = jnp.concatenate([drawn, jnp.repeat(drawn[-1:], width - drawn.shape[0], 0)])
+        return drawn.astype(self.table.points.dtype), n_drawn
+
+    def reset(self, key: jax.Array, traj_id: jax.Array | None = None, dr_params: dr.DRParams | None = None,
+              path: tuple | None = None) -> EnvState:
+        """``dr_params`` fixes the domain-randomisation draw (the parity test passes the CPU env's);
+        ``path`` a procedural path from :meth:`draw_path` (the batch passes pre-drawn ones)."""
         key, k_traj, k_noise = jax.random.split(key, 3)
         if traj_id is None and self._procedural_fraction and self._n_fixed:
             k_traj, k_mix = jax.random.split(k_traj)
@@ -123,12 +132,10 @@ class MjxQuadTrack:
         path = None
         if self._procedural_fraction:
             key, k_path = jax.random.split(key)
-            drawn, n_drawn, _ = procedural_path(jax.random.uniform(k_path, (N_UNIFORMS,)), ProceduralConfig(), jnp)
-            drawn = jnp.concatenate([drawn, jnp.repeat(drawn[-1:], points.shape[0] - drawn.shape[0], 0)])
+            drawn, n_drawn = self.draw_path(k_path) if path is None else path
             is_proc = traj_id == self._n_fixed
-            points = jnp.where(is_proc, drawn.astype(points.dtype), points)
+            points = jnp.where(is_proc, drawn, points)
             n_points = jnp.where(is_proc, n_drawn, n_points)
-            path = (points, n_points)
         state = self._start_state(points[0], k_noise)
         speed = 0.0
         if self._timed:
@@ -167,7 +174,7 @@ class MjxQuadTrack:
             terms=terms,
             metrics=metrics,
             key=key,
-            path=path,
+            path=(points, n_points) if self._procedural_fraction else None,
             dr=dr_state,
         )
 
@@ -263,6 +270,13 @@ class BatchState(NamedTuple):
     episode_length: jax.Array  # (N,)
     final_return: jax.Array  # (N,) return of the episode that ended this step
     final_length: jax.Array  # (N,)
+    path_pool: tuple | None = None  # procedural paths drawn ahead for auto-resets: (points, n, key)
+
+
+POOL_SHARE = 64
+"""With procedural paths, each batch step draws min(N, max(16, ceil(N / POOL_SHARE))) new paths ahead, and the
+envs that reset take them in turn (drawing N paths every step would cost more than the physics;
+in the rare step where more envs reset than the pool holds, some share a path)."""
 
 
 def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
@@ -276,11 +290,32 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
     def reset_one(key):
         return env.reset(key, fixed_traj_id)
 
+    procedural = bool(env._procedural_fraction)
+
+    def draw_pool(key, size):
+        key, k_draw = jax.random.split(key)
+        points, n_points = jax.vmap(env.draw_path)(jax.random.split(k_draw, size))
+        return points, n_points, key
+
     def reset(key, n: int) -> BatchState:
         s = jax.vmap(reset_one)(jax.random.split(key, n))
         zf = jnp.zeros(n, jnp.float32)
         zi = jnp.zeros(n, jnp.int32)
-        return BatchState(s, s.obs, zf, zi, zf, zi)
+        pool = draw_pool(jax.random.fold_in(key, 1), min(n, max(16, -(-n // POOL_SHARE)))) if procedural else None
+        return BatchState(s, s.obs, zf, zi, zf, zi, pool)
+
+    def step_pooled(b: BatchState, actions):
+        s = jax.vmap(env.step)(b.env, actions)
+        done = s.terminated | s.truncated
+        keys = jax.vmap(jax.random.split)(s.key)
+        points, n_points, pool_key = b.path_pool
+        slot = (jnp.cumsum(done) - 1) % points.shape[0]
+        fresh = jax.vmap(lambda k, p, n: env.reset(k, fixed_traj_id, path=(p, n)))(keys[:, 1], points[slot], n_points[slot])
+        restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
+                               path=fresh.path, dr=fresh.dr)
+        where = jax.vmap(lambda d, a, c: jax.tree.map(lambda x, y: jnp.where(d, x, y), a, c))
+        out = where(done, restarted, s)._replace(key=keys[:, 0])
+        return out, s.obs, done, draw_pool(pool_key, points.shape[0])
 
     def step_one(s: EnvState, action):
         s = env.step(s, action)
@@ -296,7 +331,11 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
     vstep = jax.vmap(step_one)
 
     def step(b: BatchState, actions) -> BatchState:
-        s, terminal_obs, done = vstep(b.env, actions)
+        pool = None
+        if procedural:
+            s, terminal_obs, done, pool = step_pooled(b, actions)
+        else:
+            s, terminal_obs, done = vstep(b.env, actions)
         ret = b.episode_return + s.reward
         length = b.episode_length + 1
         return BatchState(
@@ -306,6 +345,7 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
             episode_length=jnp.where(done, 0, length),
             final_return=ret,
             final_length=length,
+            path_pool=pool,
         )
 
     return jax.jit(reset, static_argnums=1), jax.jit(step)

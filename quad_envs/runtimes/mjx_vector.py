@@ -36,7 +36,7 @@ class QuadTrackVectorEnv(VectorEnv):
         if seed is not None:
             self._np_random_seed = seed
         obs = self.batch.reset(seed)
-        return obs, {}
+        return obs, self.batch.domain_params()
 
     def step(self, actions):
         out = self.batch.step(actions)
