@@ -34,7 +34,7 @@ RUN_INFO = "run.json"
 POLICY = "policy.npz"
 PROGRESS = "progress.csv"
 ENV_KEYS = ("action_mode", "reward_variant", "reset_noise", "observe_previous_target", "end_on_completion",
-            "n_targets", "max_steps")
+            "n_targets", "max_steps", "domain_randomization")
 """Options passed to the env when present (None keeps the env default)."""
 
 

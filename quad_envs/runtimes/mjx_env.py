@@ -26,10 +26,14 @@ from quad_envs.task.config import EnvConfig, make_config
 from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
 from quad_envs.runtimes.pools import flyable_pool
 from quad_envs.task.model import VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
-from quad_envs.task.observation import ObsLayout
+from quad_envs.task.observation import OBS_BOUND, ObsLayout
 from quad_envs.task.rigid_body import rigid_body_step
+from quad_envs.dataset.procedural import N_UNIFORMS, PROCEDURAL, ProceduralConfig, max_points, procedural_path
+from quad_envs.task import randomization as dr
+from quad_envs.task.randomization import DRState
+from quad_envs.task.timed import draw_speed
 from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, START_NOISE_DRAWS, TaskState, initial_task_state,
-                                     make_task_step, reset_observation, start_state)
+                                     make_task_step, reset_observation, start_state, term_names)
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
@@ -47,6 +51,8 @@ class EnvState(NamedTuple):
     terms: dict  # weighted reward terms of the last step
     metrics: dict  # tracking error, target index, flags of the last step
     key: jax.Array
+    path: tuple | None = None  # (points (P, 3), n_points) when the pool has procedural paths
+    dr: DRState | None = None  # domain-randomisation draw, motor and action-queue state
 
 
 class TrajectoryTable(NamedTuple):
@@ -57,9 +63,11 @@ class TrajectoryTable(NamedTuple):
     names: tuple[str, ...]
 
     @classmethod
-    def from_entries(cls, entries: Sequence[str]) -> "TrajectoryTable":
+    def from_entries(cls, entries: Sequence[str], min_width: int = 0) -> "TrajectoryTable":
         trajs = [trajectory_data.load(e) for e in entries]
-        width = max(len(t.points) for t in trajs)
+        if not trajs:  # procedural only: one placeholder row
+            trajs = [trajectory_data.Trajectory(PROCEDURAL, np.zeros((2, 3)))]
+        width = max([len(t.points) for t in trajs] + [min_width])
         pts = np.stack([np.concatenate([t.points, np.repeat(t.points[-1:], width - len(t.points), 0)]) for t in trajs])
         return cls(jnp.asarray(pts, jnp.float32), jnp.asarray([len(t.points) for t in trajs], jnp.int32),
                    tuple(t.name for t in trajs))
@@ -86,74 +94,149 @@ class MjxQuadTrack:
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.mjx_model = mjx.put_model(self.model)
         self._data0 = mjx.make_data(self.mjx_model)
-        self.entries, self.skipped_trajectories = flyable_pool(trajectories, self.config.task)
-        self.table = TrajectoryTable.from_entries(self.entries)
+        pool, self.skipped_trajectories = flyable_pool(trajectories, self.config.task)
+        # entries: the dataset rows of the table; procedural paths get the id after them.
+        self.entries, self._procedural_fraction = trajectory_data.split_pool(pool)
+        self.table = TrajectoryTable.from_entries(self.entries, max_points() if self._procedural_fraction else 0)
+        if self._procedural_fraction:
+            self.table = self.table._replace(names=(self.table.names if self.entries else ()) + (PROCEDURAL,))
+        self._n_fixed = len(self.entries)
         self._actuate = make_actuation(self.config, self.vehicle)
-        self._task_step = make_task_step(self.config)
-        self.obs_size = ObsLayout.from_task(self.config.task).size
+        self._task_step = make_task_step(self.config, self.ctrl_dt)
+        self._timed = self.config.task.reference_mode == "timed"
+        self._dr = dr.resolve_dr(self.config.domain_randomization)
+        if self._dr is not None:
+            self._actuate_dr = dr.make_randomized_actuation(
+                self._actuate, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
+        self._layout = ObsLayout.from_task(self.config.task)
+        self.obs_size = self._layout.size
         self.action_size = ACTION_SIZE
 
     # ------------------------------------------------------------------ pure API
-    def reset(self, key: jax.Array, traj_id: jax.Array | None = None) -> EnvState:
+    def draw_path(self, key) -> tuple[jax.Array, jax.Array]:
+        """A procedural path padded to the table's width: (points (P, 3), n_points)."""
+        drawn, n_drawn, _ = procedural_path(jax.random.uniform(key, (N_UNIFORMS,)), ProceduralConfig(), xp=jnp)
+        width = self.table.points.shape[1]
+        drawn = jnp.concatenate([drawn, jnp.repeat(drawn[-1:], width - drawn.shape[0], 0)])
+        return drawn.astype(self.table.points.dtype), n_drawn
+
+    def reset(self, key: jax.Array, traj_id: jax.Array | None = None, dr_params: dr.DRParams | None = None,
+              path: tuple | None = None) -> EnvState:
+        """``dr_params`` fixes the domain-randomisation draw (the parity test passes the CPU env's);
+        ``path`` a procedural path from :meth:`draw_path` (the batch passes pre-drawn ones)."""
         key, k_traj, k_noise = jax.random.split(key, 3)
-        if traj_id is None:
+        if traj_id is None and self._procedural_fraction and self._n_fixed:
+            k_traj, k_mix = jax.random.split(k_traj)
+            fixed_id = jax.random.randint(k_traj, (), 0, self._n_fixed)
+            traj_id = jnp.where(jax.random.uniform(k_mix) < self._procedural_fraction, self._n_fixed, fixed_id)
+        elif traj_id is None:
             traj_id = jax.random.randint(k_traj, (), 0, len(self.table.names))
         traj_id = jnp.asarray(traj_id, jnp.int32)
         points, n_points = self.table.points[traj_id], self.table.n_points[traj_id]
+        if self._procedural_fraction:
+            key, k_path = jax.random.split(key)
+            drawn, n_drawn = self.draw_path(k_path) if path is None else path
+            is_proc = traj_id == self._n_fixed
+            points = jnp.where(is_proc, drawn, points)
+            n_points = jnp.where(is_proc, n_drawn, n_points)
         draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
         state = start_state(points[0], self.config.task.reset_noise, draws, xp=jnp)
+        speed = 0.0
+        if self._timed:
+            key, k_speed = jax.random.split(key)
+            speed = draw_speed(jax.random.uniform(k_speed), self.config.task.reference_speed)
+        dr_state, obs_noise = None, 0.0
+        if self._dr is not None:
+            key, k_dr, k_obs = jax.random.split(key, 3)
+            if dr_params is None:
+                dr_params = dr.draw_params(jax.random.uniform(k_dr, (dr.N_DR_UNIFORMS,)), self._dr, xp=jnp)
+            dr_state = dr.initial_dr_state(jax.tree.map(jnp.asarray, dr_params), self._dr, self.vehicle, xp=jnp)
+            obs_noise = self._obs_noise(k_obs)
         qpos, qvel = qpos_qvel_from_state(state, xp=jnp)
         zero = jnp.zeros(())
         metrics = {k: jnp.zeros((), bool) if k in BOOL_METRICS else zero for k in METRIC_KEYS}
-        terms = {k: zero for k in self.config.reward.resolved_scales()}
+        terms = {k: zero for k in term_names(self.config)}
         return EnvState(
             qpos=qpos,
             qvel=qvel,
-            task=initial_task_state(state.pos, xp=jnp),
+            task=initial_task_state(state.pos, speed, xp=jnp),
             traj_id=traj_id,
-            obs=reset_observation(points, n_points, state, self.config, xp=jnp).astype(jnp.float32),
+            obs=self._clip(reset_observation(points, n_points, state, self.config, speed, xp=jnp) + obs_noise),
             reward=zero,
             terminated=jnp.zeros((), bool),
             truncated=jnp.zeros((), bool),
             terms=terms,
             metrics=metrics,
             key=key,
+            path=(points, n_points) if self._procedural_fraction else None,
+            dr=dr_state,
         )
 
-    def physics(self, qpos, qvel, action):
-        """n_substeps of (controller, drag) -> mjx.step, in a lax.scan."""
+    def _obs_noise(self, key):
+        return dr.observation_noise(jax.random.normal(key, (dr.N_DR_NORMALS,)), self._dr, self._layout, xp=jnp)
+
+    @staticmethod
+    def _clip(obs):
+        return jnp.clip(obs, -OBS_BOUND, OBS_BOUND).astype(jnp.float32)
+
+    def physics(self, qpos, qvel, action, dr_state=None, step=None):
+        """n_substeps of (controller, drag) -> mjx.step, in a lax.scan; with domain
+        randomisation, of :func:`quad_envs.task.randomization.make_randomized_actuation`."""
         body = self.vehicle.body_id
         nbody = self.model.nbody
 
         dt = self.vehicle.sim_dt
 
-        def substep(carry, _):
-            qpos, qvel = carry
-            inputs = self._actuate(action, state_from_qpos_qvel(qpos, qvel), xp=jnp)
+        def advance(qpos, qvel, inputs):
             if self.physics_kind == "rigid_body":
-                return rigid_body_step(qpos, qvel, inputs.ctrl, inputs.xfrc, self.vehicle, dt, xp=jnp), None
+                return rigid_body_step(qpos, qvel, inputs.ctrl, inputs.xfrc, self.vehicle, dt, xp=jnp)
             xfrc = jnp.zeros((nbody, 6)).at[body].set(inputs.xfrc)
             d = self._data0.replace(qpos=qpos, qvel=qvel, ctrl=inputs.ctrl, xfrc_applied=xfrc)
             d = mjx.step(self.mjx_model, d)
-            return (d.qpos, d.qvel), None
+            return d.qpos, d.qvel
 
-        (qpos, qvel), _ = jax.lax.scan(
-            substep, (qpos, qvel), None, length=self.config.timing.n_substeps, unroll=True
-        )
+        def substep(carry, _):
+            qpos, qvel = carry
+            return advance(qpos, qvel, self._actuate(action, state_from_qpos_qvel(qpos, qvel), xp=jnp)), None
+
+        def substep_dr(carry, _):
+            qpos, qvel, drs = carry
+            inputs, drs = self._actuate_dr(action, state_from_qpos_qvel(qpos, qvel), drs, step, xp=jnp)
+            return (*advance(qpos, qvel, inputs), drs), None
+
+        n = self.config.timing.n_substeps
+        if dr_state is not None:
+            (qpos, qvel, dr_state), _ = jax.lax.scan(substep_dr, (qpos, qvel, dr_state), None, length=n, unroll=True)
+            return qpos, qvel, dr_state
+        (qpos, qvel), _ = jax.lax.scan(substep, (qpos, qvel), None, length=n, unroll=True)
         return qpos, qvel
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         action, nonfinite_action = sanitize_action(jnp.asarray(action, jnp.float32), xp=jnp)
-        qpos, qvel = self.physics(state.qpos, state.qvel, action)
+        key, dr_state = state.key, state.dr
+        if dr_state is not None:
+            action, dr_state = dr.delayed_action(action, dr_state, xp=jnp)
+            qpos, qvel, dr_state = self.physics(state.qpos, state.qvel, action, dr_state, state.task.step)
+        else:
+            qpos, qvel = self.physics(state.qpos, state.qvel, action)
         finite = jnp.isfinite(qpos).all() & jnp.isfinite(qvel).all()
-        points, n_points = self.table.points[state.traj_id], self.table.n_points[state.traj_id]
+        if state.path is not None:
+            points, n_points = state.path
+        else:
+            points, n_points = self.table.points[state.traj_id], self.table.n_points[state.traj_id]
         res = self._task_step(points, n_points, state.task, state_from_qpos_qvel(qpos, qvel), finite, xp=jnp)
+        obs = res.obs
+        if dr_state is not None:
+            key, k_obs = jax.random.split(key)
+            obs = obs + self._obs_noise(k_obs)
         metrics = dict(res.metrics, nonfinite_action=nonfinite_action, nonfinite_state=~finite)
         return state._replace(
             qpos=qpos,
             qvel=qvel,
             task=res.task,
-            obs=res.obs.astype(jnp.float32),
+            key=key,
+            dr=dr_state,
+            obs=self._clip(obs),
             reward=jnp.asarray(res.reward, jnp.float32),
             terminated=res.terminated,
             truncated=res.truncated,
@@ -169,6 +252,13 @@ class BatchState(NamedTuple):
     episode_length: jax.Array  # (N,)
     final_return: jax.Array  # (N,) return of the episode that ended this step
     final_length: jax.Array  # (N,)
+    path_pool: tuple | None = None  # procedural paths drawn ahead for auto-resets: (points, n, key)
+
+
+POOL_SHARE = 64
+"""With procedural paths, each batch step draws min(N, max(16, ceil(N / POOL_SHARE))) new paths ahead, and the
+envs that reset take them in turn (drawing N paths every step would cost more than the physics;
+in the rare step where more envs reset than the pool holds, some share a path)."""
 
 
 def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
@@ -182,11 +272,32 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
     def reset_one(key):
         return env.reset(key, fixed_traj_id)
 
+    procedural = bool(env._procedural_fraction)
+
+    def draw_pool(key, size):
+        key, k_draw = jax.random.split(key)
+        points, n_points = jax.vmap(env.draw_path)(jax.random.split(k_draw, size))
+        return points, n_points, key
+
     def reset(key, n: int) -> BatchState:
         s = jax.vmap(reset_one)(jax.random.split(key, n))
         zf = jnp.zeros(n, jnp.float32)
         zi = jnp.zeros(n, jnp.int32)
-        return BatchState(s, s.obs, zf, zi, zf, zi)
+        pool = draw_pool(jax.random.fold_in(key, 1), min(n, max(16, -(-n // POOL_SHARE)))) if procedural else None
+        return BatchState(s, s.obs, zf, zi, zf, zi, pool)
+
+    def step_pooled(b: BatchState, actions):
+        s = jax.vmap(env.step)(b.env, actions)
+        done = s.terminated | s.truncated
+        keys = jax.vmap(jax.random.split)(s.key)
+        points, n_points, pool_key = b.path_pool
+        slot = (jnp.cumsum(done) - 1) % points.shape[0]
+        fresh = jax.vmap(lambda k, p, n: env.reset(k, fixed_traj_id, path=(p, n)))(keys[:, 1], points[slot], n_points[slot])
+        restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
+                               path=fresh.path, dr=fresh.dr)
+        where = jax.vmap(lambda d, a, c: jax.tree.map(lambda x, y: jnp.where(d, x, y), a, c))
+        out = where(done, restarted, s)._replace(key=keys[:, 0])
+        return out, s.obs, done, draw_pool(pool_key, points.shape[0])
 
     def step_one(s: EnvState, action):
         s = env.step(s, action)
@@ -194,14 +305,19 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         key, k_reset = jax.random.split(s.key)
         fresh = reset_one(k_reset)
         # Keep this step's outputs (reward, flags, metrics); restart the dynamic state.
-        restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs)
+        restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
+                               path=fresh.path, dr=fresh.dr)
         out = jax.tree.map(lambda a, b: jnp.where(done, a, b), restarted, s)
         return out._replace(key=key), s.obs, done
 
     vstep = jax.vmap(step_one)
 
     def step(b: BatchState, actions) -> BatchState:
-        s, terminal_obs, done = vstep(b.env, actions)
+        pool = None
+        if procedural:
+            s, terminal_obs, done, pool = step_pooled(b, actions)
+        else:
+            s, terminal_obs, done = vstep(b.env, actions)
         ret = b.episode_return + s.reward
         length = b.episode_length + 1
         return BatchState(
@@ -211,6 +327,7 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
             episode_length=jnp.where(done, 0, length),
             final_return=ret,
             final_length=length,
+            path_pool=pool,
         )
 
     return jax.jit(reset, static_argnums=1), jax.jit(step)
