@@ -105,10 +105,13 @@ class Resolved:
 
 
 def _trajectory_names(spec: str, parser: argparse.ArgumentParser) -> list[str]:
-    from quad_envs.dataset import resolve_trajectories
+    """The pool a spec selects, as the envs fly it: unflyable trajectories that came with a tag are
+    left out (with a warning), ``"procedural"`` stays as its token (e.g. ``train+procedural``)."""
+    from quad_envs.runtimes.pools import flyable_pool
+    from quad_envs.task.config import TaskConfig
 
     try:
-        names = resolve_trajectories(trajectory_spec(spec))
+        names, _ = flyable_pool(trajectory_spec(spec), TaskConfig())
     except (ValueError, FileNotFoundError, OSError, KeyError) as exc:
         parser.error(f"--trajectories {spec!r}: {exc}".splitlines()[0])
     if not names:

@@ -134,6 +134,29 @@ def test_jax_learner_gets_the_options(monkeypatch, tmp_path):
     assert options.backend == "mjx" and options.n_steps == 16
 
 
+
+def test_mixed_procedural_spec_resolves_to_a_flyable_pool_for_both_learners(monkeypatch, tmp_path):
+    """"all+procedural": the recorded names keep the procedural token and leave out the unflyable
+    "cross" (named explicitly in a list, the envs would refuse it); DR reaches the env keywords."""
+    from quad_envs.agents.jax_learner import ENV_KEYS
+    from quad_envs.agents.sb3_learner import env_options
+
+    calls = []
+    fake = types.ModuleType("quad_envs.agents.jax_learner")
+    fake.train = lambda options, out, resume: calls.append(options) or {"status": "finished"}
+    monkeypatch.setitem(sys.modules, "quad_envs.agents.jax_learner", fake)
+    import quad_envs.agents
+
+    monkeypatch.setattr(quad_envs.agents, "jax_learner", fake, raising=False)
+    with pytest.warns(UserWarning, match="cross"):
+        assert train.main(["--learner", "jax", "--num-envs", "4", "--trajectories", "all+procedural",
+                           "--domain-randomization", "train", "--out", str(tmp_path / "run")]) == 0
+    (options,) = calls
+    names = options.trajectory_names
+    assert names[-1] == "procedural" and "cross" not in names and "circle" in names
+    assert options.domain_randomization == "train" and "domain_randomization" in ENV_KEYS
+    assert env_options(options)["domain_randomization"] == "train"
+
 # ------------------------------------------------------------------------------ run folders
 class WritesMarker:
     """A pickle payload: unpickling it creates the file ``path`` (standing in for any code)."""
