@@ -56,6 +56,17 @@ def test_fingerprint_sees_a_default_change(monkeypatch):
     assert provenance.task_fingerprint()["env_config_sha256"] != before
 
 
+
+def test_fingerprint_sees_a_default_change_of_a_later_field(monkeypatch):
+    """Fields added after v0 (domain randomisation, timed reference) are left out only at their
+    neutral defaults: switching one on by default changes the fingerprint."""
+    from quad_envs.task import config
+
+    before = provenance.task_fingerprint()["env_config_sha256"]
+    default = config.EnvConfig
+    monkeypatch.setattr(config, "EnvConfig", lambda: default(domain_randomization="train"))
+    assert provenance.task_fingerprint()["env_config_sha256"] != before
+
 def test_result_json_records_version_digests_options_and_seeds(result_json):
     meta = json.loads(result_json.read_text())["meta"]
     assert meta["benchmark_version"] == quad_envs.BENCHMARK_VERSION == "v0"

@@ -56,13 +56,26 @@ def config_dict(config) -> dict[str, Any]:
     return json_safe(config)
 
 
+NEUTRAL_ADDITIONS = {"domain_randomization": None, "task.reference_mode": "waypoints", "task.reference_speed": 1.0}
+"""Config fields added after v0 whose default leaves the v0 task as it was (off, or used only when
+switched on): left out of the fingerprint while they hold that value; any other default changes it."""
+
+
 def task_fingerprint() -> dict[str, str]:
     """Digests of what the benchmark version stands for: the default env config, the MJCF
     vehicle and the dataset. ``tests/test_versioning.py`` pins them to :data:`BENCHMARK_VERSION`."""
     from quad_envs.task.config import EnvConfig
     from quad_envs.task.model import model_path
 
-    cfg = json.dumps(config_dict(EnvConfig()), sort_keys=True)
+    values = config_dict(EnvConfig())
+    for dotted, neutral in NEUTRAL_ADDITIONS.items():
+        *parents, name = dotted.split(".")
+        holder = values
+        for key in parents:
+            holder = holder[key]
+        if name in holder and holder[name] == neutral:
+            del holder[name]
+    cfg = json.dumps(values, sort_keys=True)
     return {"env_config_sha256": hashlib.sha256(cfg.encode("utf-8")).hexdigest(),
             "model_sha256": sha256_file(model_path()), "dataset_sha256": dataset_sha256()}
 
