@@ -81,6 +81,7 @@ def export_meta(model, opts: TrainOptions | None, run_id: str | None, checkpoint
         "trajectories": list(opts.trajectory_names) if opts and opts.trajectory_names else None,
         "trajectory_spec": opts.trajectories if opts else None,
         "reset_noise": opts.reset_noise if opts else None,
+        "domain_randomization": opts.domain_randomization if opts else None,
         "backend": opts.backend if opts else None,
     }
     source = {

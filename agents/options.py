@@ -133,8 +133,9 @@ class TrainOptions:
                                 f"{CPU_MAX_DEFAULT_ENVS} on cpu")
     """parallel envs"""
     trajectories: str = _opt("train", "environment", metavar="SPEC")
-    """trajectory pool drawn from at each reset: a name, a tag (train, common, held_out, all, a family) or
-    comma-separated names (train: one universal policy)"""
+    """trajectory pool drawn from at each reset: a name, a tag (train, common, held_out, all, a family),
+    comma-separated names, procedural (a new random path at every reset) or a mix joined by + such as
+    train+procedural (half the resets procedural) (train: one universal policy)"""
     reward_variant: str = _opt("report", "environment", choices=("report", "reference_code", "shaped"))
     """reward of the report (eqs. 3-7), of the reference code, or QuadTrack's shaped one"""
     action_mode: str = _opt("ctbr", "environment", choices=("ctbr", "rotor_thrust", "body_torque"))
@@ -148,6 +149,9 @@ class TrainOptions:
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""
 
+    domain_randomization: str | None = _opt(None, "environment", choices=("train", "eval"), default_text="off")
+    """per-episode draws of mass, inertia, thrust, drag, motor lag, action delay, observation noise, wind and a
+    push (train: the training ranges; eval: the wider evaluation ones; see docs/env.md)"""
     reward_scales: tuple[tuple[str, float], ...] | None = _opt(None, "environment", type=reward_scales, metavar="TERM=W,...",
                                                                 default_text="the variant's own weights")
     """weights of some of the reward variant's terms, e.g. proximity=0,crash=-50 (the other terms keep the

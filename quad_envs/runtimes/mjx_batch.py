@@ -18,7 +18,7 @@ from quad_envs.runtimes.mjx_env import BatchState, MjxQuadTrack, batched
 from quad_envs.runtimes.pools import check_flyable, check_reset_options
 from quad_envs.task.config import EnvConfig
 from quad_envs.task.control import ACTION_SIZE
-from quad_envs.task.tracking import BOOL_METRICS, METRIC_KEYS
+from quad_envs.task.tracking import BOOL_METRICS, METRIC_KEYS, term_names
 
 
 class MjxBatch:
@@ -38,7 +38,7 @@ class MjxBatch:
         self.num_envs = int(num_envs)
         self.env = MjxQuadTrack([trajectory] if trajectory is not None else trajectories, config, **overrides)
         self.config = self.env.config
-        self.term_names = tuple(sorted(self.config.reward.resolved_scales()))
+        self.term_names = tuple(sorted(term_names(self.config)))
         self._pool_env = self.env
         self._compiled: dict = {}  # trajectory (None: the pool) -> (env, reset, packed step)
         self._reset, self._packed_step = self._functions(None)
@@ -117,6 +117,13 @@ class MjxBatch:
             raise ValueError(f"actions must have shape ({self.num_envs}, {ACTION_SIZE}), got {actions.shape}")
         self._batch, packed = self._packed_step(self._batch, actions)
         return self._unpack(np.asarray(packed))
+
+    def domain_params(self) -> dict[str, np.ndarray]:
+        """Each env's current domain-randomisation draw (``dr_<name>``: (N,) or (N, 3)); {} when off."""
+        if self._batch is None or self._batch.env.dr is None:
+            return {}
+        params = self._batch.env.dr.params
+        return {f"dr_{k}": np.asarray(getattr(params, k)) for k in params._fields}
 
     def trajectory_names(self, traj_ids) -> list[str]:
         return [self.env.table.names[int(i)] for i in traj_ids]

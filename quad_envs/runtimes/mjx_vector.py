@@ -35,7 +35,7 @@ class QuadTrackVectorEnv(VectorEnv):
         if seed is not None:
             self._np_random_seed = seed
         obs = self.batch.reset(seed, options)  # options: {"trajectory": name_or_path}; others refused
-        return obs, {}
+        return obs, self.batch.domain_params()  # {} unless domain randomisation is on
 
     def step(self, actions):
         out = self.batch.step(actions)

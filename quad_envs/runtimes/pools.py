@@ -13,16 +13,20 @@ from quad_envs.task.tracking import unflyable_reason
 RESET_OPTIONS = ("trajectory",)
 """Keys ``reset(options=...)`` accepts: ``{"trajectory": name_or_path}`` flies that one."""
 
+DR_RESET_OPTIONS = ("domain_params",)
+"""Further keys the CPU env accepts under domain randomisation: ``{"domain_params": DRParams}``
+fixes the episode's draw (see :mod:`quad_envs.task.randomization`)."""
 
-def check_reset_options(options) -> dict:
-    """``options`` as a dict, refusing keys no runtime understands."""
+
+def check_reset_options(options, accepted: Sequence[str] = RESET_OPTIONS) -> dict:
+    """``options`` as a dict, refusing keys not in ``accepted``."""
     if options is None:
         return {}
     if not isinstance(options, dict):
         raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
-    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    unknown = sorted(set(options) - set(accepted))
     if unknown:
-        raise ValueError(f"unknown reset options {unknown}; QuadTrack understands {list(RESET_OPTIONS)}")
+        raise ValueError(f"unknown reset options {unknown}; QuadTrack understands {list(accepted)} here")
     return options
 
 
@@ -48,6 +52,9 @@ def flyable_pool(spec: str | Sequence[str] | None, task: TaskConfig) -> tuple[li
         resolved = trajectory_data.resolve_trajectories(item)
         explicit = len(resolved) == 1 and resolved[0] == item
         for entry in resolved:
+            if entry == trajectory_data.PROCEDURAL:  # drawn at reset, flyable by construction
+                entries.append(entry)
+                continue
             trajectory = trajectory_data.load(entry)
             reason = unflyable_reason(trajectory.points, task)
             if reason is None:

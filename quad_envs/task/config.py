@@ -11,11 +11,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Iterator, Mapping
 
+import numpy as np
+
 ACTION_MODES = ("ctbr", "rotor_thrust", "body_torque")
 REWARD_VARIANTS = ("report", "reference_code", "shaped")
 CORRIDOR_MODES = ("segment", "first_target")
 MAX_RESET_NOISE = 0.5
 """Largest ``reset_noise`` (m): the corridor's radius, past which a start may lie outside it."""
+REFERENCE_MODES = ("waypoints", "timed")
 
 
 class FrozenScales(Mapping):
@@ -117,6 +120,12 @@ class TaskConfig:
     obs_pos_scale: float = 1.0 / 3.0
     obs_vel_scale: float = 0.5
     obs_ang_vel_scale: float = 1.0 / math.pi
+    reference_mode: str = "waypoints"
+    """'waypoints': targets advance when reached (the reference); 'timed': the target moves
+    along the path at ``reference_speed`` (see :mod:`quad_envs.task.timed`)."""
+    reference_speed: float | tuple[float, float] = 1.0
+    """Timed mode: speed of the reference along the path (m/s), or a (lo, hi) range drawn
+    per episode."""
     reset_noise: float = 0.0
     """Half-width of a uniform start-position perturbation (m), and of the velocity (m/s), body
     rate (rad/s) and roll/pitch quaternion-component perturbations; in [0, MAX_RESET_NOISE].
@@ -161,8 +170,17 @@ class EnvConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
+    domain_randomization: object = None
+    """None, "train", "eval" or a :class:`quad_envs.task.randomization.DRConfig`."""
 
     def __post_init__(self):
+        from quad_envs.task.randomization import resolve_dr
+        from quad_envs.task.timed import speed_range
+
+        if self.task.reference_mode not in REFERENCE_MODES:
+            raise ValueError(f"reference_mode must be one of {REFERENCE_MODES}, got {self.task.reference_mode!r}")
+        speed_range(self.task.reference_speed)
+        resolve_dr(self.domain_randomization)
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.task.corridor_mode not in CORRIDOR_MODES:
@@ -188,6 +206,9 @@ def make_config(
     reset_noise: float | None = None,
     observe_previous_target: bool | None = None,
     end_on_completion: bool | None = None,
+    domain_randomization=False,
+    reference_mode: str | None = None,
+    reference_speed=None,
 ) -> EnvConfig:
     """An EnvConfig from a base config and the env constructors' keyword shortcuts.
 
@@ -214,6 +235,12 @@ def make_config(
         task_changes["end_on_completion"] = bool(end_on_completion)
     if corridor_mode is not None:
         task_changes["corridor_mode"] = corridor_mode
+    if reference_mode is not None:
+        task_changes["reference_mode"] = reference_mode
+    if reference_speed is not None:
+        task_changes["reference_speed"] = reference_speed if np.isscalar(reference_speed) else tuple(reference_speed)
+    if domain_randomization is not False:  # None switches it off
+        cfg = dataclasses.replace(cfg, domain_randomization=domain_randomization)
     if task_changes:
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task_changes))
     return cfg
