@@ -36,7 +36,10 @@ def _stages(small: bool, out: Path, ttq_budget: float = 120.0) -> list[tuple[str
     stages = [
         ("mjx", [py, str(BENCH / "bench_mjx.py"), "--num-envs", *ns, "--steps", mjx_steps, "--repeats", "2",
                  "--adapter-envs", "64" if small else "4096", "--adapter-steps", "5" if small else "30",
-                 "--json", str(out / "mjx.json")], 240),
+                 "--json", str(out / "mjx.json")], 300),
+        ("mjx_variants", [py, str(BENCH / "bench_mjx.py"), "--num-envs", ns[-1] if small else "65536",
+                          "--steps", mjx_steps, "--repeats", "2", "--adapter-envs", "--variants",
+                          "--json", str(out / "mjx_variants.json")], 150),
         ("profile", [py, str(BENCH / "profile_mjx.py"), "--num-envs", "64" if small else "65536",
                      "--inner", "2" if small else "10", "--json", str(out / "profile.json")], 90),
     ]
@@ -90,8 +93,7 @@ def _load(path: Path):
 def summary(out: Path) -> str:
     """One markdown table of the headline figures found in OUT_DIR."""
     rows = []
-    mjx = _load(out / "mjx.json")
-    if mjx:
+    for mjx in filter(None, (_load(out / "mjx.json"), _load(out / "mjx_variants.json"))):
         by = {}
         for r in mjx.get("runs", []):
             by[(r["physics"], r.get("variant", "plain"), r["num_envs"])] = r
