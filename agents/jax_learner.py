@@ -27,11 +27,9 @@ import numpy as np
 
 from quad_envs._files import atomic_write, sha256_file, write_json
 from quad_envs.agents.ppo_jax import PPO, PPOSettings, Runner, to_policy
+from quad_envs.agents.run_folder import CHECKPOINT_INFO, POLICY, RUN_INFO, versions
 
 CHECKPOINT = "jax_checkpoint.npz"
-CHECKPOINT_INFO = "checkpoint.json"
-RUN_INFO = "run.json"
-POLICY = "policy.npz"
 PROGRESS = "progress.csv"
 ENV_KEYS = ("action_mode", "reward_variant", "reset_noise", "observe_previous_target", "end_on_completion",
             "n_targets", "max_steps", "domain_randomization")
@@ -124,20 +122,8 @@ def load_checkpoint(path: Path, template: Runner) -> Runner:
 
 
 # ------------------------------------------------------------------ run bookkeeping
-def versions() -> dict:
-    out = {"python": platform.python_version()}
-    for mod in ("jax", "jaxlib", "optax", "mujoco", "numpy"):
-        try:
-            out[mod] = __import__(mod).__version__
-        except ImportError:
-            out[mod] = None
-    import quad_envs
-
-    out["quadtrack"] = quad_envs.__version__
-    return out
-
-
 def hardware() -> dict:
+    """The JAX devices and the host (the SB3 learner's record asks torch; this one does not)."""
     devs = jax.local_devices()
     return {"platform": devs[0].platform, "devices": [getattr(d, "device_kind", str(d)) for d in devs],
             "cpu_count": os.cpu_count(), "machine": platform.machine(), "node": platform.node()}

@@ -197,7 +197,7 @@ def versions() -> dict[str, str | None]:
     import quad_envs
 
     out: dict[str, str | None] = {"python": platform.python_version(), "quad_envs": quad_envs.__version__}
-    for dist in ("quadtrack", "stable-baselines3", "torch", "jax", "jaxlib", "mujoco", "mujoco-mjx", "gymnasium", "numpy"):
+    for dist in ("quadtrack", "stable-baselines3", "torch", "jax", "jaxlib", "optax", "mujoco", "mujoco-mjx", "gymnasium", "numpy"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
