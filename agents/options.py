@@ -50,6 +50,13 @@ nonneg_float = _number_type(float, lambda v: v >= 0 and math.isfinite(v), "a num
                             "a finite number >= 0")
 
 
+def probability(text: str) -> float:
+    value = nonneg_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
+
+
 def unit_float(text: str) -> float:
     value = positive_float(text)
     if value > 1:
@@ -142,6 +149,14 @@ class TrainOptions:
     """policy output: collective thrust and body rates, rotor thrusts, or body torque"""
     reset_noise: float = _opt(0.0, "environment", type=nonneg_float, metavar="M")
     """uniform start perturbation (m, and proportional velocity/attitude noise); 0 is the reference start"""
+    random_start: float = _opt(0.0, "environment", type=probability, metavar="P")
+    """probability that an episode starts at a random waypoint of its path, flying towards the next one at up to
+    --random-start-speed (training only; the benchmark starts at point 0 at rest)"""
+    random_start_speed: float = _opt(1.0, "environment", type=nonneg_float, metavar="M/S")
+    """largest speed of a random start (m/s)"""
+    stall_steps: int = _opt(0, "environment", type=nonneg_int, metavar="N")
+    """end an episode as failed (paying the crash term) when no waypoint was reached for N steps (training only;
+    0: never)"""
     observe_previous_target: bool = _opt(False, "environment", flag="bool")
     """append previous target - position to the observation (22 numbers instead of the reference's 19; the
     start of the segment the tracking error is measured from)"""

@@ -176,3 +176,78 @@ def test_bad_dr_ranges_get_clear_errors():
         dr.DRConfig(motor_tau=(-0.01, 0.0))
     with pytest.raises(ValueError, match="whole steps"):
         dr.DRConfig(action_delay=(0, 1.5))
+
+
+def _check_random_start(points, pos, vel, first, max_speed):
+    k = first - 1
+    assert 0 <= k <= len(points) - 2
+    np.testing.assert_allclose(pos, points[k], atol=1e-6)
+    seg = points[k + 1] - points[k]
+    speed = np.linalg.norm(vel)
+    assert speed <= max_speed + 1e-6
+    np.testing.assert_allclose(vel, speed * seg / np.linalg.norm(seg), atol=1e-5)  # along the path
+
+
+def test_random_start_begins_at_a_waypoint_flying_along_the_path_on_cpu_and_mjx():
+    import jax
+
+    from quad_envs.runtimes.mjx_env import MjxQuadTrack
+
+    points = trajectories.load("circle").points
+    env = QuadTrackEnv(trajectory="circle", random_start=1.0, random_start_speed=1.5, observe_previous_target=True)
+    firsts = []
+    for seed in range(20):
+        obs, info = env.reset(seed=seed)
+        first = info["target_index"]
+        _check_random_start(points, env.data.qpos[:3], env.data.qvel[:3], first, 1.5)
+        np.testing.assert_allclose(obs[-3:], 0.0, atol=1e-6)  # the previous target is where the drone is
+        firsts.append(first)
+    assert len(set(firsts)) >= 10  # spread over the path, not one start
+    mjx_env = MjxQuadTrack("circle", physics="rigid_body", random_start=1.0, random_start_speed=1.5)
+    states = jax.vmap(mjx_env.reset)(jax.random.split(jax.random.PRNGKey(0), 16))
+    firsts = np.asarray(states.task.target_idx)
+    for i in range(16):
+        _check_random_start(points, np.asarray(states.qpos[i, :3]), np.asarray(states.qvel[i, :3]), int(firsts[i]), 1.5)
+    assert len(set(firsts.tolist())) >= 8
+    # probability 0 (the default) is the reference start
+    obs, info = QuadTrackEnv(trajectory="circle").reset(seed=0)
+    assert info["target_index"] == 1
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"random_start": 1.5}, "random_start must be a probability"),
+    ({"random_start": -0.1}, "random_start must be a probability"),
+    ({"random_start_speed": float("nan")}, "random_start_speed must be"),
+    ({"random_start": 0.5, "reference_mode": "timed"}, "random_start applies to the waypoint"),
+])
+def test_bad_random_start_values_get_clear_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        make_config(**kwargs)
+
+
+def test_stall_steps_end_a_hovering_episode_as_failed_on_cpu_and_mjx():
+    import jax
+    import jax.numpy as jnp
+
+    from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched
+
+    hover = np.array([0.0, 0.0, 0.0, 2 * 0.028 * 9.81 / 0.6 - 1])  # collective thrust = weight
+    for stall, expect in ((50, 51), (0, None)):
+        env = QuadTrackEnv(trajectory="circle", reward_variant="shaped", stall_steps=stall)
+        env.reset(seed=0)
+        ended = None
+        for t in range(120):
+            _, _, terminated, truncated, info = env.step(hover)
+            if terminated or truncated:
+                ended = t + 1
+                assert terminated and info["reward_crash"] < 0  # failed, the crash term paid
+                break
+        assert ended == expect
+    reset, step = batched(MjxQuadTrack("circle", physics="rigid_body", reward_variant="shaped", stall_steps=50))
+    s = reset(jax.random.PRNGKey(0), 2)
+    for t in range(51):
+        assert not bool(s.env.terminated.any())
+        s = step(s, jnp.tile(jnp.asarray(hover, jnp.float32), (2, 1)))
+    assert s.final_length.tolist() == [51, 51]
+    with pytest.raises(ValueError, match="stall_steps must be an integer"):
+        make_config(stall_steps=-1)

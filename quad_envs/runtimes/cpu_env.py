@@ -28,7 +28,8 @@ from quad_envs.dataset.procedural import draw as draw_procedural
 from quad_envs.task import randomization as dr
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
 from quad_envs.task.timed import draw_speed
-from quad_envs.task.tracking import START_NOISE_DRAWS, initial_task_state, make_task_step, reset_observation, start_state
+from quad_envs.task.tracking import (RANDOM_START_DRAWS, START_NOISE_DRAWS, initial_task_state, make_task_step,
+                                     random_start, reset_observation, start_state)
 
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
 _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -124,7 +125,14 @@ class QuadTrackEnv(gym.Env):
         self._points = np.asarray(self.trajectory.points)
         noise = self.config.task.reset_noise
         draws = self.np_random.uniform(-1.0, 1.0, START_NOISE_DRAWS) if noise > 0 else None
-        state = start_state(self._points[0].astype(np.float64), noise, draws, xp=np)
+        first, start_pos, start_vel = 1, self._points[0], None
+        if self.config.task.random_start > 0:
+            k, start_pos, start_vel = random_start(self._points, len(self._points),
+                                                   self.np_random.uniform(size=RANDOM_START_DRAWS), self.config.task, xp=np)
+            first = int(k) + 1
+        state = start_state(start_pos.astype(np.float64), noise, draws, xp=np)
+        if start_vel is not None:
+            state = state._replace(vel=state.vel + start_vel)
         speed = 0.0
         if self.config.task.reference_mode == "timed":
             speed = float(draw_speed(self.np_random.uniform(), self.config.task.reference_speed))
@@ -134,9 +142,9 @@ class QuadTrackEnv(gym.Env):
         self.data.qvel[0:3] = state.vel
         self.data.qvel[3:6] = state.ang_vel
         mujoco.mj_forward(self.model, self.data)
-        self._task = initial_task_state(state.pos.copy(), speed, xp=np)
-        obs = reset_observation(self._points, len(self._points), state, self.config, speed, xp=np)
-        info = {"trajectory": self.trajectory.name, "target_index": 1, "tracking_error": 0.0}
+        self._task = initial_task_state(state.pos.copy(), speed, first, xp=np)
+        obs = reset_observation(self._points, len(self._points), state, self.config, speed, first, xp=np)
+        info = {"trajectory": self.trajectory.name, "target_index": first, "tracking_error": 0.0}
         if self.config.task.reference_mode == "timed":
             info["reference_speed"] = speed
         if self._dr is not None:

@@ -32,8 +32,9 @@ from quad_envs.dataset.procedural import N_UNIFORMS, PROCEDURAL, ProceduralConfi
 from quad_envs.task import randomization as dr
 from quad_envs.task.randomization import DRState
 from quad_envs.task.timed import draw_speed
-from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, START_NOISE_DRAWS, TaskState, initial_task_state,
-                                     make_task_step, reset_observation, start_state, term_names)
+from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, RANDOM_START_DRAWS, START_NOISE_DRAWS, TaskState,
+                                     initial_task_state, make_task_step, random_start, reset_observation, start_state,
+                                     term_names)
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
@@ -140,7 +141,15 @@ class MjxQuadTrack:
             points = jnp.where(is_proc, drawn, points)
             n_points = jnp.where(is_proc, n_drawn, n_points)
         draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
-        state = start_state(points[0], self.config.task.reset_noise, draws, xp=jnp)
+        first, start_pos, start_vel = 1, points[0], None
+        if self.config.task.random_start > 0:
+            key, k_start = jax.random.split(key)
+            k, start_pos, start_vel = random_start(points, n_points, jax.random.uniform(k_start, (RANDOM_START_DRAWS,)),
+                                                   self.config.task, xp=jnp)
+            first = k + 1
+        state = start_state(start_pos, self.config.task.reset_noise, draws, xp=jnp)
+        if start_vel is not None:
+            state = state._replace(vel=state.vel + start_vel)
         speed = 0.0
         if self._timed:
             key, k_speed = jax.random.split(key)
@@ -159,9 +168,9 @@ class MjxQuadTrack:
         return EnvState(
             qpos=qpos,
             qvel=qvel,
-            task=initial_task_state(state.pos, speed, xp=jnp),
+            task=initial_task_state(state.pos, speed, first, xp=jnp),
             traj_id=traj_id,
-            obs=self._clip(reset_observation(points, n_points, state, self.config, speed, xp=jnp) + obs_noise),
+            obs=self._clip(reset_observation(points, n_points, state, self.config, speed, first, xp=jnp) + obs_noise),
             reward=zero,
             terminated=jnp.zeros((), bool),
             truncated=jnp.zeros((), bool),

@@ -56,6 +56,7 @@ REWARD_SCALES = {
         "proximity": 0.2,
         "access": 5.0,
         "progress": 50.0,
+        "path_progress": 0.0,
         "cross_track": -5.0,
         "rate_penalty": -0.002,
         "crash": -10.0,
@@ -130,6 +131,15 @@ class TaskConfig:
     """Half-width of a uniform start-position perturbation (m), and of the velocity (m/s), body
     rate (rad/s) and roll/pitch quaternion-component perturbations; in [0, MAX_RESET_NOISE].
     0 gives the reference start: at the first point, level, at rest."""
+    random_start: float = 0.0
+    """Waypoint mode, for training: the probability that an episode starts at a waypoint drawn
+    uniformly from the path (any but the last), flying towards the next one at a speed drawn
+    uniformly in [0, ``random_start_speed``]. 0 (default) is the reference start at point 0."""
+    random_start_speed: float = 1.0
+    """Largest speed of a random start (m/s)."""
+    stall_steps: int = 0
+    """Waypoint mode, for training: end the episode as failed (paying the crash term) when the
+    targets have not advanced for this many steps; 0 (default) never does."""
 
 
 @dataclass(frozen=True)
@@ -189,6 +199,16 @@ class EnvConfig:
             raise ValueError("n_substeps and max_steps must be >= 1")
         if self.task.n_targets < 1:
             raise ValueError("n_targets must be >= 1")
+        rs, rs_speed = self.task.random_start, self.task.random_start_speed
+        if isinstance(rs, bool) or not isinstance(rs, (int, float)) or not 0.0 <= rs <= 1.0:
+            raise ValueError(f"random_start must be a probability in [0, 1], got {rs!r}")
+        if isinstance(rs_speed, bool) or not isinstance(rs_speed, (int, float)) or not 0.0 <= rs_speed <= 10.0:
+            raise ValueError(f"random_start_speed must be a number in [0, 10] (m/s), got {rs_speed!r}")
+        stall = self.task.stall_steps
+        if isinstance(stall, bool) or not isinstance(stall, int) or stall < 0:
+            raise ValueError(f"stall_steps must be an integer >= 0, got {stall!r}")
+        if rs > 0 and self.task.reference_mode == "timed":
+            raise ValueError("random_start applies to the waypoint reference mode, not 'timed'")
         noise = self.task.reset_noise
         if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not 0.0 <= noise <= MAX_RESET_NOISE:
             raise ValueError(f"reset_noise must be a number in [0, {MAX_RESET_NOISE}] (m), got {noise!r}")
@@ -206,6 +226,9 @@ def make_config(
     reset_noise: float | None = None,
     observe_previous_target: bool | None = None,
     end_on_completion: bool | None = None,
+    random_start: float | None = None,
+    random_start_speed: float | None = None,
+    stall_steps: int | None = None,
     domain_randomization=False,
     reference_mode: str | None = None,
     reference_speed=None,
@@ -233,6 +256,12 @@ def make_config(
         task_changes["observe_previous_target"] = bool(observe_previous_target)
     if end_on_completion is not None:
         task_changes["end_on_completion"] = bool(end_on_completion)
+    if random_start is not None:
+        task_changes["random_start"] = random_start
+    if random_start_speed is not None:
+        task_changes["random_start_speed"] = random_start_speed
+    if stall_steps is not None:
+        task_changes["stall_steps"] = stall_steps
     if corridor_mode is not None:
         task_changes["corridor_mode"] = corridor_mode
     if reference_mode is not None:

@@ -88,7 +88,7 @@ def make_timed_task_step(config, ctrl_dt: float, observation: Callable) -> Calla
         completed = task.completed | (arc_now >= total)
         terminated = failed | completed
         truncated = (step >= max_steps) & ~terminated
-        new_task = TaskState(xp.asarray(idx).astype(xp.int32), state.pos, step, completed, task.speed)
+        new_task = TaskState(xp.asarray(idx).astype(xp.int32), state.pos, step, completed, task.speed, task.last_advance)
         obs = observation(ahead, now, state, config, xp=xp)
         metrics = {
             "tracking_error": err,

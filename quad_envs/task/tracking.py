@@ -27,6 +27,7 @@ class TaskState(NamedTuple):
     step: object  # policy steps taken this episode
     completed: object  # the last waypoint has been reached
     speed: object = 0.0  # timed mode: the reference's speed along the path (m/s)
+    last_advance: object = 0  # the step at which the targets last advanced (0 at the start)
 
 
 class StepResult(NamedTuple):
@@ -52,6 +53,8 @@ START_NOISE_DRAWS = 11
 
 APPROACH_EPS = 1e-4
 """A distance "decreased" when it fell by more than this in one step (m): 1 cm/s at 100 Hz."""
+PATH_WIDTH = 0.02
+"""Tracking error (m) at which ``path_progress`` pays half of ``progress``."""
 
 
 def obs_size(n_targets: int, observe_previous_target: bool = False) -> int:
@@ -70,6 +73,22 @@ def start_state(start_pos, noise: float, draws, *, xp) -> QuadState:
     u = xp.asarray(draws, dtype=start_pos.dtype) * noise
     quat = xp.concatenate([quat[:1], u[9:11], quat[3:]])
     return QuadState(start_pos + u[0:3], quat / xp.sqrt(quat @ quat), u[3:6], u[6:9])
+
+
+RANDOM_START_DRAWS = 3
+"""Uniform draws in [0, 1) that :func:`random_start` turns into a start waypoint and speed."""
+
+
+def random_start(points, n_points, draws, task, *, xp):
+    """(index of the start waypoint k, its position, start velocity) of a random start (see
+    ``TaskConfig.random_start``): waypoint k in 0..n_points-2 with probability
+    ``task.random_start``, else point 0 at rest. The first target is then point k + 1."""
+    use = draws[0] < task.random_start
+    k = xp.where(use, xp.minimum(xp.floor(draws[1] * (n_points - 1)), n_points - 2), 0).astype(xp.int32)
+    start, ahead = points[k], points[k + 1]
+    direction = (ahead - start) / xp.maximum(xp.sqrt((ahead - start) @ (ahead - start)), 1e-9)
+    speed = xp.where(use, draws[2] * task.random_start_speed, 0.0)
+    return k, start, speed * direction
 
 
 def unflyable_reason(points, task) -> str | None:
@@ -119,23 +138,25 @@ def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp):
     return layout.build(targets - state.pos, state.quat, state.vel, state.ang_vel, previous - state.pos, xp=xp)
 
 
-def initial_task_state(start_pos, speed=0.0, *, xp) -> TaskState:
+def initial_task_state(start_pos, speed=0.0, target_idx=1, *, xp) -> TaskState:
     return TaskState(
-        target_idx=xp.asarray(1, dtype=xp.int32),
+        target_idx=xp.asarray(target_idx, dtype=xp.int32),
         prev_pos=start_pos,
         step=xp.asarray(0, dtype=xp.int32),
         completed=xp.asarray(False),
         speed=xp.asarray(speed, dtype=start_pos.dtype),
+        last_advance=xp.asarray(0, dtype=xp.int32),
     )
 
 
-def reset_observation(points, n_points, state: QuadState, config: EnvConfig, speed=None, *, xp):
-    """The observation at reset; the timed mode needs the episode's reference ``speed``."""
+def reset_observation(points, n_points, state: QuadState, config: EnvConfig, speed=None, target_idx=1, *, xp):
+    """The observation at reset; the timed mode needs the episode's reference ``speed``, a
+    random start its first target's index."""
     if config.task.reference_mode == "timed":
         targets, previous = timed_reset_targets(points, n_points, speed, config.task.n_targets, xp=xp)
         return observation(targets, previous, state, config, xp=xp)
-    targets = target_points(points, n_points, 1, config.task.n_targets, xp=xp)
-    return observation(targets, points[0], state, config, xp=xp)
+    targets = target_points(points, n_points, target_idx, config.task.n_targets, xp=xp)
+    return observation(targets, points[target_idx - 1], state, config, xp=xp)
 
 
 class TermInputs(NamedTuple):
@@ -197,10 +218,13 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
         def terms(i: TermInputs, *, xp):
             prev_offset = i.first - i.prev_pos
             d_prev = xp.sqrt(prev_offset @ prev_offset)
+            progress = xp.clip(d_prev - i.d[0], -0.2, 0.2)
+            on_path = 1.0 / (1.0 + (i.err / PATH_WIDTH) ** 2)
             return {
                 "proximity": (1.0 / (1.0 + i.d * i.d)).sum(),
                 "access": xp.where(i.d[0] < radius, 1.0, 0.0),
-                "progress": xp.clip(d_prev - i.d[0], -0.2, 0.2),
+                "progress": progress,
+                "path_progress": xp.where(progress > 0, progress * on_path, progress),
                 "cross_track": i.err,
                 "rate_penalty": i.state.ang_vel @ i.state.ang_vel,
                 "crash": xp.where(i.failed, 1.0, 0.0),
@@ -231,6 +255,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     reward_terms = _make_reward_terms(config)
     segment_corridor = t.corridor_mode == "segment"
     end_on_completion = t.end_on_completion
+    stall_steps = t.stall_steps
     layout = ObsLayout.from_task(t)
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
@@ -244,6 +269,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         corridor = seg if segment_corridor else d[0]
         below_floor = state.pos[2] < t.floor_height
         failed = (corridor > t.corridor_radius) | below_floor | xp.logical_not(finite)
+        if stall_steps:  # training option: no target reached for stall_steps steps ends the episode as failed
+            failed = failed | ((task.step + 1 - task.last_advance > stall_steps) & ~task.completed)
 
         raw = reward_terms(TermInputs(d, first, state, task.prev_pos, err, failed), xp=xp)
         terms = {k: scales[k] * raw[k] for k in term_names}
@@ -262,7 +289,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         step = task.step + 1
         truncated = (step >= max_steps) & ~terminated
 
-        new_task = TaskState(new_idx, state.pos, step, completed, task.speed)
+        last_advance = xp.where(captured, step, task.last_advance).astype(xp.int32)
+        new_task = TaskState(new_idx, state.pos, step, completed, task.speed, last_advance)
         new_targets = target_points(points, n_points, new_idx, n_targets, xp=xp)
         obs = layout.build(new_targets - state.pos, state.quat, state.vel, state.ang_vel,
                            points[new_idx - 1] - state.pos, xp=xp)
