@@ -59,6 +59,7 @@ REWARD_SCALES = {
         "path_progress": 0.0,
         "cross_track": -5.0,
         "rate_penalty": -0.002,
+        "yaw": 0.0,
         "crash": -10.0,
     },
 }

@@ -227,6 +227,7 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
                 "path_progress": xp.where(progress > 0, progress * on_path, progress),
                 "cross_track": i.err,
                 "rate_penalty": i.state.ang_vel @ i.state.ang_vel,
+                "yaw": 4.0 * i.state.quat[3] ** 2,  # ~ yaw angle^2 (rad^2) near level
                 "crash": xp.where(i.failed, 1.0, 0.0),
             }
 
