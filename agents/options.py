@@ -23,6 +23,9 @@ from typing import Any, Callable, Mapping, Sequence
 from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
 
 PROG = "quadtrack-train"
+DEFAULT_PRESET = "recipe"
+"""The preset a quadtrack-train run takes when ``--preset`` is not given. The field defaults
+(``TrainOptions()``) are the report's Table I, which is ``--preset reference``."""
 
 
 # ============================================================================ parse-time checks
@@ -189,9 +192,11 @@ class TrainOptions:
     function fits before the policy moves"""
 
     # ---------------------------------------------------------------- PPO
-    preset: str = _opt("reference", PPO, choices=("reference", "reference_script", "recipe"))
-    """reference: report Table I; reference_script: the training script's variants (gamma 0.975, lr 1e-3
-    KL-adaptive, ent_coef 0.05); recipe: QuadTrack's from-scratch recipe with the JAX learner"""
+    preset: str = _opt("reference", PPO, choices=("reference", "reference_script", "recipe"),
+                       default_text=DEFAULT_PRESET)
+    """recipe (what quadtrack-train runs without options): QuadTrack's from-scratch recipe with the JAX learner;
+    reference: report Table I with SB3 (the field defaults); reference_script: the training script's variants
+    (gamma 0.975, lr 1e-3 KL-adaptive, ent_coef 0.05)"""
     n_steps: int | None = _opt(None, PPO, type=positive_int, metavar="N",
                                default_text=f"{REFERENCE_N_STEPS} on mjx; max({REFERENCE_N_STEPS}, "
                                f"{CPU_ROLLOUT_SAMPLES} // num_envs) on cpu")
@@ -302,8 +307,13 @@ class TrainOptions:
         values = {}
         for key, value in record.items():
             if key in known:
-                values[key] = tuple(value) if isinstance(value, list) else value
+                values[key] = _tuples(value)
         return cls(**values)
+
+
+def _tuples(value):
+    """JSON lists back to the tuples the fields hold, nested ones too (reward_scales' pairs)."""
+    return tuple(_tuples(v) for v in value) if isinstance(value, list) else value
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -324,7 +334,7 @@ RUN_CONTROL = ("total_steps", "time_budget", "checkpoint_every", "device", "torc
 """Options that may change when a run is resumed; all others are taken from run.json."""
 
 
-def preset_options(name: str = "reference", **changes) -> TrainOptions:
+def preset_options(name: str = DEFAULT_PRESET, **changes) -> TrainOptions:
     """The defaults with preset ``name`` applied, then ``changes``."""
     return dataclasses.replace(TrainOptions(), **{**PRESETS[name], "preset": name, **changes})
 
@@ -360,8 +370,11 @@ def _show(value) -> str:
 def field_help(f: dataclasses.Field) -> str:
     """A field's docstring plus its default (and what a preset changes it to)."""
     default = f.metadata["default_text"] or _show(f.default)
-    others = [f"{name}: {_show(changes[f.name])}" for name, changes in PRESETS.items() if f.name in changes]
-    return f"{FIELD_DOCS[f.name]} (default: {default}{'; ' + '; '.join(others) if others else ''})"
+    others = [f"{name}{' (the default)' if name == DEFAULT_PRESET else ''}: {_show(changes[f.name])}"
+              for name, changes in PRESETS.items() if f.name in changes]
+    if not others:
+        return f"{FIELD_DOCS[f.name]} (default: {default})"
+    return f"{FIELD_DOCS[f.name]} (default: {default} with --preset reference; {'; '.join(others)})"
 
 
 def add_field_arguments(parser: argparse.ArgumentParser, cls=TrainOptions) -> None:
@@ -410,7 +423,7 @@ def given_options(args: argparse.Namespace) -> dict[str, Any]:
 def options_from_given(given: Mapping[str, Any]) -> TrainOptions:
     """The defaults, the preset given (or the default one), then the options given; not resolved."""
     values = {k: v for k, v in given.items()}
-    return preset_options(values.pop("preset", TrainOptions.preset), **values)
+    return preset_options(values.pop("preset", DEFAULT_PRESET), **values)
 
 
 __all__ = ["BACKENDS", "LEARNERS", "PRESETS", "RUN_CONTROL", "TrainOptions", "add_field_arguments",

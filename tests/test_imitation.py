@@ -178,7 +178,7 @@ def test_init_policy_and_critic_warmup_end_to_end(train, tmp_path, capsys):
     the warm-up over after the first update, the second one changes it."""
     init = _random_policy(22, seed=5).save(tmp_path / "init.npz")
     out = tmp_path / "run"
-    assert train.main(["--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "64",
+    assert train.main(["--preset", "reference", "--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "64",
                        "--trajectories", "line_x", "--observe-previous-target", "--init-policy", str(init),
                        "--critic-warmup-steps", "64", "--out", str(out), "--no-tensorboard",
                        "--no-progress-bar"]) == 0
@@ -195,7 +195,7 @@ def test_init_policy_and_critic_warmup_end_to_end(train, tmp_path, capsys):
 
     # Frozen for the update at 32 steps only: the one at 64 moves the actor.
     out2 = tmp_path / "run2"
-    assert train.main(["--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "64",
+    assert train.main(["--preset", "reference", "--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "64",
                        "--trajectories", "line_x", "--observe-previous-target", "--init-policy", str(init),
                        "--critic-warmup-steps", "32", "--out", str(out2), "--no-tensorboard",
                        "--no-progress-bar"]) == 0
@@ -212,7 +212,7 @@ def test_init_policy_and_critic_warmup_end_to_end(train, tmp_path, capsys):
 def test_mismatched_init_policy_is_refused_with_exit_2(train, tmp_path, capsys, n_obs, hidden, extra, message):
     init = _random_policy(n_obs, hidden).save(tmp_path / "init.npz")
     with pytest.raises(SystemExit) as exc:
-        train.main(["--backend", "cpu", "--trajectories", "line_x", "--init-policy", str(init), *extra,
+        train.main(["--preset", "reference", "--backend", "cpu", "--trajectories", "line_x", "--init-policy", str(init), *extra,
                     "--out", str(tmp_path / "run")])
     assert exc.value.code == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]

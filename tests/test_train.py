@@ -117,7 +117,7 @@ def mjx_run(tmp_path_factory):
     cache = root / "jax_cache"
     run_dir = root / "run"
     common = ["--no-progress-bar"]
-    run_train(["--backend", "mjx", "--num-envs", 16, "--total-steps", 768, "--checkpoint-every", 256,
+    run_train(["--preset", "reference", "--backend", "mjx", "--num-envs", 16, "--total-steps", 768, "--checkpoint-every", 256,
                "--trajectories", "line_x", "--preset", "reference_script", "--seed", 1, "--out", run_dir,
                "--tensorboard", *common], root, cache)
     first = read(run_dir / "checkpoint.json")
@@ -164,7 +164,7 @@ def test_export_command(mjx_run, tmp_path):
 def test_cpu_kill_and_resume(tmp_path):
     """SubprocVecEnv over 2 CPU envs: SIGKILL after the first checkpoint, resume, reach the target."""
     run_dir = tmp_path / "run"
-    args = ["--backend", "cpu", "--num-envs", 2, "--n-steps", 32, "--total-steps", 10_000_000,
+    args = ["--preset", "reference", "--backend", "cpu", "--num-envs", 2, "--n-steps", 32, "--total-steps", 10_000_000,
             "--checkpoint-every", 64, "--trajectories", "line_x", "--out", run_dir, "--seed", 5,
             "--no-progress-bar", "--no-tensorboard"]
     proc = subprocess.Popen([sys.executable, str(TRAIN), *map(str, args)], cwd=tmp_path, env=_env(),
@@ -200,7 +200,7 @@ def test_cpu_kill_and_resume(tmp_path):
 def test_time_budget_stops_at_a_rollout_boundary(tmp_path, capsys):
     """One DummyVecEnv env in-process; the budget is spent in setup, so one rollout runs."""
     out = tmp_path / "run"
-    assert train.main(["--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "100000",
+    assert train.main(["--preset", "reference", "--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "100000",
                        "--time-budget", "0.01", "--trajectories", "line_x", "--out", str(out),
                        "--no-tensorboard", "--no-progress-bar"]) == 0
     assert read(out / "checkpoint.json")["num_timesteps"] == 32

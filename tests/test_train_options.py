@@ -40,7 +40,10 @@ def exit_2(argv, capsys) -> str:
 
 # ------------------------------------------------------------------------------ one source of defaults
 def test_parser_defaults_are_the_dataclass_defaults():
-    assert parse([]) == TrainOptions()
+    assert parse(["--preset", "reference"]) == TrainOptions()
+    # without --preset, a run takes the recipe
+    assert options_module.DEFAULT_PRESET == "recipe" and parse([]) == options_module.preset_options("recipe")
+    assert parse([]).learner == "jax" and TrainOptions().learner == "sb3"
     parser = train.build_train_parser()
     flags = {a.dest: a for a in parser._actions if a.option_strings}
     for f in dataclasses.fields(TrainOptions):
@@ -60,7 +63,7 @@ def test_every_field_has_a_docstring():
 
 @pytest.mark.parametrize("name", sorted(PRESETS))
 def test_a_preset_changes_only_the_fields_it_names(name):
-    base, preset = TrainOptions(), parse(["--preset", name])
+    base, preset = TrainOptions(), parse(["--preset", name])  # TrainOptions() is the reference preset
     changed = {f.name for f in dataclasses.fields(TrainOptions) if getattr(base, f.name) != getattr(preset, f.name)}
     assert changed == set(PRESETS[name]) | ({"preset"} if name != base.preset else set())
     for key, value in PRESETS[name].items():
@@ -97,7 +100,7 @@ def test_an_old_run_json_options_dict_is_read():
     (["--gamma", "2"], "(0, 1]"),
     (["--trajectories", "nope"], "unknown trajectory"),
     (["--resume-previous"], "--resume-previous goes with --resume"),
-    (["--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
+    (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
 ])
 def test_parse_errors_exit_2_and_leave_no_out_folder(argv, message, tmp_path, capsys):
     out = tmp_path / "new_run"
@@ -172,7 +175,7 @@ class WritesMarker:
 def run_dir(tmp_path_factory):
     """A finished 64-step CPU run with a checkpoint at 32 (the previous one) and at 64."""
     out = tmp_path_factory.mktemp("train") / "run"
-    assert train.main(["--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "64",
+    assert train.main(["--preset", "reference", "--backend", "cpu", "--num-envs", "1", "--n-steps", "32", "--total-steps", "64",
                        "--checkpoint-every", "32", "--trajectories", "line_x", "--out", str(out),
                        "--no-tensorboard", "--no-progress-bar"]) == 0
     return out
@@ -216,7 +219,7 @@ def test_a_crafted_pickle_is_refused_and_never_runs(run_dir, tmp_path, capsys):
     assert "--trust-checkpoint" in last and not marker.exists()
     # --init-policy reads weights-only files only: a pickle is refused, not run.
     (tmp_path / "init.npz").write_bytes(pickle.dumps(WritesMarker(marker)))
-    last = exit_2(["--backend", "cpu", "--trajectories", "line_x", "--init-policy", tmp_path / "init.npz",
+    last = exit_2(["--preset", "reference", "--backend", "cpu", "--trajectories", "line_x", "--init-policy", tmp_path / "init.npz",
                    "--out", tmp_path / "r2"], capsys)
     assert "--init-policy" in last and not marker.exists()
 
