@@ -19,21 +19,25 @@ def _add_geom(scene: mujoco.MjvScene) -> mujoco.MjvGeom | None:
     return geom
 
 
-def draw_path(scene: mujoco.MjvScene, points: np.ndarray, target_idx: int, n_targets: int = 3) -> None:
-    """Append the reference polyline and the current targets to a scene."""
+def draw_path(scene: mujoco.MjvScene, points: np.ndarray, target_idx: int, n_targets: int = 3,
+              target: np.ndarray | None = None) -> None:
+    """Append the reference polyline and the current targets to a scene; ``target`` (a
+    position, e.g. the timed reference's scheduled point) is drawn as the first one."""
     for a, b in zip(points[:-1], points[1:]):
         geom = _add_geom(scene)
         if geom is None:
             return
         mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), PATH_RGBA)
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.008, a, b)
-    for k in range(n_targets):
-        i = min(target_idx + k, len(points) - 1)
+    spots = [points[min(target_idx + k, len(points) - 1)] for k in range(n_targets)]
+    if target is not None:
+        spots = [np.asarray(target, dtype=np.float64)] + spots[:n_targets - 1]
+    for k, pos in enumerate(spots):
         geom = _add_geom(scene)
         if geom is None:
             return
         size = np.array([0.03 if k == 0 else 0.02, 0, 0])
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, size, points[i], np.eye(3).ravel(), TARGET_RGBA)
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, size, pos, np.eye(3).ravel(), TARGET_RGBA)
 
 
 def framing_camera(points: np.ndarray) -> mujoco.MjvCamera:
@@ -54,14 +58,16 @@ class PathRenderer:
     def __init__(self, model: mujoco.MjModel, width: int = 640, height: int = 480):
         self.renderer = mujoco.Renderer(model, height=height, width=width, max_geom=2000)
 
-    def render(self, data: mujoco.MjData, points: np.ndarray, target_idx: int, follow: float | None = None) -> np.ndarray:
-        """A frame of the whole path, or, with ``follow`` = a distance (m), one chasing the drone."""
+    def render(self, data: mujoco.MjData, points: np.ndarray, target_idx: int, follow: float | None = None,
+               target: np.ndarray | None = None) -> np.ndarray:
+        """A frame of the whole path, or, with ``follow`` = a distance (m), one chasing the drone;
+        ``target``: see :func:`draw_path`."""
         cam = framing_camera(points)
         if follow is not None:
             cam.lookat[:] = data.qpos[0:3]
             cam.distance = follow
         self.renderer.update_scene(data, camera=cam)
-        draw_path(self.renderer.scene, points, target_idx)
+        draw_path(self.renderer.scene, points, target_idx, target=target)
         return self.renderer.render()
 
     def close(self):
