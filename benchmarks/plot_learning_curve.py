@@ -98,16 +98,30 @@ def _continuous_clock(wall_s: np.ndarray) -> np.ndarray:
     return out
 
 
+def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def _resume_index(path: Path) -> int:
+    digits = path.stem.removeprefix("progress.resume")
+    return int(digits) if digits.isdigit() else 1 << 30
+
+
 def read_run(path: Path | str, label: str | None = None) -> Run:
-    """A run folder or its progress.csv, of either format; SystemExit with one line otherwise."""
+    """A run folder or its progress.csv (with any progress.resume<k>.csv beside it, in order),
+    of either format; SystemExit with one line otherwise."""
     path = Path(path)
     csv_path = path / PROGRESS if path.is_dir() else path
     if not csv_path.is_file():
         _fail(f"no such file: {csv_path}" + (" (not a run folder with a progress.csv)" if path.is_dir() else ""))
-    with open(csv_path, newline="") as f:
-        reader = csv.DictReader(f)
-        fields = reader.fieldnames or []
-        rows = list(reader)
+    fields, rows = _read_csv(csv_path)
+    if csv_path.name == PROGRESS:  # an SB3 run's later invocations write progress.resume<k>.csv beside it
+        for extra in sorted(csv_path.parent.glob("progress.resume*.csv"), key=_resume_index):
+            more_fields, more_rows = _read_csv(extra)
+            fields += [f for f in more_fields if f not in fields]
+            rows += more_rows
     if not fields or not rows:
         _fail(f"{csv_path} is empty (no header or no rows)")
     fmt = next((name for name, spec in FORMATS.items() if spec["steps"] in fields and spec["wall_s"] in fields), None)
@@ -176,6 +190,8 @@ def plot(runs: list[Run], out: Path, title: str | None = None, smooth: int = 1) 
                 if x.size:
                     ax.plot(x * xscale, y, lw=0.8 if several else 1.3, alpha=0.6 if several else 1.0,
                             color=colors[i % len(colors)], label=run.label)
+            if not any(run.points(axis, panel)[0].size for run in runs):
+                ax.text(0.5, 0.5, "not logged", transform=ax.transAxes, ha="center", color="0.5")
             stats = mean_curve(runs, axis, panel, smooth=smooth) if several else None
             if stats is not None:
                 grid, mean, lo, hi = stats

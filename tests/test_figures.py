@@ -85,6 +85,14 @@ def test_resumed_run_clock_carries_on(tmp_path):
     np.testing.assert_allclose(run.x["minutes"] * 60, [10, 20, 25, 35])
 
 
+def test_sb3_resume_segments_are_joined(tmp_path):
+    sb3_run(tmp_path / "run" / "progress.csv", n=3)
+    sb3_run(tmp_path / "run" / "progress.resume1.csv", n=2)  # its clock restarts at 30 s
+    run = plc.read_run(tmp_path / "run")
+    assert len(run.x["steps"]) == 5
+    np.testing.assert_allclose(run.x["minutes"] * 60, [30, 60, 90, 120, 150])
+
+
 def test_mean_of_two_runs_on_the_common_grid(tmp_path):
     a = plc.read_run(jax_run(tmp_path / "a", slope=2.0))
     b = plc.read_run(jax_run(tmp_path / "b", slope=4.0, n=8))  # shorter: the grid stops at its end
