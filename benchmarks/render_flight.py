@@ -170,6 +170,8 @@ def main(argv=None):
     for name, value in (("--fps", args.fps), ("--width", width), ("--height", height), ("--frames", args.frames)):
         if not value > 0:
             p.error(f"{name} must be positive, got {value}")
+    if suffix == ".mp4" and (width % 2 or height % 2):
+        p.error(f"an .mp4 (H.264, yuv420p) needs an even --width and --height, got {width}x{height}")
     if args.max_seconds is not None and not args.max_seconds > 0:
         p.error(f"--max-seconds must be positive, got {args.max_seconds}")
     if args.speed is not None and args.reference_mode != "timed":

@@ -202,13 +202,37 @@ def test_render_mp4_without_ffmpeg_says_use_gif(tmp_path):
     assert not (tmp_path / "f.mp4").exists()
 
 
+def test_render_mp4_with_ffmpeg(tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    import imageio.v2 as imageio
+
+    mp4 = tmp_path / "f.mp4"
+    out = _render(tmp_path, ["--policy", "baseline", "--trajectory", "line_x", "--max-seconds", "0.2",
+                             "--width", "64", "--height", "48", "--out", str(mp4)])
+    assert f"wrote {mp4}: 5 frames" in out
+    with imageio.get_reader(mp4) as reader:
+        assert reader.get_meta_data()["fps"] == pytest.approx(25) and sum(1 for _ in reader) == 5
+
+
+def test_overlay_writes_the_text_into_the_frame():
+    rf = _script("render_flight")
+    frame = np.zeros((48, 160, 3), dtype=np.uint8)
+    out = rf.overlay(frame, ["line_x", "t 0.10 s  1.00 m/s  err 0.50 cm"])
+    assert out.shape == frame.shape and out.dtype == np.uint8 and not frame.any()  # input untouched
+    light = (out > 128).all(-1)  # the font is anti-aliased
+    first, second = light[:15].sum(), light[15:30].sum()
+    assert first > 20 and second > 2 * first  # two lines, the second much longer
+    assert not light[30:].any()
+
+
 def test_render_bad_inputs_one_line(tmp_path):
     rf = _script("render_flight")
     with pytest.raises(SystemExit, match="unknown trajectory 'nope'"):
         rf.main(["--policy", "baseline", "--trajectory", "nope", "--out", str(tmp_path / "f.gif")])
     with pytest.raises(SystemExit, match="no such|not found|No such"):
         rf.main(["--policy", str(tmp_path / "missing.npz"), "--trajectory", "line_x", "--out", str(tmp_path / "f.gif")])
-    for bad in (["--out", str(tmp_path / "f.jpg")], ["--out", str(tmp_path / "f.gif"), "--speed", "2"]):
+    for bad in (["--out", str(tmp_path / "f.jpg")], ["--out", str(tmp_path / "f.gif"), "--speed", "2"],
+                ["--out", str(tmp_path / "f.gif"), "--fps", "0"]):
         with pytest.raises(SystemExit) as exc:
             rf.main(["--policy", "baseline", *bad])
         assert exc.value.code == 2  # argparse's one-line usage error
