@@ -23,6 +23,12 @@ def test_agility_table_has_one_column_per_speed(tmp_path, capsys):
     assert (tmp_path / "agility.png").is_file()
     data = json.loads((tmp_path / "a.json").read_text())
     assert data["speeds"] == [0.5, 1.0] and set(data["results_by_speed"]) == {"0.5", "1"}
+    assert data["meta"]["benchmark_version"] and data["meta"]["trajectory_set"]  # versioned like every result
+    from quad_envs.benchmark.leaderboard import _timed_cell
+
+    rows = data["results_by_speed"]["1"]
+    cell = _timed_cell(data)
+    assert cell.startswith("0.5 m/s: ") and f"1 m/s: {100 * rows[0]['completion_rate']:.0f}%, {rows[0]['mean_cm']:.2f}" in cell
 
 
 def test_bad_speeds_get_a_clear_error(capsys):

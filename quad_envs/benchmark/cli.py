@@ -14,6 +14,7 @@ from quad_envs.benchmark.plots import plot_results
 from quad_envs._files import atomic_write_text
 from quad_envs._files import write_json as write_json_file
 from quad_envs.benchmark.variants import agility_markdown, parse_speeds, plot_agility, robustness_markdown
+from quad_envs.benchmark.provenance import benchmark_meta
 
 def _int_at_least(lo: int):
     """An argparse type: an integer >= lo, refused at parse time with a one-line message."""
@@ -161,7 +162,9 @@ def _agility(args, policy, description, specs, env_kwargs) -> int:
     table = agility_markdown(by_speed, f"Agility: {description}, timed reference")
     if args.json:
         rows = {f"{s:g}": [r.to_row() for r in rs] for s, rs in by_speed.items()}
-        write_json_file(args.json, {"policy": description, "reference_mode": "timed", "speeds": speeds,
+        meta = {"policy": description, "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
+                **benchmark_meta([r for rs in by_speed.values() for r in rs])}
+        write_json_file(args.json, {"meta": meta, "policy": description, "reference_mode": "timed", "speeds": speeds,
                                     "env_kwargs": env_kwargs, "results_by_speed": rows})
     if args.markdown:
         atomic_write_text(args.markdown, table)

@@ -64,6 +64,21 @@ def _fmt(value, digits: int = 2, suffix: str = "") -> str:
     return NOT_MEASURED if value is None else f"{value:.{digits}f}{suffix}"
 
 
+def _timed_cell(timed: Mapping | None) -> str:
+    """Completion and mean error of a timed-mode result: per commanded speed for an agility file
+    (``quadtrack-bench --reference-mode timed --speeds ...``), else its summary."""
+    if timed is None:
+        return NOT_MEASURED
+    if "results_by_speed" in timed:
+        cells = []
+        for speed, rows in timed["results_by_speed"].items():
+            done = sum(r["completion_rate"] for r in rows) / len(rows)
+            err = sum(r["mean_cm"] for r in rows) / len(rows)
+            cells.append(f"{float(speed):g} m/s: {_pct(done)}, {_fmt(err)}")
+        return "; ".join(cells)
+    return f"{_pct(timed['summary'].get('completion_rate'))}, {_fmt(timed['summary'].get('mean_cm'))}"
+
+
 def _pct(value) -> str:
     return NOT_MEASURED if value is None else f"{100 * value:.0f}%"
 
@@ -178,8 +193,7 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
         common, held, dr, timed = (e["loaded"].get(k) for k in RESULT_SETS)
         cs = (common or {}).get("summary", {})
         steps, seconds = _budget(e)
-        timed_cell = NOT_MEASURED if timed is None else \
-            f"{_pct(timed['summary'].get('completion_rate'))}, {_fmt(timed['summary'].get('mean_cm'))}"
+        timed_cell = _timed_cell(timed)
         version = ", ".join(sorted({result_version(d) for d in e["loaded"].values()})) or NOT_MEASURED
         name = e["name"] + (" *(place held: to be added)*" if e.get("status") == "placeholder" else "")
         lines.append(
