@@ -42,8 +42,10 @@ def load_result(path) -> dict[str, Any]:
         data = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path} is not valid JSON ({exc})") from None
-    if not isinstance(data, dict) or not {"meta", "rows", "summary"} <= set(data):
-        raise ValueError(f"{path} is not a QuadTrack result file (expected keys meta, rows, summary)")
+    agility = isinstance(data, dict) and {"meta", "results_by_speed"} <= set(data)
+    if not agility and (not isinstance(data, dict) or not {"meta", "rows", "summary"} <= set(data)):
+        raise ValueError(f"{path} is not a QuadTrack result file (expected keys meta, rows, summary; "
+                         "or meta, results_by_speed for a timed-mode agility file)")
     return data
 
 
