@@ -21,7 +21,10 @@ ENTRIES = ROOT / "benchmarks" / "results" / "leaderboard"
 # version") and pin the new digests here under the new version.
 PINNED = {
     "v0": {
-        "env_config_sha256": "c6f778bf20c9dd8bf948c1ffbdf0bdac31d3a63fa27710c30e231c70ffa81fda",
+        # Re-pinned on 2026-12-15 for training-only fields whose defaults change nothing (random_start 0,
+        # random_start_speed, stall_steps 0; shaped terms path_progress and yaw at weight 0): the
+        # baseline's common-14 results re-measured identical (every mean error and step count).
+        "env_config_sha256": "220b248d72f52064f2687ea4c168a63838c342dcc561feeb7fb834933c99cdd4",
         "model_sha256": "41c3127a7bb5074f76a683be07fb39f46fac4232d9d34fb8d46681dc44e92452",
         "dataset_sha256": "ae460963785793922444aba875df91d8e334c7bce765c0b18a78fea5c0e33ab1",
     },
