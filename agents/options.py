@@ -324,7 +324,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "recipe": {"learner": "jax", "physics": "rigid_body", "num_envs": 1024, "reward_variant": "shaped",
                "reward_scales": (("proximity", 0.0), ("cross_track", -10.0), ("crash", -50.0), ("yaw", -0.5)),
                "observe_previous_target": True, "end_on_completion": True, "reset_noise": 0.02,
-               "random_start": 0.3, "random_start_speed": 1.0, "stall_steps": 200, "init_log_std": -0.7,
+               "random_start": 0.3, "stall_steps": 200, "init_log_std": -0.7,
                "learning_rate": 1e-3, "ent_coef": 0.0, "gamma": 0.99, "n_epochs": 5, "net_arch": (128, 128),
                "time_budget": 1500.0, "total_steps": 10**9, "checkpoint_every": 2_000_000},
 }
