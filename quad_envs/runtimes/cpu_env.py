@@ -11,6 +11,7 @@ the episode with ``info["nonfinite_state"]`` True and a zeroed observation.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
 import gymnasium as gym
@@ -21,14 +22,16 @@ from quad_envs import dataset as trajectory_data
 from quad_envs.runtimes.pools import DR_RESET_OPTIONS, RESET_OPTIONS, check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
+from quad_envs.task.control import ACTION_SIZE, make_actuation, make_actuation_parts, sanitize_action_parts
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
 from quad_envs.dataset.procedural import PROCEDURAL
 from quad_envs.dataset.procedural import draw as draw_procedural
 from quad_envs.task import randomization as dr
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
 from quad_envs.task.timed import draw_speed
-from quad_envs.task.tracking import START_NOISE_DRAWS, initial_task_state, make_task_step, reset_observation, start_state
+from quad_envs.task.tracking import (START_NOISE_DRAWS, TaskState, initial_task_state, make_task_step, reset_observation,
+                                     start_state, term_names)
+from quad_envs.task.xp import scalar
 
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
 _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -93,6 +96,18 @@ class QuadTrackEnv(gym.Env):
         self._dr_state = None
         self._n_substeps = self.config.timing.n_substeps
         self._body = self.vehicle.body_id
+        # The task runs on Python floats (namespace ``scalar``: no small-array overhead), the
+        # timed reference mode on numpy arrays; with domain randomisation the physics inputs too.
+        self._actuate_parts = make_actuation_parts(self.config, self.vehicle)
+        self._float_task = self.config.task.reference_mode != "timed"
+        self._reward_keys = tuple(f"reward_{k}" for k in term_names(self.config))  # the task step's order
+        # Memoryviews of MjData's buffers (which it keeps for its lifetime): element reads and
+        # writes of Python floats through them cost a fraction of numpy's.
+        self._ctrl = memoryview(self.data.ctrl)
+        self._xfrc = memoryview(self.data.xfrc_applied[self._body])
+        self._qpos = memoryview(self.data.qpos)
+        self._qvel = memoryview(self.data.qvel)
+        self._warnings = tuple(self.data.warning[w] for w in _BAD_STATE_WARNINGS)  # live views
 
         task = self.config.task
         self._fixed = check_flyable(trajectory_data.load(trajectory), task) if trajectory is not None else None
@@ -105,7 +120,7 @@ class QuadTrackEnv(gym.Env):
         self.observation_space, self.action_space = spaces(self.config)
 
         self.trajectory = self._fixed or self._draw_trajectory()
-        self._points = np.asarray(self.trajectory.points)
+        self._set_points()
         self._task = None
         self._renderer = None
         self._viewer = None
@@ -121,7 +136,7 @@ class QuadTrackEnv(gym.Env):
             self.trajectory = self._fixed
         else:
             self.trajectory = self._draw_trajectory()
-        self._points = np.asarray(self.trajectory.points)
+        self._set_points()
         noise = self.config.task.reset_noise
         draws = self.np_random.uniform(-1.0, 1.0, START_NOISE_DRAWS) if noise > 0 else None
         state = start_state(self._points[0].astype(np.float64), noise, draws, xp=np)
@@ -134,7 +149,8 @@ class QuadTrackEnv(gym.Env):
         self.data.qvel[0:3] = state.vel
         self.data.qvel[3:6] = state.ang_vel
         mujoco.mj_forward(self.model, self.data)
-        self._task = initial_task_state(state.pos.copy(), speed, xp=np)
+        self._task = initial_task_state(state.pos.tolist(), speed, xp=scalar) if self._float_task else \
+            initial_task_state(state.pos.copy(), speed, xp=np)
         obs = reset_observation(self._points, len(self._points), state, self.config, speed, xp=np)
         info = {"trajectory": self.trajectory.name, "target_index": 1, "tracking_error": 0.0}
         if self.config.task.reference_mode == "timed":
@@ -150,6 +166,11 @@ class QuadTrackEnv(gym.Env):
             info.update(dr.params_info(params))
         return obs.astype(np.float32), info
 
+    def _set_points(self):
+        self._points = np.asarray(self.trajectory.points)
+        self._point_list = self._points.tolist()
+        self._n_points = len(self._point_list)
+
     def _draw_trajectory(self) -> "trajectory_data.Trajectory":
         rng = self.np_random
         if self._procedural_fraction and (not self._pool or rng.uniform() < self._procedural_fraction):
@@ -164,47 +185,72 @@ class QuadTrackEnv(gym.Env):
     def step(self, action):
         if self._task is None:
             raise RuntimeError("call reset() before step()")
-        action, nonfinite_action = sanitize_action(check_action(action), xp=np)
+        if type(action) is np.ndarray and action.shape == (ACTION_SIZE,) and action.dtype.kind == "f":
+            values = action.tolist()  # the common case, without a copy through numpy
+        else:
+            values = check_action(action).tolist()
+        action, nonfinite_action = sanitize_action_parts(values, xp=scalar)
+        if self._dr is None:
+            state, finite = self._simulate(action)
+        else:
+            applied, self._dr_state = dr.delayed_action(np.array(action), self._dr_state, xp=np)
+            state, finite = self._simulate_dr(applied)
+        if self._float_task:
+            res = self._task_step(self._point_list, self._n_points, self._task, state, finite, xp=scalar)
+            obs, terms, metrics = res.obs, res.terms.values(), res.metrics
+        else:
+            res = self._task_step(self._points, self._n_points, self._task, self.state(), finite, xp=np)
+            obs, terms = res.obs, [float(v) for v in res.terms.values()]
+            metrics = {k: (bool(v) if v.dtype == bool else float(v)) for k, v in res.metrics.items()}
         if self._dr is not None:
-            action, self._dr_state = dr.delayed_action(action, self._dr_state, xp=np)
-        finite = self._simulate(action)
-        state = self.state()
-        res = self._task_step(self._points, len(self._points), self._task, state, finite, xp=np)
-        if self._dr is not None:
-            res = res._replace(obs=self._noisy(res.obs))
+            obs = self._noisy(np.asarray(obs))
         self._task = res.task
-        info = {f"reward_{k}": float(v) for k, v in res.terms.items()}
-        info.update({k: (bool(v) if v.dtype == bool else float(v)) for k, v in res.metrics.items()})
-        info.update(
-            trajectory=self.trajectory.name,
-            target_index=int(res.task.target_idx),
-            nonfinite_action=bool(nonfinite_action),
-            nonfinite_state=not finite,
-        )
+        info = dict(zip(self._reward_keys, terms))
+        info.update(metrics)
+        info["trajectory"] = self.trajectory.name
+        info["target_index"] = int(res.task.target_idx)
+        info["nonfinite_action"] = bool(nonfinite_action)
+        info["nonfinite_state"] = not finite
         if self.render_mode == "human":
             self.render()
-        return res.obs.astype(np.float32), float(res.reward), bool(res.terminated), bool(res.truncated), info
+        return (np.array(obs, dtype=np.float32), float(res.reward), bool(res.terminated), bool(res.truncated),
+                info)
 
-    def _simulate(self, action) -> bool:
-        """The physics boundary: n_substeps of (controller, drag) -> mj_step; with domain
-        randomisation, of :func:`quad_envs.task.randomization.make_randomized_actuation`."""
+    def _simulate(self, action) -> tuple[QuadState, bool]:
+        """The physics boundary: n_substeps of (controller, drag) -> mj_step, on Python floats.
+
+        Returns the new state (fields as lists) and whether it is finite and trusted."""
+        model, data, ctrl, xfrc, qpos, qvel = self.model, self.data, self._ctrl, self._xfrc, self._qpos, self._qvel
+        actuate, mj_step = self._actuate_parts, mujoco.mj_step
+        state = state_from_qpos_qvel(qpos.tolist(), qvel.tolist())
+        for _ in range(self._n_substeps):
+            c, f = actuate(action, state, xp=scalar)
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = c
+            xfrc[0], xfrc[1], xfrc[2], xfrc[3], xfrc[4], xfrc[5] = f
+            mj_step(model, data)
+            q, v = qpos.tolist(), qvel.tolist()
+            state = state_from_qpos_qvel(q, v)
+        # A sum is finite only if every entry is (MuJoCo resets past 1e10, far from overflow).
+        return state, math.isfinite(sum(q) + sum(v)) and not self._mujoco_warned()
+
+    def _simulate_dr(self, action) -> tuple[QuadState, bool]:
+        """:meth:`_simulate` with domain randomisation: n_substeps of
+        :func:`quad_envs.task.randomization.make_randomized_actuation` (numpy arrays) -> mj_step."""
         model, data = self.model, self.data
         xfrc = data.xfrc_applied[self._body]
         step = self._task.step
         for _ in range(self._n_substeps):
-            if self._dr is None:
-                inputs = self._actuate(action, self.state(), xp=np)
-            else:
-                inputs, self._dr_state = self._actuate_dr(action, self.state(), self._dr_state, step, xp=np)
+            inputs, self._dr_state = self._actuate_dr(action, self.state(), self._dr_state, step, xp=np)
             data.ctrl[:] = inputs.ctrl
             xfrc[:] = inputs.xfrc
             mujoco.mj_step(model, data)
-        return bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()) and not self._mujoco_warned()
+        q, v = self._qpos.tolist(), self._qvel.tolist()
+        return state_from_qpos_qvel(q, v), math.isfinite(sum(q) + sum(v)) and not self._mujoco_warned()
 
     def _mujoco_warned(self) -> bool:
         """MuJoCo flagged the state as bad this episode (mj_resetData clears the counters)."""
-        warning = self.data.warning
-        return any(warning[w].number for w in _BAD_STATE_WARNINGS)
+        w0, w1, w2, w3 = self._warnings
+        return bool(w0.number or w1.number or w2.number or w3.number)
 
     def state(self) -> QuadState:
         """A copy of the rigid-body state (never a view into MjData)."""

@@ -1,10 +1,14 @@
 """CTBR controller, airmode mixer, air drag and action decoding: pure functions.
 
-The ``xp`` convention of the task layer (here and in :mod:`quad_envs.task.tracking`): a
-function that needs array-namespace calls takes ``xp`` (numpy or ``jax.numpy``) as a required
-keyword argument; one that needs only arithmetic operators takes none. Every function accepts
-leading batch dimensions, so the CPU env, the MJX env and outside users (a real-drone bridge)
-call the same code. The controller is usable on its own::
+The math is written once on components (see :mod:`quad_envs.task.xp`): the ``*_parts``
+functions take and return sequences of numbers or of batch arrays, which the CPU env
+evaluates on Python floats (namespace :data:`~quad_envs.task.xp.scalar`) and the MJX env on
+JAX arrays; the array functions of the same name are thin wrappers that split an array's last
+axis into components and stack the result. The ``xp`` convention of the task layer (here and
+in :mod:`quad_envs.task.tracking`): a function that needs namespace calls takes ``xp`` as a
+required keyword argument; one that needs only arithmetic operators takes none. The array
+forms accept leading batch dimensions, so the CPU env, the MJX env and outside users (a
+real-drone bridge) call the same code. The controller is usable on its own::
 
     from quad_envs.task.control import CTBRController
     ctrl = CTBRController.from_model()               # reads the MJCF constants
@@ -20,68 +24,115 @@ import numpy as np
 
 from quad_envs.task.config import ControllerConfig, EnvConfig
 from quad_envs.task.model import N_ROTORS, QuadState, VehicleParams
-from quad_envs.task.xp import namespace
+from quad_envs.task.xp import namespace, parts
 
 ACTION_SIZE = 4
 """Numbers in an action, in every mode: 3 body rates (or torques) + collective thrust, or the
 4 rotor thrusts."""
 
+_INF = float("inf")
 
-def sanitize_action(action, *, xp):
+
+def sanitize_action_parts(action, *, xp):
     """Clip to [-1, 1]; NaN becomes 0 (the action-space centre), +-inf become +-1.
 
-    Returns (clean action, whether any entry was non-finite).
+    Returns (clean components as a list, whether any entry was non-finite).
     """
-    action = xp.asarray(action)
-    nonfinite = xp.logical_not(xp.isfinite(action)).any(axis=-1)
-    clean = xp.minimum(xp.maximum(xp.where(action == action, action, 0.0), -1.0), 1.0)
-    return clean, nonfinite
+    finite = True
+    for a in action:
+        finite = finite & (abs(a) < _INF)  # False for NaN and +-inf, without a call per entry
+    clip, where = xp.clip, xp.where
+    return [clip(where(a == a, a, 0.0), -1.0, 1.0) for a in action], xp.logical_not(finite)
+
+
+def sanitize_action(action, *, xp):
+    """Array form of :func:`sanitize_action_parts`: (clean action, any entry non-finite)."""
+    clean, nonfinite = sanitize_action_parts(parts(xp.asarray(action)), xp=xp)
+    return xp.stack(clean, axis=-1), xp.asarray(nonfinite)
+
+
+def quat_to_rotmat_parts(quat):
+    """w x y z unit quaternion components -> the rows of the body-to-world rotation."""
+    w, x, y, z = quat
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
 
 
 def quat_to_rotmat(quat, *, xp):
     """(..., 4) w x y z unit quaternion -> (..., 3, 3) body-to-world rotation."""
-    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    rows = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
+    rows = quat_to_rotmat_parts(parts(quat))
     return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def body_z_up(quat):
-    """World-z component of the body z axis (1 when level)."""
-    x, y = quat[..., 1], quat[..., 2]
-    return 1 - 2 * (x * x + y * y)
+    """World-z component of the body z axis (1 when level); ``quat`` as components or array."""
+    q = parts(quat)
+    return 1 - 2 * (q[1] * q[1] + q[2] * q[2])
 
 
-_ROLL1 = np.array([1, 2, 0])
-_ROLL2 = np.array([2, 0, 1])
-
-
-def rate_control(rate_des, ang_vel, inertia, kp, gyro_coeff):
+def rate_control_parts(rate_des, ang_vel, inertia, kp, gyro_coeff):
     """Proportional + feedback-linearising rate loop: tau = J Kp (w_des - w) + w x (J w).
 
     ``gyro_coeff`` is :attr:`VehicleParams.gyro_coeff`, the cross product for a diagonal J.
     """
-    return inertia * kp * (rate_des - ang_vel) + gyro_coeff * ang_vel[..., _ROLL1] * ang_vel[..., _ROLL2]
+    wx, wy, wz = ang_vel
+    (jx, jy, jz), (kx, ky, kz), (gx, gy, gz) = inertia, kp, gyro_coeff
+    return [
+        jx * kx * (rate_des[0] - wx) + gx * wy * wz,
+        jy * ky * (rate_des[1] - wy) + gy * wz * wx,
+        jz * kz * (rate_des[2] - wz) + gz * wx * wy,
+    ]
+
+
+def _floats(v):
+    return [float(x) for x in v]
+
+
+def rate_control(rate_des, ang_vel, inertia, kp, gyro_coeff):
+    """Array form of :func:`rate_control_parts`."""
+    tau = rate_control_parts(parts(rate_des), parts(ang_vel), _floats(inertia), _floats(kp), _floats(gyro_coeff))
+    return namespace(rate_des, ang_vel).stack(tau, axis=-1)
+
+
+def mix_airmode_parts(torque, thrust, mixer_inv, f_max, *, xp):
+    """Solve mixer f = [torque, thrust], then PX4-airmode saturation into [0, f_max].
+
+    ``mixer_inv`` is 4 rows of 4 numbers. If the smallest rotor thrust is negative, all four
+    shift up by it; if the largest then exceeds f_max, all shift down by the excess; finally
+    each is clipped to [0, f_max].
+    """
+    tx, ty, tz = torque
+    m0, m1, m2, m3 = mixer_inv
+    f0 = m0[0] * tx + m0[1] * ty + m0[2] * tz + m0[3] * thrust
+    f1 = m1[0] * tx + m1[1] * ty + m1[2] * tz + m1[3] * thrust
+    f2 = m2[0] * tx + m2[1] * ty + m2[2] * tz + m2[3] * thrust
+    f3 = m3[0] * tx + m3[1] * ty + m3[2] * tz + m3[3] * thrust
+    mn, mx, clip = xp.minimum, xp.maximum, xp.clip
+    low = mn(mn(mn(f0, f1), mn(f2, f3)), 0.0)
+    f0, f1, f2, f3 = f0 - low, f1 - low, f2 - low, f3 - low
+    excess = mx(mx(mx(f0, f1), mx(f2, f3)) - f_max, 0.0)
+    return [clip(f0 - excess, 0.0, f_max), clip(f1 - excess, 0.0, f_max), clip(f2 - excess, 0.0, f_max),
+            clip(f3 - excess, 0.0, f_max)]
 
 
 def mix_airmode(torque, thrust, mixer_inv, f_max, *, xp):
-    """Solve mixer f = [torque, thrust], then PX4-airmode saturation into [0, f_max].
+    """Array form of :func:`mix_airmode_parts`: (..., 3) torque, (...) thrust -> (..., 4)."""
+    rows = [_floats(row) for row in mixer_inv]
+    return xp.stack(mix_airmode_parts(parts(torque), thrust, rows, float(f_max), xp=xp), axis=-1)
 
-    If the smallest rotor thrust is negative, all four shift up by it; if the largest then
-    exceeds f_max, all shift down by the excess; finally each is clipped to [0, f_max].
-    """
-    f = torque @ mixer_inv[:, :3].T + thrust[..., None] * mixer_inv[:, 3]
-    f = f - xp.minimum(f.min(axis=-1, keepdims=True), 0.0)
-    f = f - xp.maximum(f.max(axis=-1, keepdims=True) - f_max, 0.0)
-    return xp.minimum(xp.maximum(f, 0.0), f_max)
+
+def drag_force_parts(vel, k):
+    """Quadratic air drag per axis: f = -k sign(v) v^2."""
+    vx, vy, vz = vel
+    return [-k * vx * abs(vx), -k * vy * abs(vy), -k * vz * abs(vz)]
 
 
 def drag_force(vel, k):
-    """Quadratic air drag per axis: f = -k sign(v) v^2."""
-    return -k * vel * abs(vel)
+    """Array form of :func:`drag_force_parts`."""
+    return namespace(vel).stack(drag_force_parts(parts(vel), k), axis=-1)
 
 
 class SubstepInputs(NamedTuple):
@@ -104,28 +155,45 @@ class CTBRController:
 
         return cls(VehicleParams.from_model(model or load_model()), config or ControllerConfig())
 
-    def command(self, action):
-        """[-1, 1]^4 -> (desired body rates rad/s, collective thrust N)."""
-        rate_des = action[..., :3] * self._max_rate
-        thrust = (action[..., 3] + 1.0) * 0.5 * self.vehicle.max_total_thrust
-        return rate_des, thrust
-
     def __post_init__(self):
-        object.__setattr__(self, "_kp", np.asarray(self.config.kp, dtype=float))
-        object.__setattr__(self, "_gyro", self.vehicle.gyro_coeff)
-        object.__setattr__(self, "_max_rate", np.asarray(self.config.max_body_rate, dtype=float))
+        # Constants as Python floats: exact for float64, weakly typed (float32) under JAX.
+        v = self.vehicle
+        consts = {
+            "_kp": _floats(self.config.kp),
+            "_gyro": _floats(v.gyro_coeff),
+            "_max_rate": _floats(self.config.max_body_rate),
+            "_inertia": _floats(v.inertia),
+            "_mixer_inv": [_floats(row) for row in v.mixer_inv],
+            "_f_max": float(v.f_max),
+            "_half_max_total": 0.5 * float(v.max_total_thrust),
+        }
+        for name, value in consts.items():
+            object.__setattr__(self, name, value)
+
+    def command_parts(self, action):
+        """[-1, 1]^4 components -> (desired body rates rad/s, collective thrust N)."""
+        rx, ry, rz = self._max_rate
+        return [action[0] * rx, action[1] * ry, action[2] * rz], (action[3] + 1.0) * self._half_max_total
+
+    def thrusts_for_parts(self, rate_des, thrust, ang_vel, *, xp):
+        """Rotor thrusts for a (rate, thrust) command at the current body rates (components)."""
+        torque = rate_control_parts(rate_des, ang_vel, self._inertia, self._kp, self._gyro)
+        return mix_airmode_parts(torque, thrust, self._mixer_inv, self._f_max, xp=xp)
+
+    def command(self, action):
+        """Array form of :meth:`command_parts`: (..., 4) -> ((..., 3) rates, (...) thrust)."""
+        rate_des, thrust = self.command_parts(parts(action))
+        return namespace(action).stack(rate_des, axis=-1), thrust
 
     def thrusts_for(self, rate_des, thrust, ang_vel, *, xp):
-        """Rotor thrusts for a (rate, thrust) command at the current body rates."""
-        v = self.vehicle
-        torque = rate_control(rate_des, ang_vel, v.inertia, self._kp, self._gyro)
-        return mix_airmode(torque, thrust, v.mixer_inv, v.f_max, xp=xp)
+        """Array form of :meth:`thrusts_for_parts`."""
+        return xp.stack(self.thrusts_for_parts(parts(rate_des), thrust, parts(ang_vel), xp=xp), axis=-1)
 
     def rotor_thrusts(self, action, ang_vel):
         """Convenience for outside callers: the namespace is taken from the inputs."""
         xp = namespace(action, ang_vel)
-        rate_des, thrust = self.command(xp.asarray(action))
-        return self.thrusts_for(rate_des, thrust, xp.asarray(ang_vel), xp=xp)
+        rate_des, thrust = self.command_parts(parts(xp.asarray(action)))
+        return xp.stack(self.thrusts_for_parts(rate_des, thrust, parts(xp.asarray(ang_vel)), xp=xp), axis=-1)
 
     def hover_action(self) -> np.ndarray:
         """The action that commands zero rates and the thrust equal to the weight."""
@@ -133,45 +201,59 @@ class CTBRController:
         return np.array([0.0, 0.0, 0.0, a_thrust])
 
 
-def make_actuation(config: EnvConfig, vehicle: VehicleParams) -> Callable:
-    """Build, once, the function (action, state) -> SubstepInputs of the chosen action mode.
-
-    The returned ``actuate(action, state, *, xp)`` runs at every physics substep; ``action`` is
-    already sanitised. Drag is added in every mode; the result's ``xfrc`` is the body's whole
-    world wrench, so the runtimes copy it as is.
+def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Callable:
+    """Build, once, ``actuate(action, state, *, xp) -> (ctrl, xfrc)`` of the chosen action mode,
+    on components: ``action`` (4, already sanitised) and the fields of ``state`` are sequences
+    of numbers or batch arrays; ``ctrl`` is a list of the 4 rotor thrusts, ``xfrc`` a list of
+    the 6 entries of the body's whole world wrench [force, torque]. Drag is added in every mode.
     """
     controller = CTBRController(vehicle, config.controller)
-    k_drag = config.task.drag_coefficient
-    f_max = vehicle.f_max
-
-    def with_drag(ctrl, state, xp, force=None, torque=None):
-        drag = drag_force(state.vel, k_drag)
-        force = drag if force is None else force + drag
-        torque = xp.zeros_like(force) if torque is None else torque
-        return SubstepInputs(ctrl, xp.concatenate([force, torque], axis=-1))
+    k_drag = float(config.task.drag_coefficient)
+    half_f_max = 0.5 * float(vehicle.f_max)
+    command, thrusts_for = controller.command_parts, controller.thrusts_for_parts
 
     if config.action_mode == "ctbr":
 
         def actuate(action, state: QuadState, *, xp):
-            rate_des, thrust = controller.command(action)
-            return with_drag(controller.thrusts_for(rate_des, thrust, state.ang_vel, xp=xp), state, xp)
+            rate_des, thrust = command(action)
+            zero = xp.zeros_like(thrust)
+            return thrusts_for(rate_des, thrust, state.ang_vel, xp=xp), [*drag_force_parts(state.vel, k_drag), zero,
+                                                                          zero, zero]
 
     elif config.action_mode == "rotor_thrust":
 
         def actuate(action, state: QuadState, *, xp):
-            return with_drag((action + 1.0) * 0.5 * f_max, state, xp)
+            zero = xp.zeros_like(action[0])
+            return ([(a + 1.0) * half_f_max for a in action],
+                    [*drag_force_parts(state.vel, k_drag), zero, zero, zero])
 
     else:  # body_torque: the reference code's direct body wrench, bypassing the rotors
-        tau_lim = config.controller.body_torque_limit
-        thrust_lim = config.controller.body_thrust_limit
+        tau_lim = float(config.controller.body_torque_limit)
+        half_thrust_lim = 0.5 * float(config.controller.body_thrust_limit)
 
         def actuate(action, state: QuadState, *, xp):
-            rot = quat_to_rotmat(state.quat, xp=xp)
-            torque_body = action[..., :3] * tau_lim
-            thrust = (action[..., 3] + 1.0) * 0.5 * thrust_lim
-            force = rot[..., :, 2] * thrust[..., None]
-            torque = (rot @ torque_body[..., None])[..., 0]
-            ctrl = xp.zeros(action.shape[:-1] + (N_ROTORS,), dtype=action.dtype)
-            return with_drag(ctrl, state, xp, force, torque)
+            rot = quat_to_rotmat_parts(state.quat)
+            tx, ty, tz = action[0] * tau_lim, action[1] * tau_lim, action[2] * tau_lim
+            thrust = (action[3] + 1.0) * half_thrust_lim
+            drag = drag_force_parts(state.vel, k_drag)
+            force = [row[2] * thrust + f for row, f in zip(rot, drag)]
+            torque = [row[0] * tx + row[1] * ty + row[2] * tz for row in rot]
+            zero = xp.zeros_like(thrust)
+            return [zero] * N_ROTORS, force + torque
+
+    return actuate
+
+
+def make_actuation(config: EnvConfig, vehicle: VehicleParams) -> Callable:
+    """Array form of :func:`make_actuation_parts`: ``actuate(action, state, *, xp) ->
+    SubstepInputs`` with ``action`` (..., 4) and a state of arrays. It runs at every physics
+    substep; ``action`` is already sanitised. The result's ``xfrc`` is the body's whole world
+    wrench, so the runtimes copy it as is.
+    """
+    actuate_parts = make_actuation_parts(config, vehicle)
+
+    def actuate(action, state: QuadState, *, xp):
+        ctrl, xfrc = actuate_parts(parts(action), QuadState(*(parts(v) for v in state)), xp=xp)
+        return SubstepInputs(xp.stack(ctrl, axis=-1), xp.stack(xfrc, axis=-1))
 
     return actuate

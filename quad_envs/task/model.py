@@ -46,6 +46,9 @@ class QuadState(NamedTuple):
 
 
 def state_from_qpos_qvel(qpos, qvel) -> QuadState:
+    """Named fields of qpos / qvel: arrays (leading batch dims allowed) or flat lists."""
+    if type(qpos) is list:
+        return QuadState(qpos[0:3], qpos[3:7], qvel[0:3], qvel[3:6])
     return QuadState(qpos[..., 0:3], qpos[..., 3:7], qvel[..., 0:3], qvel[..., 3:6])
 
 

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from quad_envs.task.xp import namespace
+from quad_envs.task.xp import namespace, parts
 
 OBS_BOUND = 10.0
 """Every observation entry is clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0."""
@@ -85,13 +85,29 @@ class ObsLayout:
         return 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
 
     # -------------------------------------------------------------- build / decode
-    def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp):
-        """The clipped observation from physical parts (``targets_rel`` is (k, 3))."""
-        parts = [targets_rel.reshape(-1) * self.pos_scale, quat, vel * self.vel_scale, ang_vel * self.ang_vel_scale]
+    def build_parts(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None) -> list:
+        """The clipped observation as a list of entries, from physical parts as components
+        (:mod:`quad_envs.task.xp`): ``targets_rel`` is k triples. Non-finite entries become 0,
+        a check skipped when ``finite`` is a plain True (the inputs are known finite)."""
+        ps, vs, ws = self.pos_scale, self.vel_scale, self.ang_vel_scale
+        entries = []
+        for r in targets_rel:
+            entries += (r[0] * ps, r[1] * ps, r[2] * ps)
+        entries += quat
+        entries += (vel[0] * vs, vel[1] * vs, vel[2] * vs, ang_vel[0] * ws, ang_vel[1] * ws, ang_vel[2] * ws)
         if self.observe_previous_target:
-            parts.append(previous_rel * self.pos_scale)
-        obs = xp.concatenate(parts)
-        return xp.minimum(xp.maximum(xp.where(xp.isfinite(obs), obs, 0.0), -OBS_BOUND), OBS_BOUND)
+            entries += (previous_rel[0] * ps, previous_rel[1] * ps, previous_rel[2] * ps)
+        if finite is not True:
+            where, isfinite = xp.where, xp.isfinite
+            entries = [where(isfinite(o), o, 0.0) for o in entries]
+        clip = xp.clip
+        return [clip(o, -OBS_BOUND, OBS_BOUND) for o in entries]
+
+    def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp):
+        """Array form of :meth:`build_parts` (``targets_rel`` is (k, 3))."""
+        rows = [parts(targets_rel[..., i, :]) for i in range(self.n_targets)]
+        prev = None if previous_rel is None else parts(previous_rel)
+        return xp.stack(self.build_parts(rows, parts(quat), parts(vel), parts(ang_vel), prev, xp=xp), axis=-1)
 
     def decode(self, obs) -> ObsParts:
         """Named parts in physical units from an observation of shape (..., size)."""

@@ -19,6 +19,7 @@ from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
 from quad_envs.task.timed import TIMED_SCALES, make_timed_task_step, timed_reset_targets
+from quad_envs.task.xp import parts
 
 
 class TaskState(NamedTuple):
@@ -90,28 +91,49 @@ def unflyable_reason(points, task) -> str | None:
     return None
 
 
+def target_rows(points, n_points, target_idx, n_targets, *, xp) -> list:
+    """The ``n_targets`` future target points as rows of ``points`` (an array, or for one env
+    on the CPU a list of [x, y, z]); indices clamp at the last point."""
+    last = n_points - 1
+    minimum = xp.minimum
+    return [points[minimum(target_idx + k, last)] for k in range(n_targets)]
+
+
 def target_points(points, n_points, target_idx, n_targets, *, xp):
-    """(n_targets, 3) future targets; indices clamp at the last point."""
-    return points[xp.minimum(target_idx + np.arange(n_targets), n_points - 1)]
+    """(n_targets, 3) array form of :func:`target_rows`."""
+    return xp.stack(target_rows(points, n_points, target_idx, n_targets, xp=xp), axis=-2)
 
 
-def line_and_segment_distance(pos, a, b, *, xp):
-    """Distances from ``pos`` to the line through a and b, and to the segment a-b.
+def line_and_segment_distance_parts(pos, a, b, *, xp):
+    """Distances from ``pos`` to the line through a and b, and to the segment a-b (components).
 
     If a == b both are the distance to a.
     """
-    ab = b - a
-    ap = pos - a
-    t = (ap @ ab) / xp.maximum(ab @ ab, 1e-12)
-    line = ap - t * ab
-    seg = ap - xp.minimum(xp.maximum(t, 0.0), 1.0) * ab
-    return xp.sqrt(line @ line), xp.sqrt(seg @ seg)
+    abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    apx, apy, apz = pos[0] - a[0], pos[1] - a[1], pos[2] - a[2]
+    t = (apx * abx + apy * aby + apz * abz) / xp.maximum(abx * abx + aby * aby + abz * abz, 1e-12)
+    t_seg = xp.clip(t, 0.0, 1.0)
+    lx, ly, lz = apx - t * abx, apy - t * aby, apz - t * abz
+    sx, sy, sz = apx - t_seg * abx, apy - t_seg * aby, apz - t_seg * abz
+    return xp.sqrt(lx * lx + ly * ly + lz * lz), xp.sqrt(sx * sx + sy * sy + sz * sz)
+
+
+def line_and_segment_distance(pos, a, b, *, xp):
+    """Array form of :func:`line_and_segment_distance_parts` ((..., 3) arrays)."""
+    return line_and_segment_distance_parts(parts(pos), parts(a), parts(b), xp=xp)
 
 
 def tracking_error(pos, previous_target, first_target, *, xp):
     """Table II's metric: perpendicular distance to the line previous -> first target (m)."""
     pos, a, b = (xp.asarray(v, dtype=float) for v in (pos, previous_target, first_target))
     return line_and_segment_distance(pos, a, b, xp=xp)[0]
+
+
+def state_parts(state: QuadState) -> QuadState:
+    """The state with each field as components (a no-op for a state of lists)."""
+    if isinstance(state.pos, list):
+        return state
+    return QuadState(*(parts(v) for v in state))
 
 
 def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp):
@@ -125,7 +147,7 @@ def initial_task_state(start_pos, speed=0.0, *, xp) -> TaskState:
         prev_pos=start_pos,
         step=xp.asarray(0, dtype=xp.int32),
         completed=xp.asarray(False),
-        speed=xp.asarray(speed, dtype=start_pos.dtype),
+        speed=xp.asarray(speed, dtype=getattr(start_pos, "dtype", float)),
     )
 
 
@@ -139,13 +161,14 @@ def reset_observation(points, n_points, state: QuadState, config: EnvConfig, spe
 
 
 class TermInputs(NamedTuple):
-    """What a reward variant's terms may read."""
+    """What a reward variant's terms may read (vectors as components)."""
 
-    d: object  # (n_targets,) distances to the targets
-    first: object  # (3,) the first target
+    d: list  # distances to the n_targets targets
+    first: object  # the first target
     state: QuadState
-    prev_pos: object  # (3,) position at the previous policy step
+    prev_pos: object  # position at the previous policy step
     err: object  # tracking error (m)
+    speed: object  # |velocity| (m/s)
     failed: object  # the episode ends in a crash this step
 
 
@@ -156,6 +179,14 @@ def term_names(config: EnvConfig) -> tuple[str, ...]:
     return tuple(config.reward.resolved_scales())
 
 
+def _proximity(d):
+    """R1 = sum 1 / (1 + d_i^2) over the targets' distances."""
+    total = 1.0 / (1.0 + d[0] * d[0])
+    for di in d[1:]:
+        total = total + 1.0 / (1.0 + di * di)
+    return total
+
+
 def _make_reward_terms(config: EnvConfig) -> Callable:
     """``terms(inputs, *, xp)``: the unweighted terms of the configured variant, as a dict."""
     variant = config.reward.variant
@@ -163,46 +194,53 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
 
     def report_core(i: TermInputs, xp):
         # "Decreased" means by more than APPROACH_EPS, so float32 noise cannot flip the term.
-        proximity = (1.0 / (1.0 + i.d * i.d)).sum()
-        prev_offset = i.first - i.prev_pos
-        approach = xp.where(i.d[0] < xp.sqrt(prev_offset @ prev_offset) - APPROACH_EPS, proximity, 0.0)
-        closer_each_axis = (abs(i.first - i.state.pos) < abs(prev_offset) - APPROACH_EPS).all()
+        proximity = _proximity(i.d)
+        first, pos, prev = i.first, i.state.pos, i.prev_pos
+        ox, oy, oz = first[0] - prev[0], first[1] - prev[1], first[2] - prev[2]
+        approach = xp.where(i.d[0] < xp.sqrt(ox * ox + oy * oy + oz * oz) - APPROACH_EPS, proximity, 0.0)
+        closer_each_axis = ((abs(first[0] - pos[0]) < abs(ox) - APPROACH_EPS)
+                            & (abs(first[1] - pos[1]) < abs(oy) - APPROACH_EPS)
+                            & (abs(first[2] - pos[2]) < abs(oz) - APPROACH_EPS))
         return proximity, approach, xp.where(closer_each_axis, proximity, 0.0)
 
     if variant == "report":
 
         def terms(i: TermInputs, *, xp):
             proximity, approach, approach_axes = report_core(i, xp)
-            speed = xp.sqrt(i.state.vel @ i.state.vel)
             return {
                 "proximity": proximity,
                 "approach": approach,
                 "approach_axes": approach_axes,
                 "access": xp.where(i.d[0] < radius, 1.0, 0.0),
-                "speed": (proximity + approach + approach_axes) * speed,
+                "speed": (proximity + approach + approach_axes) * i.speed,
             }
 
     elif variant == "reference_code":
 
         def terms(i: TermInputs, *, xp):
             up = body_z_up(i.state.quat)
+            linear = 1.0 / (1.0 + 10.0 * i.d[0])
+            for di in i.d[1:]:
+                linear = linear + 1.0 / (1.0 + 10.0 * di)
+            wz = i.state.ang_vel[2]
             return {
-                "proximity_linear": (1.0 / (1.0 + 10.0 * i.d)).sum() / 6.0,
+                "proximity_linear": linear / 6.0,
                 "upright": 1.0 / (1.0 + (1.0 - up) ** 2),
-                "spin": 1.0 / (1.0 + i.state.ang_vel[2] ** 2),
+                "spin": 1.0 / (1.0 + wz * wz),
             }
 
     else:  # shaped
 
         def terms(i: TermInputs, *, xp):
-            prev_offset = i.first - i.prev_pos
-            d_prev = xp.sqrt(prev_offset @ prev_offset)
+            first, prev = i.first, i.prev_pos
+            ox, oy, oz = first[0] - prev[0], first[1] - prev[1], first[2] - prev[2]
+            wx, wy, wz = i.state.ang_vel
             return {
-                "proximity": (1.0 / (1.0 + i.d * i.d)).sum(),
+                "proximity": _proximity(i.d),
                 "access": xp.where(i.d[0] < radius, 1.0, 0.0),
-                "progress": xp.clip(d_prev - i.d[0], -0.2, 0.2),
+                "progress": xp.clip(xp.sqrt(ox * ox + oy * oy + oz * oz) - i.d[0], -0.2, 0.2),
                 "cross_track": i.err,
-                "rate_penalty": i.state.ang_vel @ i.state.ang_vel,
+                "rate_penalty": wx * wx + wy * wy + wz * wz,
                 "crash": xp.where(i.failed, 1.0, 0.0),
             }
 
@@ -212,12 +250,16 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
 def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     """Build ``task_step(points, n_points, task, state, finite, *, xp) -> StepResult``.
 
-    The timed reference mode (:mod:`quad_envs.task.timed`) needs the policy step ``ctrl_dt``.
+    The timed reference mode (:mod:`quad_envs.task.timed`) needs the policy step ``ctrl_dt``;
+    it runs on arrays (numpy or JAX).
 
     Called after the physics of one policy step. ``finite`` says whether the physics state
     is finite. Reward, tracking error and termination refer to the targets the step flew
     towards; the targets then advance if the first one was reached, and the observation
-    shows the new ones.
+    shows the new ones. The waypoint mode is written on components (:mod:`quad_envs.task.xp`):
+    on arrays (numpy, JAX) it returns arrays; with the :data:`~quad_envs.task.xp.scalar`
+    namespace ``points`` is a list of [x, y, z], the state and ``task.prev_pos`` hold lists,
+    and the result holds Python numbers and an observation list.
     """
     if config.task.reference_mode == "timed":
         if ctrl_dt is None:
@@ -227,52 +269,66 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     n_targets = t.n_targets
     max_steps = config.timing.max_steps
     scales = config.reward.resolved_scales()
-    term_names = tuple(REWARD_SCALES[config.reward.variant])
+    weights = tuple((k, float(scales[k])) for k in REWARD_SCALES[config.reward.variant])
     reward_terms = _make_reward_terms(config)
     segment_corridor = t.corridor_mode == "segment"
     end_on_completion = t.end_on_completion
+    floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
     layout = ObsLayout.from_task(t)
+    build = layout.build_parts
+    observe_previous = t.observe_previous_target
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
+        state = state_parts(state)
+        pos = state.pos
+        px, py, pz = pos
         idx = task.target_idx
-        targets = target_points(points, n_points, idx, n_targets, xp=xp)
-        previous = points[idx - 1]
+        targets = [parts(q) for q in target_rows(points, n_points, idx, n_targets, xp=xp)]
+        previous = parts(points[idx - 1])
         first = targets[0]
-        offsets = targets - state.pos
-        d = xp.sqrt((offsets * offsets).sum(-1))
-        err, seg = line_and_segment_distance(state.pos, previous, first, xp=xp)
-        corridor = seg if segment_corridor else d[0]
-        below_floor = state.pos[2] < t.floor_height
-        failed = (corridor > t.corridor_radius) | below_floor | xp.logical_not(finite)
+        offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in targets]
+        sqrt = xp.sqrt
+        d = [sqrt(ox * ox + oy * oy + oz * oz) for ox, oy, oz in offsets]
+        d0 = d[0]
+        err, seg = line_and_segment_distance_parts(pos, previous, first, xp=xp)
+        corridor = seg if segment_corridor else d0
+        below_floor = pz < floor_height
+        out_of_corridor = corridor > corridor_radius
+        failed = out_of_corridor | below_floor | xp.logical_not(finite)
+        vx, vy, vz = state.vel
+        speed = sqrt(vx * vx + vy * vy + vz * vz)
 
-        raw = reward_terms(TermInputs(d, first, state, task.prev_pos, err, failed), xp=xp)
-        terms = {k: scales[k] * raw[k] for k in term_names}
+        raw = reward_terms(TermInputs(d, first, state, parts(task.prev_pos), err, speed, failed), xp=xp)
+        terms = {k: w * raw[k] for k, w in weights}
         if finite is not True:  # zero everything a non-finite state touched (a plain True skips it)
-            terms = {k: xp.where(finite, v, 0.0) for k, v in terms.items()}
-            err, d0, speed = (xp.where(finite, v, 0.0) for v in (err, d[0], xp.sqrt(state.vel @ state.vel)))
-        else:
-            d0, speed = d[0], xp.sqrt(state.vel @ state.vel)
+            where = xp.where
+            terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
+            err, d0, speed = where(finite, err, 0.0), where(finite, d0, 0.0), where(finite, speed, 0.0)
         reward = sum(terms.values())
 
-        captured = d[0] < t.capture_radius
+        captured = d[0] < capture_radius
         last = n_points - 1
         completed = task.completed | (captured & (idx >= last))
         terminated = (failed | completed) if end_on_completion else failed
-        new_idx = xp.where(captured, xp.minimum(idx + 1, last), idx).astype(xp.int32)
+        new_idx = xp.int32(xp.where(captured, xp.minimum(idx + 1, last), idx))
         step = task.step + 1
-        truncated = (step >= max_steps) & ~terminated
+        truncated = (step >= max_steps) & xp.logical_not(terminated)
 
-        new_task = TaskState(new_idx, state.pos, step, completed, task.speed)
-        new_targets = target_points(points, n_points, new_idx, n_targets, xp=xp)
-        obs = layout.build(new_targets - state.pos, state.quat, state.vel, state.ang_vel,
-                           points[new_idx - 1] - state.pos, xp=xp)
+        new_task = TaskState(new_idx, xp.stack(pos, axis=-1), step, completed, task.speed)
+        if new_idx is not idx:  # on Python ints where() hands back idx itself when nothing was captured
+            offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in map(parts, target_rows(
+                points, n_points, new_idx, n_targets, xp=xp))]
+            previous = parts(points[new_idx - 1])
+        previous_rel = (previous[0] - px, previous[1] - py, previous[2] - pz) if observe_previous else None
+        obs = xp.stack(build(offsets, state.quat, state.vel, state.ang_vel, previous_rel, xp=xp, finite=finite),
+                       axis=-1)
         metrics = {
             "tracking_error": err,
             "distance_to_target": d0,
             "speed": speed,
             "captured": captured & finite,
             "below_floor": below_floor,
-            "out_of_corridor": corridor > t.corridor_radius,
+            "out_of_corridor": out_of_corridor,
             "completed": completed,
         }
         return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)

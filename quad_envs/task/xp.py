@@ -1,6 +1,17 @@
-"""Array-namespace dispatch: the task's pure functions run on numpy and on JAX arrays alike."""
+"""Array namespaces: the task's pure functions run on numpy, on JAX and on Python floats.
+
+The task functions are written on *components*: a 3-vector is a sequence of three numbers,
+each a Python float (one CPU env, namespace :data:`scalar`) or an array of batch shape (numpy
+or JAX, possibly under ``vmap``). :func:`parts` splits an array's last axis into components and
+``xp.stack(components, axis=-1)`` joins them again, so one source serves one env on the CPU at
+Python-float speed (no small-array overhead) and a batch in MJX.
+"""
 
 from __future__ import annotations
+
+import math
+import operator
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -16,3 +27,42 @@ def namespace(*arrays):
 
             return jnp
     return np
+
+
+def parts(v):
+    """Components along the last axis: a list or tuple as it is, an array as ``v[..., i]``."""
+    if isinstance(v, (list, tuple)):
+        return v
+    return tuple(v[..., i] for i in range(v.shape[-1]))
+
+
+def _stack(values, axis=-1):
+    return values if type(values) is list else list(values)
+
+
+def _asarray(value, dtype=None):
+    return dtype(value) if dtype is not None else value
+
+
+# Conditional expressions: about 3x faster than the builtins min() and max() on two floats.
+scalar = SimpleNamespace(
+    __name__="quad_envs.task.xp.scalar",
+    where=lambda cond, a, b: a if cond else b,
+    minimum=lambda a, b: a if a < b else b,
+    maximum=lambda a, b: a if a > b else b,
+    clip=lambda v, lo, hi: lo if v < lo else (hi if v > hi else v),
+    sqrt=math.sqrt,
+    exp=math.exp,
+    isfinite=math.isfinite,
+    logical_not=operator.not_,
+    zeros_like=lambda v: 0.0,
+    int32=int,
+    asarray=_asarray,
+    stack=_stack,
+)
+"""The namespace of Python floats, bools and ints: one env on the CPU. ``stack`` gives a list.
+
+Unlike numpy, ``minimum``, ``maximum`` and ``clip`` need not propagate NaN. The task applies
+them to sanitised actions and to states checked finite (a non-finite physics state ends the
+episode with its outputs zeroed), where the two agree.
+"""
