@@ -221,10 +221,11 @@ class QuadTrackEnv(gym.Env):
 
         Returns the new state (fields as lists) and whether it is finite and trusted."""
         model, data, ctrl, xfrc, qpos, qvel = self.model, self.data, self._ctrl, self._xfrc, self._qpos, self._qvel
-        actuate, mj_step = self._actuate_parts, mujoco.mj_step
+        decode, apply = self._actuate_parts
+        command, mj_step = decode(action), mujoco.mj_step
         state = state_from_qpos_qvel(qpos.tolist(), qvel.tolist())
         for _ in range(self._n_substeps):
-            c, f = actuate(action, state, xp=scalar)
+            c, f = apply(command, state, xp=scalar)
             ctrl[0], ctrl[1], ctrl[2], ctrl[3] = c
             xfrc[0], xfrc[1], xfrc[2], xfrc[3], xfrc[4], xfrc[5] = f
             mj_step(model, data)

@@ -38,11 +38,16 @@ def sanitize_action_parts(action, *, xp):
 
     Returns (clean components as a list, whether any entry was non-finite).
     """
-    finite = True
-    for a in action:
-        finite = finite & (abs(a) < _INF)  # False for NaN and +-inf, without a call per entry
-    clip, where = xp.clip, xp.where
-    return [clip(where(a == a, a, 0.0), -1.0, 1.0) for a in action], xp.logical_not(finite)
+    a0, a1, a2, a3 = action
+    # False for NaN and +-inf, without a call per entry.
+    finite = (abs(a0) < _INF) & (abs(a1) < _INF) & (abs(a2) < _INF) & (abs(a3) < _INF)
+    if finite is not True:  # a plain True (Python floats, all finite) has no NaN to replace
+        where = xp.where
+        a0, a1, a2, a3 = where(a0 == a0, a0, 0.0), where(a1 == a1, a1, 0.0), where(a2 == a2, a2, 0.0), \
+            where(a3 == a3, a3, 0.0)
+    clip = xp.clip
+    return [clip(a0, -1.0, 1.0), clip(a1, -1.0, 1.0), clip(a2, -1.0, 1.0), clip(a3, -1.0, 1.0)], \
+        xp.logical_not(finite)
 
 
 def sanitize_action(action, *, xp):
@@ -201,47 +206,63 @@ class CTBRController:
         return np.array([0.0, 0.0, 0.0, a_thrust])
 
 
-def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Callable:
-    """Build, once, ``actuate(action, state, *, xp) -> (ctrl, xfrc)`` of the chosen action mode,
-    on components: ``action`` (4, already sanitised) and the fields of ``state`` are sequences
-    of numbers or batch arrays; ``ctrl`` is a list of the 4 rotor thrusts, ``xfrc`` a list of
-    the 6 entries of the body's whole world wrench [force, torque]. Drag is added in every mode.
+class Actuation(NamedTuple):
+    """An action mode on components, in two stages (see :func:`make_actuation_parts`)."""
+
+    decode: Callable  # (action) -> command: what the action asks, fixed over a policy step
+    apply: Callable  # (command, state, *, xp) -> (ctrl, xfrc): the inputs of one physics substep
+
+
+def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Actuation:
+    """Build, once, the chosen action mode on components: ``decode(action)`` turns the action
+    (4, already sanitised) into its command once per policy step; ``apply(command, state, *,
+    xp) -> (ctrl, xfrc)`` runs at every physics substep, the fields of ``state`` sequences of
+    numbers or batch arrays. ``ctrl`` is a list of the 4 rotor thrusts, ``xfrc`` a list of the 6
+    entries of the body's whole world wrench [force, torque]. Drag is added in every mode.
     """
     controller = CTBRController(vehicle, config.controller)
     k_drag = float(config.task.drag_coefficient)
     half_f_max = 0.5 * float(vehicle.f_max)
-    command, thrusts_for = controller.command_parts, controller.thrusts_for_parts
+    c = controller
+    # Commands are finite (the action is sanitised) and >= 0 where multiplied by 0.0 below: a zero
+    # of the command's type and shape in every namespace, without a call.
 
     if config.action_mode == "ctbr":
+        decode = controller.command_parts
 
-        def actuate(action, state: QuadState, *, xp):
-            rate_des, thrust = command(action)
-            zero = xp.zeros_like(thrust)
-            return thrusts_for(rate_des, thrust, state.ang_vel, xp=xp), [*drag_force_parts(state.vel, k_drag), zero,
-                                                                          zero, zero]
+        def apply(command, state: QuadState, *, xp):
+            rate_des, thrust = command
+            torque = rate_control_parts(rate_des, state.ang_vel, c._inertia, c._kp, c._gyro)
+            zero = thrust * 0.0
+            return (mix_airmode_parts(torque, thrust, c._mixer_inv, c._f_max, xp=xp),
+                    [*drag_force_parts(state.vel, k_drag), zero, zero, zero])
 
     elif config.action_mode == "rotor_thrust":
 
-        def actuate(action, state: QuadState, *, xp):
-            zero = xp.zeros_like(action[0])
-            return ([(a + 1.0) * half_f_max for a in action],
-                    [*drag_force_parts(state.vel, k_drag), zero, zero, zero])
+        def decode(action):
+            return [(a + 1.0) * half_f_max for a in action]
+
+        def apply(ctrl, state: QuadState, *, xp):
+            zero = ctrl[0] * 0.0
+            return ctrl, [*drag_force_parts(state.vel, k_drag), zero, zero, zero]
 
     else:  # body_torque: the reference code's direct body wrench, bypassing the rotors
         tau_lim = float(config.controller.body_torque_limit)
         half_thrust_lim = 0.5 * float(config.controller.body_thrust_limit)
 
-        def actuate(action, state: QuadState, *, xp):
+        def decode(action):
+            return action[0] * tau_lim, action[1] * tau_lim, action[2] * tau_lim, (action[3] + 1.0) * half_thrust_lim
+
+        def apply(command, state: QuadState, *, xp):
+            tx, ty, tz, thrust = command
             rot = quat_to_rotmat_parts(state.quat)
-            tx, ty, tz = action[0] * tau_lim, action[1] * tau_lim, action[2] * tau_lim
-            thrust = (action[3] + 1.0) * half_thrust_lim
             drag = drag_force_parts(state.vel, k_drag)
             force = [row[2] * thrust + f for row, f in zip(rot, drag)]
             torque = [row[0] * tx + row[1] * ty + row[2] * tz for row in rot]
-            zero = xp.zeros_like(thrust)
+            zero = thrust * 0.0
             return [zero] * N_ROTORS, force + torque
 
-    return actuate
+    return Actuation(decode, apply)
 
 
 def make_actuation(config: EnvConfig, vehicle: VehicleParams) -> Callable:
@@ -250,10 +271,10 @@ def make_actuation(config: EnvConfig, vehicle: VehicleParams) -> Callable:
     substep; ``action`` is already sanitised. The result's ``xfrc`` is the body's whole world
     wrench, so the runtimes copy it as is.
     """
-    actuate_parts = make_actuation_parts(config, vehicle)
+    decode, apply = make_actuation_parts(config, vehicle)
 
     def actuate(action, state: QuadState, *, xp):
-        ctrl, xfrc = actuate_parts(parts(action), QuadState(*(parts(v) for v in state)), xp=xp)
+        ctrl, xfrc = apply(decode(parts(action)), QuadState(*(parts(v) for v in state)), xp=xp)
         return SubstepInputs(xp.stack(ctrl, axis=-1), xp.stack(xfrc, axis=-1))
 
     return actuate

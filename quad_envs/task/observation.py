@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from quad_envs.task.xp import namespace, parts
+from quad_envs.task.xp import clip_each, namespace, parts
 
 OBS_BOUND = 10.0
 """Every observation entry is clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0."""
@@ -100,8 +100,7 @@ class ObsLayout:
         if finite is not True:
             where, isfinite = xp.where, xp.isfinite
             entries = [where(isfinite(o), o, 0.0) for o in entries]
-        clip = xp.clip
-        return [clip(o, -OBS_BOUND, OBS_BOUND) for o in entries]
+        return clip_each(entries, -OBS_BOUND, OBS_BOUND, xp=xp)
 
     def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp):
         """Array form of :meth:`build_parts` (``targets_rel`` is (k, 3))."""

@@ -19,7 +19,7 @@ from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
 from quad_envs.task.timed import TIMED_SCALES, make_timed_task_step, timed_reset_targets
-from quad_envs.task.xp import parts
+from quad_envs.task.xp import clamped_rows, parts
 
 
 class TaskState(NamedTuple):
@@ -92,16 +92,15 @@ def unflyable_reason(points, task) -> str | None:
 
 
 def target_rows(points, n_points, target_idx, n_targets, *, xp) -> list:
-    """The ``n_targets`` future target points as rows of ``points`` (an array, or for one env
-    on the CPU a list of [x, y, z]); indices clamp at the last point."""
-    last = n_points - 1
-    minimum = xp.minimum
-    return [points[minimum(target_idx + k, last)] for k in range(n_targets)]
+    """The ``n_targets`` future target points as components, from ``points`` (an array, or for
+    one env on the CPU a list of [x, y, z]); indices clamp at the last point."""
+    return clamped_rows(points, target_idx, n_targets, n_points - 1, xp=xp)
 
 
 def target_points(points, n_points, target_idx, n_targets, *, xp):
     """(n_targets, 3) array form of :func:`target_rows`."""
-    return xp.stack(target_rows(points, n_points, target_idx, n_targets, xp=xp), axis=-2)
+    rows = target_rows(points, n_points, target_idx, n_targets, xp=xp)
+    return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def line_and_segment_distance_parts(pos, a, b, *, xp):
@@ -276,6 +275,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
     layout = ObsLayout.from_task(t)
     build = layout.build_parts
+    new = tuple.__new__  # builds the NamedTuples below without their Python-level __new__ (the CPU's hot path)
     observe_previous = t.observe_previous_target
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
@@ -283,12 +283,15 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         pos = state.pos
         px, py, pz = pos
         idx = task.target_idx
-        targets = [parts(q) for q in target_rows(points, n_points, idx, n_targets, xp=xp)]
-        previous = parts(points[idx - 1])
-        first = targets[0]
-        offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in targets]
         sqrt = xp.sqrt
-        d = [sqrt(ox * ox + oy * oy + oz * oz) for ox, oy, oz in offsets]
+        targets = target_rows(points, n_points, idx, n_targets, xp=xp)
+        offsets, d = [], []
+        for q in targets:
+            ox, oy, oz = q[0] - px, q[1] - py, q[2] - pz
+            offsets.append((ox, oy, oz))
+            d.append(sqrt(ox * ox + oy * oy + oz * oz))
+        first = targets[0]
+        previous = parts(points[idx - 1])
         d0 = d[0]
         err, seg = line_and_segment_distance_parts(pos, previous, first, xp=xp)
         corridor = seg if segment_corridor else d0
@@ -298,8 +301,10 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         vx, vy, vz = state.vel
         speed = sqrt(vx * vx + vy * vy + vz * vz)
 
-        raw = reward_terms(TermInputs(d, first, state, parts(task.prev_pos), err, speed, failed), xp=xp)
-        terms = {k: w * raw[k] for k, w in weights}
+        raw = reward_terms(new(TermInputs, (d, first, state, parts(task.prev_pos), err, speed, failed)), xp=xp)
+        terms = {}
+        for k, w in weights:
+            terms[k] = w * raw[k]
         if finite is not True:  # zero everything a non-finite state touched (a plain True skips it)
             where = xp.where
             terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
@@ -314,10 +319,9 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         step = task.step + 1
         truncated = (step >= max_steps) & xp.logical_not(terminated)
 
-        new_task = TaskState(new_idx, xp.stack(pos, axis=-1), step, completed, task.speed)
+        new_task = new(TaskState, (new_idx, xp.stack(pos, axis=-1), step, completed, task.speed))
         if new_idx is not idx:  # on Python ints where() hands back idx itself when nothing was captured
-            offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in map(parts, target_rows(
-                points, n_points, new_idx, n_targets, xp=xp))]
+            offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in target_rows(points, n_points, new_idx, n_targets, xp=xp)]
             previous = parts(points[new_idx - 1])
         previous_rel = (previous[0] - px, previous[1] - py, previous[2] - pz) if observe_previous else None
         obs = xp.stack(build(offsets, state.quat, state.vel, state.ang_vel, previous_rel, xp=xp, finite=finite),
@@ -331,6 +335,6 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
             "out_of_corridor": out_of_corridor,
             "completed": completed,
         }
-        return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)
+        return new(StepResult, (new_task, obs, reward, terms, terminated, truncated, metrics))
 
     return task_step

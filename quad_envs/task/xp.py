@@ -55,7 +55,6 @@ scalar = SimpleNamespace(
     exp=math.exp,
     isfinite=math.isfinite,
     logical_not=operator.not_,
-    zeros_like=lambda v: 0.0,
     int32=int,
     asarray=_asarray,
     stack=_stack,
@@ -66,3 +65,24 @@ Unlike numpy, ``minimum``, ``maximum`` and ``clip`` need not propagate NaN. The 
 them to sanitised actions and to states checked finite (a non-finite physics state ends the
 episode with its outputs zeroed), where the two agree.
 """
+
+
+def clip_each(values, lo, hi, *, xp) -> list:
+    """``[xp.clip(v, lo, hi) for v in values]``; inline (no call per entry) on Python floats."""
+    if xp is scalar:
+        return [lo if v < lo else (hi if v > hi else v) for v in values]
+    clip = xp.clip
+    return [clip(v, lo, hi) for v in values]
+
+
+
+def clamped_rows(points, start, count, last, *, xp) -> list:
+    """Rows ``start .. start + count - 1`` of ``points`` as components, indices clamped at
+    ``last``: for a list of [x, y, z] (one CPU env) a slice padded with the last row."""
+    if xp is scalar:
+        rows = points[start:start + count]
+        if len(rows) < count:
+            rows += [points[last]] * (count - len(rows))
+        return rows
+    minimum = xp.minimum
+    return [parts(points[minimum(start + k, last)]) for k in range(count)]
