@@ -22,16 +22,16 @@ from quad_envs import dataset as trajectory_data
 from quad_envs.runtimes.pools import DR_RESET_OPTIONS, RESET_OPTIONS, check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, make_actuation, make_actuation_parts, sanitize_action_parts
+from quad_envs.task.control import ACTION_SIZE, make_actuation_parts, sanitize_action_parts
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
 from quad_envs.dataset.procedural import PROCEDURAL
 from quad_envs.dataset.procedural import draw as draw_procedural
 from quad_envs.task import randomization as dr
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
 from quad_envs.task.timed import draw_speed
-from quad_envs.task.tracking import (START_NOISE_DRAWS, TaskState, initial_task_state, make_task_step, reset_observation,
-                                     start_state, term_names)
-from quad_envs.task.xp import scalar
+from quad_envs.task.tracking import (START_NOISE_DRAWS, initial_task_state, make_task_step, reset_observation, start_state,
+                                     term_names)
+from quad_envs.task.xp import clip_each, scalar
 
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
 _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -87,19 +87,16 @@ class QuadTrackEnv(gym.Env):
         self.vehicle = VehicleParams.from_model(self.model)
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.ctrl_dt)))
-        self._actuate = make_actuation(self.config, self.vehicle)
+        # The task's functions run on Python floats (namespace ``scalar``): no small-array overhead.
+        self._actuation = make_actuation_parts(self.config, self.vehicle)
         self._task_step = make_task_step(self.config, self.ctrl_dt)
         self._dr = dr.resolve_dr(self.config.domain_randomization)
         if self._dr is not None:
-            self._actuate_dr = dr.make_randomized_actuation(
-                self._actuate, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
+            self._apply_dr = dr.make_randomized_actuation_parts(
+                self._actuation, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
         self._dr_state = None
         self._n_substeps = self.config.timing.n_substeps
         self._body = self.vehicle.body_id
-        # The task runs on Python floats (namespace ``scalar``: no small-array overhead), the
-        # timed reference mode on numpy arrays; with domain randomisation the physics inputs too.
-        self._actuate_parts = make_actuation_parts(self.config, self.vehicle)
-        self._float_task = self.config.task.reference_mode != "timed"
         self._reward_keys = tuple(f"reward_{k}" for k in term_names(self.config))  # the task step's order
         # Memoryviews of MjData's buffers (which it keeps for its lifetime): element reads and
         # writes of Python floats through them cost a fraction of numpy's.
@@ -149,9 +146,9 @@ class QuadTrackEnv(gym.Env):
         self.data.qvel[0:3] = state.vel
         self.data.qvel[3:6] = state.ang_vel
         mujoco.mj_forward(self.model, self.data)
-        self._task = initial_task_state(state.pos.tolist(), speed, xp=scalar) if self._float_task else \
-            initial_task_state(state.pos.copy(), speed, xp=np)
-        obs = reset_observation(self._points, len(self._points), state, self.config, speed, xp=np)
+        state = QuadState(*(v.tolist() for v in state))
+        self._task = initial_task_state(state.pos, speed, xp=scalar)
+        obs = reset_observation(self._point_list, self._n_points, state, self.config, speed, xp=scalar)
         info = {"trajectory": self.trajectory.name, "target_index": 1, "tracking_error": 0.0}
         if self.config.task.reference_mode == "timed":
             info["reference_speed"] = speed
@@ -161,10 +158,13 @@ class QuadTrackEnv(gym.Env):
                 params = dr.draw_params(self.np_random.uniform(size=dr.N_DR_UNIFORMS), self._dr, xp=np)
             elif not isinstance(params, dr.DRParams):
                 raise ValueError(f"reset option domain_params must be a DRParams, got {type(params).__name__}")
-            self._dr_state = dr.initial_dr_state(params, self._dr, self.vehicle, xp=np)
+            dr_state = dr.initial_dr_state(params, self._dr, self.vehicle, xp=np)
+            # Python numbers for the float path; the action queue stays a numpy array.
+            self._dr_state = dr_state._replace(params=dr.DRParams(*(np.asarray(v).tolist() for v in params)),
+                                               motor=dr_state.motor.tolist())
             obs = self._noisy(obs)
             info.update(dr.params_info(params))
-        return obs.astype(np.float32), info
+        return np.array(obs, np.float32), info
 
     def _set_points(self):
         self._points = np.asarray(self.trajectory.points)
@@ -178,9 +178,10 @@ class QuadTrackEnv(gym.Env):
             return trajectory_data.Trajectory(PROCEDURAL, points, ("procedural", family))
         return trajectory_data.load(self._pool[rng.integers(len(self._pool))])
 
-    def _noisy(self, obs):
-        noise = dr.observation_noise(self.np_random.standard_normal(dr.N_DR_NORMALS), self._dr, self._layout, xp=np)
-        return np.clip(obs + noise, -OBS_BOUND, OBS_BOUND)
+    def _noisy(self, obs: list) -> list:
+        normals = self.np_random.standard_normal(dr.N_DR_NORMALS).tolist()
+        noise = dr.observation_noise(normals, self._dr, self._layout, xp=scalar)
+        return clip_each([o + n for o, n in zip(obs, noise)], -OBS_BOUND, OBS_BOUND, xp=scalar)
 
     def step(self, action):
         if self._task is None:
@@ -194,59 +195,44 @@ class QuadTrackEnv(gym.Env):
             state, finite = self._simulate(action)
         else:
             applied, self._dr_state = dr.delayed_action(np.array(action), self._dr_state, xp=np)
-            state, finite = self._simulate_dr(applied)
-        if self._float_task:
-            res = self._task_step(self._point_list, self._n_points, self._task, state, finite, xp=scalar)
-            obs, terms, metrics = res.obs, res.terms.values(), res.metrics
-        else:
-            res = self._task_step(self._points, self._n_points, self._task, self.state(), finite, xp=np)
-            obs, terms = res.obs, [float(v) for v in res.terms.values()]
-            metrics = {k: (bool(v) if v.dtype == bool else float(v)) for k, v in res.metrics.items()}
-        if self._dr is not None:
-            obs = self._noisy(np.asarray(obs))
+            state, finite = self._simulate(applied.tolist())
+        res = self._task_step(self._point_list, self._n_points, self._task, state, finite, xp=scalar)
+        obs = res.obs if self._dr is None else self._noisy(res.obs)
         self._task = res.task
-        info = dict(zip(self._reward_keys, terms))
-        info.update(metrics)
+        info = dict(zip(self._reward_keys, res.terms.values()))  # Python numbers throughout
+        info.update(res.metrics)
         info["trajectory"] = self.trajectory.name
         info["target_index"] = int(res.task.target_idx)
-        info["nonfinite_action"] = bool(nonfinite_action)
+        info["nonfinite_action"] = nonfinite_action
         info["nonfinite_state"] = not finite
         if self.render_mode == "human":
             self.render()
-        return (np.array(obs, dtype=np.float32), float(res.reward), bool(res.terminated), bool(res.truncated),
-                info)
+        return np.array(obs, np.float32), res.reward, res.terminated, res.truncated, info
 
-    def _simulate(self, action) -> tuple[QuadState, bool]:
-        """The physics boundary: n_substeps of (controller, drag) -> mj_step, on Python floats.
+    def _simulate(self, action: list) -> tuple[QuadState, bool]:
+        """The physics boundary: n_substeps of (controller, drag) -> mj_step, on Python floats;
+        with domain randomisation, of :func:`quad_envs.task.randomization.make_randomized_actuation_parts`.
 
         Returns the new state (fields as lists) and whether it is finite and trusted."""
         model, data, ctrl, xfrc, qpos, qvel = self.model, self.data, self._ctrl, self._xfrc, self._qpos, self._qvel
-        decode, apply = self._actuate_parts
+        decode, apply = self._actuation
         command, mj_step = decode(action), mujoco.mj_step
         state = state_from_qpos_qvel(qpos.tolist(), qvel.tolist())
+        dr_state = self._dr_state
         for _ in range(self._n_substeps):
-            c, f = apply(command, state, xp=scalar)
+            if dr_state is None:
+                c, f = apply(command, state, xp=scalar)
+            else:
+                (c, f), dr_state = self._apply_dr(command, state, dr_state, self._task.step, xp=scalar)
             ctrl[0], ctrl[1], ctrl[2], ctrl[3] = c
             xfrc[0], xfrc[1], xfrc[2], xfrc[3], xfrc[4], xfrc[5] = f
             mj_step(model, data)
             q, v = qpos.tolist(), qvel.tolist()
             state = state_from_qpos_qvel(q, v)
+        self._dr_state = dr_state
+        w0, w1, w2, w3 = self._warnings  # as _mujoco_warned(), inline
         # A sum is finite only if every entry is (MuJoCo resets past 1e10, far from overflow).
-        return state, math.isfinite(sum(q) + sum(v)) and not self._mujoco_warned()
-
-    def _simulate_dr(self, action) -> tuple[QuadState, bool]:
-        """:meth:`_simulate` with domain randomisation: n_substeps of
-        :func:`quad_envs.task.randomization.make_randomized_actuation` (numpy arrays) -> mj_step."""
-        model, data = self.model, self.data
-        xfrc = data.xfrc_applied[self._body]
-        step = self._task.step
-        for _ in range(self._n_substeps):
-            inputs, self._dr_state = self._actuate_dr(action, self.state(), self._dr_state, step, xp=np)
-            data.ctrl[:] = inputs.ctrl
-            xfrc[:] = inputs.xfrc
-            mujoco.mj_step(model, data)
-        q, v = self._qpos.tolist(), self._qvel.tolist()
-        return state_from_qpos_qvel(q, v), math.isfinite(sum(q) + sum(v)) and not self._mujoco_warned()
+        return state, math.isfinite(sum(q) + sum(v)) and not (w0.number or w1.number or w2.number or w3.number)
 
     def _mujoco_warned(self) -> bool:
         """MuJoCo flagged the state as bad this episode (mj_resetData clears the counters)."""

@@ -23,7 +23,7 @@ import numpy as np
 
 from quad_envs import dataset as trajectory_data
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
+from quad_envs.task.control import ACTION_SIZE, make_actuation, make_actuation_parts, sanitize_action
 from quad_envs.runtimes.pools import flyable_pool
 from quad_envs.task.model import VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
@@ -107,7 +107,7 @@ class MjxQuadTrack:
         self._dr = dr.resolve_dr(self.config.domain_randomization)
         if self._dr is not None:
             self._actuate_dr = dr.make_randomized_actuation(
-                self._actuate, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
+                make_actuation_parts(self.config, self.vehicle), self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
         self._layout = ObsLayout.from_task(self.config.task)
         self.obs_size = self._layout.size
         self.action_size = ACTION_SIZE
@@ -150,7 +150,7 @@ class MjxQuadTrack:
             key, k_dr, k_obs = jax.random.split(key, 3)
             if dr_params is None:
                 dr_params = dr.draw_params(jax.random.uniform(k_dr, (dr.N_DR_UNIFORMS,)), self._dr, xp=jnp)
-            dr_state = dr.initial_dr_state(jax.tree.map(jnp.asarray, dr_params), self._dr, self.vehicle, xp=jnp)
+            dr_state = dr.initial_dr_state(dr.DRParams(*(jnp.asarray(v) for v in dr_params)), self._dr, self.vehicle, xp=jnp)
             obs_noise = self._obs_noise(k_obs)
         qpos, qvel = qpos_qvel_from_state(state, xp=jnp)
         zero = jnp.zeros(())

@@ -11,8 +11,9 @@ that evaluation measures robustness beyond training) or a :class:`DRConfig`. Per
 - observation noise (Gaussian, std per part: position, velocity, attitude, body rates);
 - a constant external force (wind) and a push of ``push_steps`` policy steps at a random step.
 
-The physics is one pure function, :func:`make_randomized_actuation`, called by the CPU env
-and the MJX env alike: rotor thrusts pass through the motor lag to the actuators, and one
+The physics is one pure function, :func:`make_randomized_actuation_parts` (written on
+components, :mod:`quad_envs.task.xp`), called by the CPU env on Python floats and by the MJX
+env on JAX arrays (through the array form :func:`make_randomized_actuation`): rotor thrusts pass through the motor lag to the actuators, and one
 world wrench on the body turns MuJoCo's nominal rigid body into the drawn one. With mass
 scale s_m, inertia scale s_J (one scalar, so w x Jw scales with it) and thrust scale s_T::
 
@@ -32,8 +33,10 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from quad_envs.task.control import SubstepInputs, drag_force, quat_to_rotmat
+from quad_envs.task.control import Actuation, SubstepInputs, drag_force_parts, quat_to_rotmat_parts
+from quad_envs.task.model import QuadState
 from quad_envs.task.observation import ObsLayout
+from quad_envs.task.xp import parts
 
 
 def _range(name, value, lo_bound=0.0):
@@ -183,37 +186,67 @@ def delayed_action(action, dr: DRState, *, xp):
     return applied, dr._replace(queue=history[:-1])
 
 
-def make_randomized_actuation(actuate: Callable, cfg: DRConfig, k_drag: float, vehicle, sim_dt: float) -> Callable:
-    """Wrap ``actuate`` (from :func:`quad_envs.task.control.make_actuation`):
-    ``(action, state, dr, step, *, xp) -> (SubstepInputs, new DRState)``, ``step`` the policy step."""
-    torque_rows = vehicle.mixer[:3]
+def make_randomized_actuation_parts(actuation: Actuation, cfg: DRConfig, k_drag: float, vehicle,
+                                   sim_dt: float) -> Callable:
+    """Wrap ``actuation.apply`` (from :func:`quad_envs.task.control.make_actuation_parts`) on
+    components: ``(command, state, dr, step, *, xp) -> ((ctrl, xfrc), new DRState)``, ``step``
+    the policy step; ``dr.params`` and ``dr.motor`` hold numbers or arrays."""
+    apply = actuation.apply
+    torque_rows = [[float(x) for x in row] for row in vehicle.mixer[:3]]
     push_steps = int(cfg.push_steps)
+    new = tuple.__new__
+
+    def apply_dr(command, state, dr: DRState, step, *, xp):
+        p = dr.params
+        ctrl, xfrc = apply(command, state, xp=xp)
+        alpha = 1.0 - xp.exp(-sim_dt / xp.maximum(p.motor_tau, 1e-9))
+        m = parts(dr.motor)
+        motor = [m[0] + alpha * (ctrl[0] - m[0]), m[1] + alpha * (ctrl[1] - m[1]), m[2] + alpha * (ctrl[2] - m[2]),
+                 m[3] + alpha * (ctrl[3] - m[3])]
+        m0, m1, m2, m3 = motor
+        rot = quat_to_rotmat_parts(state.quat)
+        total = m0 + m1 + m2 + m3
+        f_rotor = [r[2] * total for r in rot]
+        tb0, tb1, tb2 = (row[0] * m0 + row[1] * m1 + row[2] * m2 + row[3] * m3 for row in torque_rows)
+        tau_rotor = [r[0] * tb0 + r[1] * tb1 + r[2] * tb2 for r in rot]
+        pushing = (step >= p.push_start) & (step < p.push_start + push_steps)
+        push_on = xp.where(pushing, 1.0, 0.0)
+        wind, push = parts(p.wind), parts(p.push)
+        drag = drag_force_parts(state.vel, k_drag)
+        ds, ts, ms, js = p.drag_scale - 1.0, p.thrust_scale, p.mass_scale, p.inertia_scale
+        # xfrc holds the nominal drag (and the body_torque mode's wrench), world frame.
+        force = [(ts * f_rotor[i] + (xfrc[i] + ds * drag[i] + (wind[i] + push_on * push[i]))) / ms - f_rotor[i]
+                 for i in range(3)]
+        torque = [(ts * tau_rotor[i] + xfrc[3 + i]) / js - tau_rotor[i] for i in range(3)]
+        return (motor, force + torque), new(DRState, (p, xp.stack(motor, axis=-1), dr.queue))
+
+    return apply_dr
+
+
+def make_randomized_actuation(actuation: Actuation, cfg: DRConfig, k_drag: float, vehicle, sim_dt: float) -> Callable:
+    """Array form of :func:`make_randomized_actuation_parts`: ``(action, state, dr, step, *, xp)
+    -> (SubstepInputs, new DRState)`` with ``action`` (4,) (already sanitised) and a state of arrays."""
+    decode = actuation.decode
+    apply_dr = make_randomized_actuation_parts(actuation, cfg, k_drag, vehicle, sim_dt)
 
     def actuate_dr(action, state, dr: DRState, step, *, xp):
-        p = dr.params
-        nominal = actuate(action, state, xp=xp)
-        alpha = 1.0 - xp.exp(-sim_dt / xp.maximum(p.motor_tau, 1e-9))
-        motor = dr.motor + alpha * (nominal.ctrl - dr.motor)
-        rot = quat_to_rotmat(state.quat, xp=xp)
-        f_rotor = rot[:, 2] * motor.sum()
-        tau_rotor = rot @ (torque_rows @ motor)
-        pushing = (step >= p.push_start) & (step < p.push_start + push_steps)
-        external = p.wind + xp.where(pushing, 1.0, 0.0) * p.push
-        # nominal.xfrc holds the nominal drag (and the body_torque mode's wrench), world frame.
-        other = nominal.xfrc[:3] + (p.drag_scale - 1.0) * drag_force(state.vel, k_drag) + external
-        force = (p.thrust_scale * f_rotor + other) / p.mass_scale - f_rotor
-        torque = (p.thrust_scale * tau_rotor + nominal.xfrc[3:]) / p.inertia_scale - tau_rotor
-        return SubstepInputs(motor, xp.concatenate([force, torque])), dr._replace(motor=motor)
+        (ctrl, xfrc), dr = apply_dr(decode(parts(action)), QuadState(*(parts(v) for v in state)), dr, step, xp=xp)
+        return SubstepInputs(xp.stack(ctrl, axis=-1), xp.stack(xfrc, axis=-1)), dr
 
     return actuate_dr
 
 
 def observation_noise(normals, cfg: DRConfig, layout: ObsLayout, *, xp):
     """Additive observation noise in ``layout`` (an :class:`ObsLayout`), from ``N_DR_NORMALS``
-    standard normals; one position error shifts every relative target (and the previous one)."""
-    pos = -normals[0:3] * cfg.obs_noise_pos
-    return layout.build(xp.tile(pos, (layout.n_targets, 1)), normals[3:7] * cfg.obs_noise_att,
-                        normals[7:10] * cfg.obs_noise_vel, normals[10:13] * cfg.obs_noise_rate, pos, xp=xp)
+    standard normals (an array or a list); one position error shifts every relative target
+    (and the previous one)."""
+    n = parts(normals)
+    sp, sa, sv, sr = cfg.obs_noise_pos, cfg.obs_noise_att, cfg.obs_noise_vel, cfg.obs_noise_rate
+    pos = (-n[0] * sp, -n[1] * sp, -n[2] * sp)
+    noise = layout.build_parts([pos] * layout.n_targets, [n[3] * sa, n[4] * sa, n[5] * sa, n[6] * sa],
+                               (n[7] * sv, n[8] * sv, n[9] * sv), (n[10] * sr, n[11] * sr, n[12] * sr), pos, xp=xp,
+                               finite=True)  # normal draws are finite
+    return xp.stack(noise, axis=-1)
 
 
 def params_info(params: DRParams) -> dict:

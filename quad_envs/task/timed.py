@@ -12,6 +12,9 @@ The report's reward has no timed form; the timed mode uses its own terms (``TIME
 ``proximity`` = sum_i 1 / (1 + d_i^2) over the observed schedule points, ``on_schedule`` =
 1 / (1 + (e / capture_radius)^2) with e the tracking error, and ``crash`` = 1 on failure,
 weighted 1, 1 and -10.
+
+Written on components as the waypoint mode (:mod:`quad_envs.task.xp`): the CPU env runs it on
+Python floats, the MJX env on JAX arrays.
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ from typing import Callable
 import numpy as np
 
 from quad_envs.task.model import QuadState
+from quad_envs.task.observation import ObsLayout
+from quad_envs.task.xp import parts, scalar
 
 SCHEDULE_DT = 0.1
 """Time between consecutive observed schedule points (s)."""
@@ -43,68 +48,99 @@ def draw_speed(u, reference_speed):
     return lo + (hi - lo) * u
 
 
-def point_at(points, n_points, arc, *, xp):
-    """Points at arc lengths ``arc`` (any shape) along the path; clamps at the last waypoint.
+_table_cache: list = [None, None]  # [points list, (seg, cum)]: one CPU env's current path
 
-    Returns (points (..., 3), index of the segment's end waypoint)."""
+
+def path_table(points, *, xp):
+    """(segment lengths (P-1,), cumulative arc length at each point (P,)) of the path.
+
+    On Python floats (a list of [x, y, z]) the numpy form, once per path: the last path's
+    table is kept."""
+    if xp is scalar:
+        if _table_cache[0] is not points:
+            seg, cum = path_table(np.asarray(points, dtype=float), xp=np)
+            _table_cache[:] = [points, (seg.tolist(), cum.tolist())]
+        return _table_cache[1]
     seg = xp.sqrt(((points[1:] - points[:-1]) ** 2).sum(-1))
-    cum = xp.concatenate([xp.zeros(1, dtype=seg.dtype), xp.cumsum(seg)])
+    return seg, xp.concatenate([xp.zeros(1, dtype=seg.dtype), xp.cumsum(seg)])
+
+
+def point_at(points, table, n_points, arc, *, xp):
+    """The point at arc length ``arc`` along the path (components), clamped at the last
+    waypoint, and the index of its segment's end waypoint; ``table`` from :func:`path_table`."""
+    seg, cum = table
     arc = xp.minimum(arc, cum[n_points - 1])
     i = xp.clip(xp.searchsorted(cum, arc, side="right") - 1, 0, n_points - 2)
     frac = (arc - cum[i]) / xp.maximum(seg[i], 1e-12)
-    return points[i] + frac[..., None] * (points[i + 1] - points[i]), i + 1, cum[n_points - 1]
+    a, b = parts(points[i]), parts(points[i + 1])
+    return [a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1]), a[2] + frac * (b[2] - a[2])], i + 1
 
 
-def make_timed_task_step(config, ctrl_dt: float, observation: Callable) -> Callable:
+def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     """``task_step`` of the timed mode, same signature as the waypoint mode's."""
-    from quad_envs.task.tracking import StepResult, TaskState
+    from quad_envs.task.tracking import StepResult, TaskState, state_parts
 
     t = config.task
-    n_targets = t.n_targets
     max_steps = config.timing.max_steps
-    offsets_s = SCHEDULE_DT * np.arange(1, n_targets + 1)
+    offsets_s = [SCHEDULE_DT * k for k in range(1, t.n_targets + 1)]
+    build = ObsLayout.from_task(t).build_parts
+    floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
+    w_prox, w_sched, w_crash = (float(TIMED_SCALES[k]) for k in ("proximity", "on_schedule", "crash"))
+    new = tuple.__new__  # builds the NamedTuples without their Python-level __new__ (the CPU's hot path)
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
+        state = state_parts(state)
+        px, py, pz = state.pos
+        table = path_table(points, xp=xp)
         step = task.step + 1
         arc_now = task.speed * (step * ctrl_dt)
-        now, idx, total = point_at(points, n_points, arc_now, xp=xp)
-        ahead, _, _ = point_at(points, n_points, arc_now + task.speed * offsets_s, xp=xp)
-        offset = now - state.pos
-        err = xp.sqrt(offset @ offset)
-        d = xp.sqrt(((ahead - state.pos) ** 2).sum(-1))
-        below_floor = state.pos[2] < t.floor_height
-        out = err > t.corridor_radius
+        now, idx = point_at(points, table, n_points, arc_now, xp=xp)
+        sqrt = xp.sqrt
+        ex, ey, ez = now[0] - px, now[1] - py, now[2] - pz
+        err = sqrt(ex * ex + ey * ey + ez * ez)
+        rel, proximity = [], 0.0
+        for o in offsets_s:
+            q, _ = point_at(points, table, n_points, arc_now + task.speed * o, xp=xp)
+            ox, oy, oz = q[0] - px, q[1] - py, q[2] - pz
+            rel.append((ox, oy, oz))
+            proximity = proximity + 1.0 / (1.0 + (ox * ox + oy * oy + oz * oz))
+        below_floor = pz < floor_height
+        out = err > corridor_radius
         failed = out | below_floor | xp.logical_not(finite)
+        e = err / capture_radius
         terms = {
-            "proximity": TIMED_SCALES["proximity"] * (1.0 / (1.0 + d * d)).sum(),
-            "on_schedule": TIMED_SCALES["on_schedule"] / (1.0 + (err / t.capture_radius) ** 2),
-            "crash": TIMED_SCALES["crash"] * xp.where(failed, 1.0, 0.0),
+            "proximity": w_prox * proximity,
+            "on_schedule": w_sched / (1.0 + e * e),
+            "crash": w_crash * xp.where(failed, 1.0, 0.0),
         }
-        speed = xp.sqrt(state.vel @ state.vel)
+        vx, vy, vz = state.vel
+        speed = sqrt(vx * vx + vy * vy + vz * vz)
         if finite is not True:
-            terms = {k: xp.where(finite, v, 0.0) for k, v in terms.items()}
-            err, speed = xp.where(finite, err, 0.0), xp.where(finite, speed, 0.0)
+            where = xp.where
+            terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
+            err, speed = where(finite, err, 0.0), where(finite, speed, 0.0)
         reward = sum(terms.values())
-        completed = task.completed | (arc_now >= total)
+        completed = task.completed | (arc_now >= table[1][n_points - 1])
         terminated = failed | completed
-        truncated = (step >= max_steps) & ~terminated
-        new_task = TaskState(xp.asarray(idx).astype(xp.int32), state.pos, step, completed, task.speed)
-        obs = observation(ahead, now, state, config, xp=xp)
+        truncated = (step >= max_steps) & xp.logical_not(terminated)
+        new_task = new(TaskState, (xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed))
+        obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite), axis=-1)
         metrics = {
             "tracking_error": err,
             "distance_to_target": err,
             "speed": speed,
-            "captured": (err < t.capture_radius) & finite,
+            "captured": (err < capture_radius) & finite,
             "below_floor": below_floor,
             "out_of_corridor": out,
             "completed": completed,
         }
-        return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)
+        return new(StepResult, (new_task, obs, reward, terms, terminated, truncated, metrics))
 
     return task_step
 
 
 def timed_reset_targets(points, n_points, speed, n_targets, *, xp):
-    """The observed schedule points at t = 0, and the current one (point 0)."""
-    ahead, _, _ = point_at(points, n_points, speed * SCHEDULE_DT * np.arange(1, n_targets + 1), xp=xp)
+    """The observed schedule points at t = 0 (components), and the current one (point 0)."""
+    table = path_table(points, xp=xp)
+    ahead = [point_at(points, table, n_points, speed * SCHEDULE_DT * k, xp=xp)[0] for k in range(1, n_targets + 1)]
     return ahead, points[0]

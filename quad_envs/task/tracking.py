@@ -135,9 +135,19 @@ def state_parts(state: QuadState) -> QuadState:
     return QuadState(*(parts(v) for v in state))
 
 
-def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp):
+def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, finite=None):
+    """The observation of ``targets`` (a (k, 3) array or k points as components) and the
+    ``previous`` target from ``state`` (arrays or lists); see :meth:`ObsLayout.build_parts`."""
     layout = ObsLayout.from_task(config.task)
-    return layout.build(targets - state.pos, state.quat, state.vel, state.ang_vel, previous - state.pos, xp=xp)
+    state = state_parts(state)
+    px, py, pz = state.pos
+    if not isinstance(targets, (list, tuple)):
+        targets = [parts(targets[..., i, :]) for i in range(targets.shape[-2])]
+    rel = [(q[0] - px, q[1] - py, q[2] - pz) for q in targets]
+    prev = parts(previous)
+    prev_rel = (prev[0] - px, prev[1] - py, prev[2] - pz)
+    return xp.stack(layout.build_parts(rel, state.quat, state.vel, state.ang_vel, prev_rel, xp=xp, finite=finite),
+                    axis=-1)
 
 
 def initial_task_state(start_pos, speed=0.0, *, xp) -> TaskState:
@@ -155,7 +165,7 @@ def reset_observation(points, n_points, state: QuadState, config: EnvConfig, spe
     if config.task.reference_mode == "timed":
         targets, previous = timed_reset_targets(points, n_points, speed, config.task.n_targets, xp=xp)
         return observation(targets, previous, state, config, xp=xp)
-    targets = target_points(points, n_points, 1, config.task.n_targets, xp=xp)
+    targets = target_rows(points, n_points, 1, config.task.n_targets, xp=xp)
     return observation(targets, points[0], state, config, xp=xp)
 
 
@@ -263,7 +273,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     if config.task.reference_mode == "timed":
         if ctrl_dt is None:
             raise ValueError("the timed reference mode needs ctrl_dt")
-        return make_timed_task_step(config, ctrl_dt, observation)
+        return make_timed_task_step(config, ctrl_dt)
     t = config.task
     n_targets = t.n_targets
     max_steps = config.timing.max_steps

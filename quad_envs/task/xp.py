@@ -9,6 +9,7 @@ Python-float speed (no small-array overhead) and a batch in MJX.
 
 from __future__ import annotations
 
+import bisect
 import math
 import operator
 from types import SimpleNamespace
@@ -56,6 +57,7 @@ scalar = SimpleNamespace(
     isfinite=math.isfinite,
     logical_not=operator.not_,
     int32=int,
+    searchsorted=lambda a, v, side="left": bisect.bisect_right(a, v) if side == "right" else bisect.bisect_left(a, v),
     asarray=_asarray,
     stack=_stack,
 )
