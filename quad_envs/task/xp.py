@@ -9,12 +9,11 @@ Python-float speed (no small-array overhead) and a batch in MJX.
 
 from __future__ import annotations
 
-import bisect
-import math
-import operator
-from types import SimpleNamespace
-
 import numpy as np
+
+from quad_envs.task import scalar  # the namespace of Python floats (one CPU env)
+
+__all__ = ["clamped_rows", "clip_each", "namespace", "parts", "scalar"]
 
 
 def namespace(*arrays):
@@ -37,45 +36,12 @@ def parts(v):
     return tuple(v[..., i] for i in range(v.shape[-1]))
 
 
-def _stack(values, axis=-1):
-    return values if type(values) is list else list(values)
-
-
-def _asarray(value, dtype=None):
-    return dtype(value) if dtype is not None else value
-
-
-# Conditional expressions: about 3x faster than the builtins min() and max() on two floats.
-scalar = SimpleNamespace(
-    __name__="quad_envs.task.xp.scalar",
-    where=lambda cond, a, b: a if cond else b,
-    minimum=lambda a, b: a if a < b else b,
-    maximum=lambda a, b: a if a > b else b,
-    clip=lambda v, lo, hi: lo if v < lo else (hi if v > hi else v),
-    sqrt=math.sqrt,
-    exp=math.exp,
-    isfinite=math.isfinite,
-    logical_not=operator.not_,
-    int32=int,
-    searchsorted=lambda a, v, side="left": bisect.bisect_right(a, v) if side == "right" else bisect.bisect_left(a, v),
-    asarray=_asarray,
-    stack=_stack,
-)
-"""The namespace of Python floats, bools and ints: one env on the CPU. ``stack`` gives a list.
-
-Unlike numpy, ``minimum``, ``maximum`` and ``clip`` need not propagate NaN. The task applies
-them to sanitised actions and to states checked finite (a non-finite physics state ends the
-episode with its outputs zeroed), where the two agree.
-"""
-
-
 def clip_each(values, lo, hi, *, xp) -> list:
     """``[xp.clip(v, lo, hi) for v in values]``; inline (no call per entry) on Python floats."""
     if xp is scalar:
         return [lo if v < lo else (hi if v > hi else v) for v in values]
     clip = xp.clip
     return [clip(v, lo, hi) for v in values]
-
 
 
 def clamped_rows(points, start, count, last, *, xp) -> list:
