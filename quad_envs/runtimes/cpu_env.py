@@ -196,18 +196,20 @@ class QuadTrackEnv(gym.Env):
         else:
             applied, self._dr_state = dr.delayed_action(np.array(action), self._dr_state, xp=np)
             state, finite = self._simulate(applied.tolist())
-        res = self._task_step(self._point_list, self._n_points, self._task, state, finite, xp=scalar)
-        obs = res.obs if self._dr is None else self._noisy(res.obs)
-        self._task = res.task
-        info = dict(zip(self._reward_keys, res.terms.values()))  # Python numbers throughout
-        info.update(res.metrics)
+        task, obs, reward, terms, terminated, truncated, metrics = self._task_step(
+            self._point_list, self._n_points, self._task, state, finite, xp=scalar)
+        if self._dr is not None:
+            obs = self._noisy(obs)
+        self._task = task
+        info = dict(zip(self._reward_keys, terms.values()))  # Python numbers throughout
+        info.update(metrics)
         info["trajectory"] = self.trajectory.name
-        info["target_index"] = int(res.task.target_idx)
+        info["target_index"] = task.target_idx
         info["nonfinite_action"] = nonfinite_action
         info["nonfinite_state"] = not finite
         if self.render_mode == "human":
             self.render()
-        return np.array(obs, np.float32), res.reward, res.terminated, res.truncated, info
+        return np.array(obs, np.float32), reward, terminated, truncated, info
 
     def _simulate(self, action: list) -> tuple[QuadState, bool]:
         """The physics boundary: n_substeps of (controller, drag) -> mj_step, on Python floats;

@@ -223,7 +223,8 @@ def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Actuation
     controller = CTBRController(vehicle, config.controller)
     k_drag = float(config.task.drag_coefficient)
     half_f_max = 0.5 * float(vehicle.f_max)
-    c = controller
+    inertia, kp, gyro, mixer_inv, f_max = (controller._inertia, controller._kp, controller._gyro,
+                                           controller._mixer_inv, controller._f_max)
     # Commands are finite (the action is sanitised) and >= 0 where multiplied by 0.0 below: a zero
     # of the command's type and shape in every namespace, without a call.
 
@@ -232,9 +233,9 @@ def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Actuation
 
         def apply(command, state: QuadState, *, xp):
             rate_des, thrust = command
-            torque = rate_control_parts(rate_des, state.ang_vel, c._inertia, c._kp, c._gyro)
+            torque = rate_control_parts(rate_des, state.ang_vel, inertia, kp, gyro)
             zero = thrust * 0.0
-            return (mix_airmode_parts(torque, thrust, c._mixer_inv, c._f_max, xp=xp),
+            return (mix_airmode_parts(torque, thrust, mixer_inv, f_max, xp=xp),
                     [*drag_force_parts(state.vel, k_drag), zero, zero, zero])
 
     elif config.action_mode == "rotor_thrust":

@@ -203,10 +203,11 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
 
     def report_core(i: TermInputs, xp):
         # "Decreased" means by more than APPROACH_EPS, so float32 noise cannot flip the term.
-        proximity = _proximity(i.d)
-        first, pos, prev = i.first, i.state.pos, i.prev_pos
+        d, first, state, prev = i[:4]
+        proximity = _proximity(d)
+        pos = state.pos
         ox, oy, oz = first[0] - prev[0], first[1] - prev[1], first[2] - prev[2]
-        approach = xp.where(i.d[0] < xp.sqrt(ox * ox + oy * oy + oz * oz) - APPROACH_EPS, proximity, 0.0)
+        approach = xp.where(d[0] < xp.sqrt(ox * ox + oy * oy + oz * oz) - APPROACH_EPS, proximity, 0.0)
         closer_each_axis = ((abs(first[0] - pos[0]) < abs(ox) - APPROACH_EPS)
                             & (abs(first[1] - pos[1]) < abs(oy) - APPROACH_EPS)
                             & (abs(first[2] - pos[2]) < abs(oz) - APPROACH_EPS))
@@ -290,9 +291,9 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
         state = state_parts(state)
-        pos = state.pos
+        pos, quat, vel, ang_vel = state
         px, py, pz = pos
-        idx = task.target_idx
+        idx, prev_pos, step, was_completed, ref_speed = task
         sqrt = xp.sqrt
         targets = target_rows(points, n_points, idx, n_targets, xp=xp)
         offsets, d = [], []
@@ -308,10 +309,10 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         below_floor = pz < floor_height
         out_of_corridor = corridor > corridor_radius
         failed = out_of_corridor | below_floor | xp.logical_not(finite)
-        vx, vy, vz = state.vel
+        vx, vy, vz = vel
         speed = sqrt(vx * vx + vy * vy + vz * vz)
 
-        raw = reward_terms(new(TermInputs, (d, first, state, parts(task.prev_pos), err, speed, failed)), xp=xp)
+        raw = reward_terms(new(TermInputs, (d, first, state, parts(prev_pos), err, speed, failed)), xp=xp)
         terms = {}
         for k, w in weights:
             terms[k] = w * raw[k]
@@ -323,19 +324,18 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
 
         captured = d[0] < capture_radius
         last = n_points - 1
-        completed = task.completed | (captured & (idx >= last))
+        completed = was_completed | (captured & (idx >= last))
         terminated = (failed | completed) if end_on_completion else failed
         new_idx = xp.int32(xp.where(captured, xp.minimum(idx + 1, last), idx))
-        step = task.step + 1
+        step = step + 1
         truncated = (step >= max_steps) & xp.logical_not(terminated)
 
-        new_task = new(TaskState, (new_idx, xp.stack(pos, axis=-1), step, completed, task.speed))
+        new_task = new(TaskState, (new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed))
         if new_idx is not idx:  # on Python ints where() hands back idx itself when nothing was captured
             offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in target_rows(points, n_points, new_idx, n_targets, xp=xp)]
             previous = parts(points[new_idx - 1])
         previous_rel = (previous[0] - px, previous[1] - py, previous[2] - pz) if observe_previous else None
-        obs = xp.stack(build(offsets, state.quat, state.vel, state.ang_vel, previous_rel, xp=xp, finite=finite),
-                       axis=-1)
+        obs = xp.stack(build(offsets, quat, vel, ang_vel, previous_rel, xp=xp, finite=finite), axis=-1)
         metrics = {
             "tracking_error": err,
             "distance_to_target": d0,
