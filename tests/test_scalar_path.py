@@ -77,7 +77,8 @@ def _compare(got, ref):
 
 
 @pytest.mark.parametrize("kw", [dict(reward_variant="report"), dict(reward_variant="reference_code"),
-                                dict(reward_variant="shaped", observe_previous_target=True),
+                                dict(reward_variant="shaped", observe_previous_target=True, stall_steps=6,
+                                     reward_scales={"path_progress": 3.0, "yaw": -1.0}),
                                 dict(reference_mode="timed", reference_speed=0.8, n_targets=4)])
 def test_task_step_on_floats_matches_numpy(kw):
     rng = np.random.default_rng(1)

@@ -123,7 +123,8 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         completed = task.completed | (arc_now >= table[1][n_points - 1])
         terminated = failed | completed
         truncated = (step >= max_steps) & xp.logical_not(terminated)
-        new_task = new(TaskState, (xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed))
+        new_task = new(TaskState, (xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed,
+                                   task.last_advance))
         obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite), axis=-1)
         metrics = {
             "tracking_error": err,

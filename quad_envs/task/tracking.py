@@ -28,6 +28,7 @@ class TaskState(NamedTuple):
     step: object  # policy steps taken this episode
     completed: object  # the last waypoint has been reached
     speed: object = 0.0  # timed mode: the reference's speed along the path (m/s)
+    last_advance: object = 0  # the step at which the targets last advanced (0 at the start)
 
 
 class StepResult(NamedTuple):
@@ -53,6 +54,8 @@ START_NOISE_DRAWS = 11
 
 APPROACH_EPS = 1e-4
 """A distance "decreased" when it fell by more than this in one step (m): 1 cm/s at 100 Hz."""
+PATH_WIDTH = 0.02
+"""Tracking error (m) at which ``path_progress`` pays half of ``progress``."""
 
 
 def obs_size(n_targets: int, observe_previous_target: bool = False) -> int:
@@ -71,6 +74,22 @@ def start_state(start_pos, noise: float, draws, *, xp) -> QuadState:
     u = xp.asarray(draws, dtype=start_pos.dtype) * noise
     quat = xp.concatenate([quat[:1], u[9:11], quat[3:]])
     return QuadState(start_pos + u[0:3], quat / xp.sqrt(quat @ quat), u[3:6], u[6:9])
+
+
+RANDOM_START_DRAWS = 3
+"""Uniform draws in [0, 1) that :func:`random_start` turns into a start waypoint and speed."""
+
+
+def random_start(points, n_points, draws, task, *, xp):
+    """(index of the start waypoint k, its position, start velocity) of a random start (see
+    ``TaskConfig.random_start``): waypoint k in 0..n_points-2 with probability
+    ``task.random_start``, else point 0 at rest. The first target is then point k + 1."""
+    use = draws[0] < task.random_start
+    k = xp.where(use, xp.minimum(xp.floor(draws[1] * (n_points - 1)), n_points - 2), 0).astype(xp.int32)
+    start, ahead = points[k], points[k + 1]
+    direction = (ahead - start) / xp.maximum(xp.sqrt((ahead - start) @ (ahead - start)), 1e-9)
+    speed = xp.where(use, draws[2] * task.random_start_speed, 0.0)
+    return k, start, speed * direction
 
 
 def unflyable_reason(points, task) -> str | None:
@@ -150,23 +169,25 @@ def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, f
                     axis=-1)
 
 
-def initial_task_state(start_pos, speed=0.0, *, xp) -> TaskState:
+def initial_task_state(start_pos, speed=0.0, target_idx=1, *, xp) -> TaskState:
     return TaskState(
-        target_idx=xp.asarray(1, dtype=xp.int32),
+        target_idx=xp.asarray(target_idx, dtype=xp.int32),
         prev_pos=start_pos,
         step=xp.asarray(0, dtype=xp.int32),
         completed=xp.asarray(False),
         speed=xp.asarray(speed, dtype=getattr(start_pos, "dtype", float)),
+        last_advance=xp.asarray(0, dtype=xp.int32),
     )
 
 
-def reset_observation(points, n_points, state: QuadState, config: EnvConfig, speed=None, *, xp):
-    """The observation at reset; the timed mode needs the episode's reference ``speed``."""
+def reset_observation(points, n_points, state: QuadState, config: EnvConfig, speed=None, target_idx=1, *, xp):
+    """The observation at reset; the timed mode needs the episode's reference ``speed``, a
+    random start its first target's index."""
     if config.task.reference_mode == "timed":
         targets, previous = timed_reset_targets(points, n_points, speed, config.task.n_targets, xp=xp)
         return observation(targets, previous, state, config, xp=xp)
-    targets = target_rows(points, n_points, 1, config.task.n_targets, xp=xp)
-    return observation(targets, points[0], state, config, xp=xp)
+    targets = target_rows(points, n_points, target_idx, config.task.n_targets, xp=xp)
+    return observation(targets, points[target_idx - 1], state, config, xp=xp)
 
 
 class TermInputs(NamedTuple):
@@ -245,12 +266,18 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
             first, prev = i.first, i.prev_pos
             ox, oy, oz = first[0] - prev[0], first[1] - prev[1], first[2] - prev[2]
             wx, wy, wz = i.state.ang_vel
+            progress = xp.clip(xp.sqrt(ox * ox + oy * oy + oz * oz) - i.d[0], -0.2, 0.2)
+            e = i.err / PATH_WIDTH
+            on_path = 1.0 / (1.0 + e * e)
+            qz = i.state.quat[3]
             return {
                 "proximity": _proximity(i.d),
                 "access": xp.where(i.d[0] < radius, 1.0, 0.0),
-                "progress": xp.clip(xp.sqrt(ox * ox + oy * oy + oz * oz) - i.d[0], -0.2, 0.2),
+                "progress": progress,
+                "path_progress": xp.where(progress > 0, progress * on_path, progress),
                 "cross_track": i.err,
                 "rate_penalty": wx * wx + wy * wy + wz * wz,
+                "yaw": 4.0 * qz * qz,  # ~ yaw angle^2 (rad^2) near level
                 "crash": xp.where(i.failed, 1.0, 0.0),
             }
 
@@ -284,6 +311,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     segment_corridor = t.corridor_mode == "segment"
     end_on_completion = t.end_on_completion
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
+    stall_steps = t.stall_steps
     layout = ObsLayout.from_task(t)
     build = layout.build_parts
     new = tuple.__new__  # builds the NamedTuples below without their Python-level __new__ (the CPU's hot path)
@@ -293,7 +321,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         state = state_parts(state)
         pos, quat, vel, ang_vel = state
         px, py, pz = pos
-        idx, prev_pos, step, was_completed, ref_speed = task
+        idx, prev_pos, step, was_completed, ref_speed, last_advance = task
         sqrt = xp.sqrt
         targets = target_rows(points, n_points, idx, n_targets, xp=xp)
         offsets, d = [], []
@@ -309,6 +337,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         below_floor = pz < floor_height
         out_of_corridor = corridor > corridor_radius
         failed = out_of_corridor | below_floor | xp.logical_not(finite)
+        if stall_steps:  # training option: no target reached for stall_steps steps ends the episode as failed
+            failed = failed | ((step + 1 - last_advance > stall_steps) & xp.logical_not(was_completed))
         vx, vy, vz = vel
         speed = sqrt(vx * vx + vy * vy + vz * vz)
 
@@ -330,7 +360,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         step = step + 1
         truncated = (step >= max_steps) & xp.logical_not(terminated)
 
-        new_task = new(TaskState, (new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed))
+        last_advance = xp.int32(xp.where(captured, step, last_advance))
+        new_task = new(TaskState, (new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed, last_advance))
         if new_idx is not idx:  # on Python ints where() hands back idx itself when nothing was captured
             offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in target_rows(points, n_points, new_idx, n_targets, xp=xp)]
             previous = parts(points[new_idx - 1])
