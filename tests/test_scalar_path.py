@@ -166,3 +166,16 @@ def test_bench_cpu_env_writes_its_table_as_json(tmp_path, capsys):
         assert result["env"][mode]["meets_target"] in (True, False)
         assert result["env"][mode]["cpu"] > 0
     assert "raw mj_step" in capsys.readouterr().out
+
+
+def test_timed_point_at_on_floats_and_arrays():
+    from quad_envs.task.timed import path_table, point_at, point_at_parts
+
+    pts = [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]]
+    point, end, total = point_at(np.array(pts), 3, 1.5, xp=np)
+    np.testing.assert_allclose(point, [1.0, 0.5, 1.0])
+    assert (int(end), float(total)) == (2, 2.0)
+    assert point_at_parts(pts, path_table(pts, xp=scalar), 3, 1.5, xp=scalar) == ([1.0, 0.5, 1.0], 2)
+    assert point_at_parts(pts, path_table(pts, xp=scalar), 3, 9.0, xp=scalar) == ([1.0, 1.0, 1.0], 2)  # clamped
+    many, ends, _ = point_at(np.array(pts), 3, np.array([0.5, 2.5]), xp=np)
+    np.testing.assert_allclose(many, [[0.5, 0.0, 1.0], [1.0, 1.0, 1.0]])

@@ -65,7 +65,7 @@ def path_table(points, *, xp):
     return seg, xp.concatenate([xp.zeros(1, dtype=seg.dtype), xp.cumsum(seg)])
 
 
-def point_at(points, table, n_points, arc, *, xp):
+def point_at_parts(points, table, n_points, arc, *, xp):
     """The point at arc length ``arc`` along the path (components), clamped at the last
     waypoint, and the index of its segment's end waypoint; ``table`` from :func:`path_table`."""
     seg, cum = table
@@ -74,6 +74,19 @@ def point_at(points, table, n_points, arc, *, xp):
     frac = (arc - cum[i]) / xp.maximum(seg[i], 1e-12)
     a, b = parts(points[i]), parts(points[i + 1])
     return [a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1]), a[2] + frac * (b[2] - a[2])], i + 1
+
+
+def point_at(points, n_points, arc, *, xp):
+    """Array form of :func:`point_at_parts` for a number or a 1-D array of arc lengths:
+    (points (..., 3), indices of their segments' end waypoints, the path's length)."""
+    table = path_table(points, xp=xp)
+    arcs = xp.asarray(arc)
+    if arcs.ndim == 0:
+        point, end = point_at_parts(points, table, n_points, arcs, xp=xp)
+        return xp.stack(point, axis=-1), end, table[1][n_points - 1]
+    rows = [point_at_parts(points, table, n_points, a, xp=xp) for a in arcs]
+    return (xp.stack([xp.stack(p, axis=-1) for p, _ in rows]), xp.stack([e for _, e in rows]),
+            table[1][n_points - 1])
 
 
 def make_timed_task_step(config, ctrl_dt: float) -> Callable:
@@ -94,13 +107,13 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         table = path_table(points, xp=xp)
         step = task.step + 1
         arc_now = task.speed * (step * ctrl_dt)
-        now, idx = point_at(points, table, n_points, arc_now, xp=xp)
+        now, idx = point_at_parts(points, table, n_points, arc_now, xp=xp)
         sqrt = xp.sqrt
         ex, ey, ez = now[0] - px, now[1] - py, now[2] - pz
         err = sqrt(ex * ex + ey * ey + ez * ez)
         rel, proximity = [], 0.0
         for o in offsets_s:
-            q, _ = point_at(points, table, n_points, arc_now + task.speed * o, xp=xp)
+            q, _ = point_at_parts(points, table, n_points, arc_now + task.speed * o, xp=xp)
             ox, oy, oz = q[0] - px, q[1] - py, q[2] - pz
             rel.append((ox, oy, oz))
             proximity = proximity + 1.0 / (1.0 + (ox * ox + oy * oy + oz * oz))
@@ -143,5 +156,5 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
 def timed_reset_targets(points, n_points, speed, n_targets, *, xp):
     """The observed schedule points at t = 0 (components), and the current one (point 0)."""
     table = path_table(points, xp=xp)
-    ahead = [point_at(points, table, n_points, speed * SCHEDULE_DT * k, xp=xp)[0] for k in range(1, n_targets + 1)]
+    ahead = [point_at_parts(points, table, n_points, speed * SCHEDULE_DT * k, xp=xp)[0] for k in range(1, n_targets + 1)]
     return ahead, points[0]
