@@ -11,6 +11,7 @@ the episode with ``info["nonfinite_state"]`` True and a zeroed observation.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
 import gymnasium as gym
@@ -21,7 +22,7 @@ from quad_envs import dataset as trajectory_data
 from quad_envs.runtimes.pools import DR_RESET_OPTIONS, RESET_OPTIONS, check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
+from quad_envs.task.control import ACTION_SIZE, make_actuation_parts, sanitize_action_parts
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
 from quad_envs.dataset.procedural import PROCEDURAL
 from quad_envs.dataset.procedural import draw as draw_procedural
@@ -29,7 +30,8 @@ from quad_envs.task import randomization as dr
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
 from quad_envs.task.timed import draw_speed
 from quad_envs.task.tracking import (RANDOM_START_DRAWS, START_NOISE_DRAWS, initial_task_state, make_task_step,
-                                     random_start, reset_observation, start_state)
+                                     random_start, reset_observation, start_state, term_names)
+from quad_envs.task.xp import clip_each, scalar
 
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
 _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -85,15 +87,24 @@ class QuadTrackEnv(gym.Env):
         self.vehicle = VehicleParams.from_model(self.model)
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.ctrl_dt)))
-        self._actuate = make_actuation(self.config, self.vehicle)
+        # The task's functions run on Python floats (namespace ``scalar``): no small-array overhead.
+        self._actuation = make_actuation_parts(self.config, self.vehicle)
         self._task_step = make_task_step(self.config, self.ctrl_dt)
         self._dr = dr.resolve_dr(self.config.domain_randomization)
         if self._dr is not None:
-            self._actuate_dr = dr.make_randomized_actuation(
-                self._actuate, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
+            self._apply_dr = dr.make_randomized_actuation_parts(
+                self._actuation, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
         self._dr_state = None
         self._n_substeps = self.config.timing.n_substeps
         self._body = self.vehicle.body_id
+        self._reward_keys = tuple(f"reward_{k}" for k in term_names(self.config))  # the task step's order
+        # Memoryviews of MjData's buffers (which it keeps for its lifetime): element reads and
+        # writes of Python floats through them cost a fraction of numpy's.
+        self._ctrl = memoryview(self.data.ctrl)
+        self._xfrc = memoryview(self.data.xfrc_applied[self._body])
+        self._qpos = memoryview(self.data.qpos)
+        self._qvel = memoryview(self.data.qvel)
+        self._warnings = tuple(self.data.warning[w] for w in _BAD_STATE_WARNINGS)  # live views
 
         task = self.config.task
         self._fixed = check_flyable(trajectory_data.load(trajectory), task) if trajectory is not None else None
@@ -106,7 +117,7 @@ class QuadTrackEnv(gym.Env):
         self.observation_space, self.action_space = spaces(self.config)
 
         self.trajectory = self._fixed or self._draw_trajectory()
-        self._points = np.asarray(self.trajectory.points)
+        self._set_points()
         self._task = None
         self._renderer = None
         self._viewer = None
@@ -122,7 +133,7 @@ class QuadTrackEnv(gym.Env):
             self.trajectory = self._fixed
         else:
             self.trajectory = self._draw_trajectory()
-        self._points = np.asarray(self.trajectory.points)
+        self._set_points()
         noise = self.config.task.reset_noise
         draws = self.np_random.uniform(-1.0, 1.0, START_NOISE_DRAWS) if noise > 0 else None
         first, start_pos, start_vel = 1, self._points[0], None
@@ -142,8 +153,9 @@ class QuadTrackEnv(gym.Env):
         self.data.qvel[0:3] = state.vel
         self.data.qvel[3:6] = state.ang_vel
         mujoco.mj_forward(self.model, self.data)
-        self._task = initial_task_state(state.pos.copy(), speed, first, xp=np)
-        obs = reset_observation(self._points, len(self._points), state, self.config, speed, first, xp=np)
+        state = QuadState(*(v.tolist() for v in state))
+        self._task = initial_task_state(state.pos, speed, first, xp=scalar)
+        obs = reset_observation(self._point_list, self._n_points, state, self.config, speed, first, xp=scalar)
         info = {"trajectory": self.trajectory.name, "target_index": first, "tracking_error": 0.0}
         if self.config.task.reference_mode == "timed":
             info["reference_speed"] = speed
@@ -153,10 +165,18 @@ class QuadTrackEnv(gym.Env):
                 params = dr.draw_params(self.np_random.uniform(size=dr.N_DR_UNIFORMS), self._dr, xp=np)
             elif not isinstance(params, dr.DRParams):
                 raise ValueError(f"reset option domain_params must be a DRParams, got {type(params).__name__}")
-            self._dr_state = dr.initial_dr_state(params, self._dr, self.vehicle, xp=np)
+            dr_state = dr.initial_dr_state(params, self._dr, self.vehicle, xp=np)
+            # Python numbers for the float path; the action queue stays a numpy array.
+            self._dr_state = dr_state._replace(params=dr.DRParams(*(np.asarray(v).tolist() for v in params)),
+                                               motor=dr_state.motor.tolist())
             obs = self._noisy(obs)
             info.update(dr.params_info(params))
-        return obs.astype(np.float32), info
+        return np.array(obs, np.float32), info
+
+    def _set_points(self):
+        self._points = np.asarray(self.trajectory.points)
+        self._point_list = self._points.tolist()
+        self._n_points = len(self._point_list)
 
     def _draw_trajectory(self) -> "trajectory_data.Trajectory":
         rng = self.np_random
@@ -165,54 +185,68 @@ class QuadTrackEnv(gym.Env):
             return trajectory_data.Trajectory(PROCEDURAL, points, ("procedural", family))
         return trajectory_data.load(self._pool[rng.integers(len(self._pool))])
 
-    def _noisy(self, obs):
-        noise = dr.observation_noise(self.np_random.standard_normal(dr.N_DR_NORMALS), self._dr, self._layout, xp=np)
-        return np.clip(obs + noise, -OBS_BOUND, OBS_BOUND)
+    def _noisy(self, obs: list) -> list:
+        normals = self.np_random.standard_normal(dr.N_DR_NORMALS).tolist()
+        noise = dr.observation_noise(normals, self._dr, self._layout, xp=scalar)
+        return clip_each([o + n for o, n in zip(obs, noise)], -OBS_BOUND, OBS_BOUND, xp=scalar)
 
     def step(self, action):
         if self._task is None:
             raise RuntimeError("call reset() before step()")
-        action, nonfinite_action = sanitize_action(check_action(action), xp=np)
+        if type(action) is np.ndarray and action.shape == (ACTION_SIZE,) and action.dtype.kind == "f":
+            values = action.tolist()  # the common case, without a copy through numpy
+        else:
+            values = check_action(action).tolist()
+        action, nonfinite_action = sanitize_action_parts(values, xp=scalar)
+        if self._dr is None:
+            state, finite = self._simulate(action)
+        else:
+            applied, self._dr_state = dr.delayed_action(np.array(action), self._dr_state, xp=np)
+            state, finite = self._simulate(applied.tolist())
+        task, obs, reward, terms, terminated, truncated, metrics = self._task_step(
+            self._point_list, self._n_points, self._task, state, finite, xp=scalar)
         if self._dr is not None:
-            action, self._dr_state = dr.delayed_action(action, self._dr_state, xp=np)
-        finite = self._simulate(action)
-        state = self.state()
-        res = self._task_step(self._points, len(self._points), self._task, state, finite, xp=np)
-        if self._dr is not None:
-            res = res._replace(obs=self._noisy(res.obs))
-        self._task = res.task
-        info = {f"reward_{k}": float(v) for k, v in res.terms.items()}
-        info.update({k: (bool(v) if v.dtype == bool else float(v)) for k, v in res.metrics.items()})
-        info.update(
-            trajectory=self.trajectory.name,
-            target_index=int(res.task.target_idx),
-            nonfinite_action=bool(nonfinite_action),
-            nonfinite_state=not finite,
-        )
+            obs = self._noisy(obs)
+        self._task = task
+        info = dict(zip(self._reward_keys, terms.values()))  # Python numbers throughout
+        info.update(metrics)
+        info["trajectory"] = self.trajectory.name
+        info["target_index"] = task.target_idx
+        info["nonfinite_action"] = nonfinite_action
+        info["nonfinite_state"] = not finite
         if self.render_mode == "human":
             self.render()
-        return res.obs.astype(np.float32), float(res.reward), bool(res.terminated), bool(res.truncated), info
+        return np.array(obs, np.float32), reward, terminated, truncated, info
 
-    def _simulate(self, action) -> bool:
-        """The physics boundary: n_substeps of (controller, drag) -> mj_step; with domain
-        randomisation, of :func:`quad_envs.task.randomization.make_randomized_actuation`."""
-        model, data = self.model, self.data
-        xfrc = data.xfrc_applied[self._body]
-        step = self._task.step
+    def _simulate(self, action: list) -> tuple[QuadState, bool]:
+        """The physics boundary: n_substeps of (controller, drag) -> mj_step, on Python floats;
+        with domain randomisation, of :func:`quad_envs.task.randomization.make_randomized_actuation_parts`.
+
+        Returns the new state (fields as lists) and whether it is finite and trusted."""
+        model, data, ctrl, xfrc, qpos, qvel = self.model, self.data, self._ctrl, self._xfrc, self._qpos, self._qvel
+        decode, apply = self._actuation
+        command, mj_step = decode(action), mujoco.mj_step
+        state = state_from_qpos_qvel(qpos.tolist(), qvel.tolist())
+        dr_state = self._dr_state
         for _ in range(self._n_substeps):
-            if self._dr is None:
-                inputs = self._actuate(action, self.state(), xp=np)
+            if dr_state is None:
+                c, f = apply(command, state, xp=scalar)
             else:
-                inputs, self._dr_state = self._actuate_dr(action, self.state(), self._dr_state, step, xp=np)
-            data.ctrl[:] = inputs.ctrl
-            xfrc[:] = inputs.xfrc
-            mujoco.mj_step(model, data)
-        return bool(np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()) and not self._mujoco_warned()
+                (c, f), dr_state = self._apply_dr(command, state, dr_state, self._task.step, xp=scalar)
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = c
+            xfrc[0], xfrc[1], xfrc[2], xfrc[3], xfrc[4], xfrc[5] = f
+            mj_step(model, data)
+            q, v = qpos.tolist(), qvel.tolist()
+            state = state_from_qpos_qvel(q, v)
+        self._dr_state = dr_state
+        w0, w1, w2, w3 = self._warnings  # as _mujoco_warned(), inline
+        # A sum is finite only if every entry is (MuJoCo resets past 1e10, far from overflow).
+        return state, math.isfinite(sum(q) + sum(v)) and not (w0.number or w1.number or w2.number or w3.number)
 
     def _mujoco_warned(self) -> bool:
         """MuJoCo flagged the state as bad this episode (mj_resetData clears the counters)."""
-        warning = self.data.warning
-        return any(warning[w].number for w in _BAD_STATE_WARNINGS)
+        w0, w1, w2, w3 = self._warnings
+        return bool(w0.number or w1.number or w2.number or w3.number)
 
     def state(self) -> QuadState:
         """A copy of the rigid-body state (never a view into MjData)."""
