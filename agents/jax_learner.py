@@ -126,8 +126,10 @@ def load_checkpoint(path: Path, template: Runner) -> Runner:
 def hardware() -> dict:
     """The JAX devices and the host (the SB3 learner's record asks torch; this one does not)."""
     devs = jax.local_devices()
+    from quad_envs.benchmark.provenance import hardware as host
+
     return {"platform": devs[0].platform, "devices": [getattr(d, "device_kind", str(d)) for d in devs],
-            "cpu_count": os.cpu_count(), "machine": platform.machine(), "node": platform.node()}
+            "cpu_count": os.cpu_count(), "machine": platform.machine(), "node": platform.node(), "host": host()}
 
 
 class _Logger:
@@ -169,8 +171,9 @@ class _Logger:
 
 
 # ------------------------------------------------------------------ training
-def train(options, out: str | os.PathLike, resume: bool = False) -> dict:
-    """Train with the JAX learner into run folder ``out``; returns the run summary (run.json)."""
+def train(options, out: str | os.PathLike, resume: bool = False, command=None) -> dict:
+    """Train with the JAX learner into run folder ``out``; returns the run summary (run.json).
+    ``command`` (the invocation's argv) is recorded in run.json (default: ``sys.argv``)."""
     t_start = time.perf_counter()
     out = Path(out)
     ppo, env = make_learner(options)
@@ -220,7 +223,8 @@ def train(options, out: str | os.PathLike, resume: bool = False) -> dict:
     def summary(status_: str) -> dict:
         trained = (int(runner.update) - start_update) * steps_per_update
         steady = split["rollout_s"] + split["update_s"]
-        return {"learner": "jax", "status": status_, "options": options_dict(options),
+        return {"learner": "jax", "status": status_, "command": list(command or sys.argv),
+                "options": options_dict(options),
                 "settings": dataclasses.asdict(s), "versions": versions(), "hardware": hardware(),
                 "env_steps": int(runner.update) * steps_per_update,
                 "time_split": dict({k: round(v, 3) for k, v in split.items()}, wall_s=round(time.perf_counter() - t_start, 3),

@@ -235,7 +235,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if opts.learner == "jax":
             module = jax_learner()
             try:
-                run = module.train(opts, out, opts.resume)
+                run = module.train(opts, out, opts.resume, command=[PROG, *argv])
             except getattr(module, "CheckpointError", ()) as exc:
                 parser.error(f"--resume: {exc}")
         else:

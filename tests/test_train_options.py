@@ -123,7 +123,7 @@ def test_jax_learner_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):
 def test_jax_learner_gets_the_options(monkeypatch, tmp_path):
     calls = []
     fake = types.ModuleType("quad_envs.agents.jax_learner")
-    fake.train = lambda options, out, resume: calls.append((options, out, resume)) or {"status": "finished"}
+    fake.train = lambda options, out, resume, command=None: calls.append((options, out, resume)) or {"status": "finished"}
     monkeypatch.setitem(sys.modules, "quad_envs.agents.jax_learner", fake)
     import quad_envs.agents
 
@@ -146,7 +146,7 @@ def test_mixed_procedural_spec_resolves_to_a_flyable_pool_for_both_learners(monk
 
     calls = []
     fake = types.ModuleType("quad_envs.agents.jax_learner")
-    fake.train = lambda options, out, resume: calls.append(options) or {"status": "finished"}
+    fake.train = lambda options, out, resume, command=None: calls.append(options) or {"status": "finished"}
     monkeypatch.setitem(sys.modules, "quad_envs.agents.jax_learner", fake)
     import quad_envs.agents
 
