@@ -68,10 +68,15 @@ def plot_results(results: Sequence[TrajectoryResult], out_dir) -> list[Path]:
         xs = np.array([r.complexity.get(method, math.nan) for r in results], dtype=float)
         ys = np.array([r.mean_cm for r in results], dtype=float)
         ok = np.isfinite(xs) & np.isfinite(ys)
-        ax.scatter(xs[ok], ys[ok], s=18)
-        for r, x, y, good in zip(results, xs, ys, ok):
+        crashed = np.array([r.crash_rate > 0 for r in results], dtype=bool)
+        ax.scatter(xs[ok & ~crashed], ys[ok & ~crashed], s=18, label="no crash")
+        if (ok & crashed).any():  # an error over a crashed episode is never shown as a plain point
+            ax.scatter(xs[ok & crashed], ys[ok & crashed], s=30, marker="x", color="tab:red", label="crashed")
+            ax.legend(fontsize=7)
+        for r, x, y, good, bad in zip(results, xs, ys, ok, crashed):
             if good:
-                ax.annotate(r.name, (x, y), fontsize=6, xytext=(2, 2), textcoords="offset points")
+                ax.annotate(r.name + (" (crashed)" if bad else ""), (x, y), fontsize=6, xytext=(2, 2),
+                            textcoords="offset points")
         ax.set_xlabel(f"complexity ({method})")
         ax.set_ylabel("mean tracking error (cm)")
         ax.set_title(f"{method}: Spearman ρ = {_fmt(rho[method])}")
