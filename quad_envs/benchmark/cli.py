@@ -44,8 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
                "Metrics and formats: docs/benchmark.md.",
     )
     p.add_argument("--policy", default="baseline",
-                   help="PATH to a weights-only .npz policy file, 'baseline' (classical controller) or "
-                        "'pretrained' (default: baseline); a .zip SB3 checkpoint needs --trust-checkpoint")
+                   help="PATH to a weights-only .npz policy file, 'baseline' (classical controller), "
+                        "'pretrained' (the behaviour clone), 'ppo' (the shipped PPO policy trained from scratch) or "
+                        "another installed named policy (default: baseline); a .zip SB3 checkpoint needs "
+                        "--trust-checkpoint")
     p.add_argument("--trajectories", default="common",
                    help="comma-separated dataset names, or one tag (common, all, held_out, a family ...), or "
                         "'none' to fly only --trajectory-file entries (default: common)")
