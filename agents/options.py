@@ -53,11 +53,7 @@ nonneg_float = _number_type(float, lambda v: v >= 0 and math.isfinite(v), "a num
                             "a finite number >= 0")
 
 
-def probability(text: str) -> float:
-    value = nonneg_float(text)
-    if value > 1:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
-    return value
+probability = _number_type(float, lambda v: 0.0 <= v <= 1.0, "a number", "a number in [0, 1]")
 
 
 def unit_float(text: str) -> float:

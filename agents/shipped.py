@@ -8,7 +8,6 @@ the behaviour clone of the classical baseline (``pretrained/policy.npz``).
 from __future__ import annotations
 
 PPO_FILE = "pretrained/ppo_recipe.npz"
-PPO_RUN_FILE = "pretrained/ppo_recipe.run.json"
 
 
 def ppo_policy(env_config=None):
