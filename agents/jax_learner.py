@@ -32,6 +32,7 @@ from quad_envs.agents.run_folder import CHECKPOINT_INFO, POLICY, RUN_INFO, versi
 CHECKPOINT = "jax_checkpoint.npz"
 PROGRESS = "progress.csv"
 ENV_KEYS = ("action_mode", "reward_variant", "reset_noise", "random_start", "random_start_speed", "stall_steps",
+            "capture_radius",
             "observe_previous_target", "end_on_completion",
             "n_targets", "max_steps", "domain_randomization")
 """Options passed to the env when present (None keeps the env default)."""

@@ -156,6 +156,9 @@ class TrainOptions:
     stall_steps: int = _opt(0, "environment", type=nonneg_int, metavar="N")
     """end an episode as failed (paying the crash term) when no waypoint was reached for N steps (training only;
     0: never)"""
+    capture_radius: float = _opt(0.05, "environment", type=positive_float, metavar="M")
+    """distance at which a waypoint counts as reached in training (m); the benchmark always uses the task's
+    0.05 m, so a smaller one trains the policy to pass closer to each waypoint than it is judged by"""
     observe_previous_target: bool = _opt(False, "environment", flag="bool")
     """append previous target - position to the observation (22 numbers instead of the reference's 19; the
     start of the segment the tracking error is measured from)"""
@@ -402,8 +405,9 @@ def add_field_arguments(parser: argparse.ArgumentParser, cls=TrainOptions) -> No
 def build_train_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=f"{PROG} [train]",
-        description="Train a PPO policy on QuadTrack. Defaults are the reference's hyper-parameters "
-        "(report Table I) on 1000 MJX envs, with Stable-Baselines3.",
+        description="Train a PPO policy on QuadTrack. Without options: QuadTrack's from-scratch recipe "
+        "(--preset recipe: the JAX learner on 1024 envs, 25 min). --preset reference: the report's "
+        "Table I hyper-parameters on 1000 MJX envs, with Stable-Baselines3.",
         epilog=f"Export a checkpoint to a weights-only policy: {PROG} export RUN_DIR --out policy.npz "
         f"(see {PROG} export --help). Clone the classical controller as a warm start: {PROG} imitate --out "
         f"bc.npz (see {PROG} imitate --help). Details: docs/training.md.",

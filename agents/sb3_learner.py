@@ -25,7 +25,7 @@ def env_options(opts: TrainOptions) -> dict:
     """The env keywords of a run's options, the same for both backends."""
     return dict(reward_variant=opts.reward_variant, action_mode=opts.action_mode, reset_noise=opts.reset_noise,
                 random_start=opts.random_start, random_start_speed=opts.random_start_speed,
-                stall_steps=opts.stall_steps,
+                stall_steps=opts.stall_steps, capture_radius=opts.capture_radius,
                 observe_previous_target=bool(opts.observe_previous_target),
                 end_on_completion=bool(opts.end_on_completion), domain_randomization=opts.domain_randomization,
                 **({"reward_scales": dict(opts.reward_scales)} if opts.reward_scales else {}))

@@ -100,6 +100,7 @@ def test_an_old_run_json_options_dict_is_read():
     (["--gamma", "2"], "(0, 1]"),
     (["--random-start", "1.5"], "must be a number in [0, 1], got 1.5"),
     (["--stall-steps", "-3"], "must be an integer >= 0"),
+    (["--capture-radius", "0"], "must be a positive finite number"),
     (["--trajectories", "nope"], "unknown trajectory"),
     (["--resume-previous"], "--resume-previous goes with --resume"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),

@@ -251,3 +251,25 @@ def test_stall_steps_end_a_hovering_episode_as_failed_on_cpu_and_mjx():
     assert s.final_length.tolist() == [51, 51]
     with pytest.raises(ValueError, match="stall_steps must be an integer"):
         make_config(stall_steps=-1)
+
+
+def test_capture_radius_sets_when_a_waypoint_counts_as_reached():
+    """Training's --capture-radius: 4 cm short of the first target is reached at 5 cm (the
+    benchmark's radius), not at 3 cm; both learners pass the option to their envs."""
+    from quad_envs.agents.jax_learner import ENV_KEYS
+    from quad_envs.agents.options import TrainOptions
+    from quad_envs.agents.sb3_learner import env_options
+
+    for radius, reached in ((0.05, True), (0.03, False)):
+        env = QuadTrackEnv(trajectory="line_x", capture_radius=radius)
+        env.reset(seed=0)
+        target = np.asarray(env.trajectory.points[1], dtype=float)
+        env.data.qpos[0:3] = target - [0.04, 0.0, 0.0]
+        _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.0, 2 * 0.028 * 9.81 / 0.6 - 1]))
+        assert abs(info["distance_to_target"] - 0.04) < 2e-3
+        assert info["captured"] is reached and info["target_index"] == (2 if reached else 1)
+    assert "capture_radius" in ENV_KEYS and env_options(TrainOptions(capture_radius=0.03))["capture_radius"] == 0.03
+    assert TrainOptions().capture_radius == make_config().task.capture_radius
+    for bad in (0.0, 0.5, float("nan"), True):
+        with pytest.raises(ValueError, match="capture_radius must be a number in"):
+            make_config(capture_radius=bad)

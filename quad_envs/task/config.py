@@ -205,6 +205,10 @@ class EnvConfig:
             raise ValueError(f"random_start must be a probability in [0, 1], got {rs!r}")
         if isinstance(rs_speed, bool) or not isinstance(rs_speed, (int, float)) or not 0.0 <= rs_speed <= 10.0:
             raise ValueError(f"random_start_speed must be a number in [0, 10] (m/s), got {rs_speed!r}")
+        cap = self.task.capture_radius
+        if isinstance(cap, bool) or not isinstance(cap, (int, float)) or not 0.0 < cap < self.task.corridor_radius:
+            raise ValueError(f"capture_radius must be a number in (0, corridor_radius = {self.task.corridor_radius}) "
+                             f"(m), got {cap!r}")
         stall = self.task.stall_steps
         if isinstance(stall, bool) or not isinstance(stall, int) or stall < 0:
             raise ValueError(f"stall_steps must be an integer >= 0, got {stall!r}")
@@ -230,6 +234,7 @@ def make_config(
     random_start: float | None = None,
     random_start_speed: float | None = None,
     stall_steps: int | None = None,
+    capture_radius: float | None = None,
     domain_randomization=False,
     reference_mode: str | None = None,
     reference_speed=None,
@@ -263,6 +268,8 @@ def make_config(
         task_changes["random_start_speed"] = random_start_speed
     if stall_steps is not None:
         task_changes["stall_steps"] = stall_steps
+    if capture_radius is not None:
+        task_changes["capture_radius"] = capture_radius
     if corridor_mode is not None:
         task_changes["corridor_mode"] = corridor_mode
     if reference_mode is not None:
