@@ -56,6 +56,13 @@ nonneg_float = _number_type(float, lambda v: v >= 0 and math.isfinite(v), "a num
 probability = _number_type(float, lambda v: 0.0 <= v <= 1.0, "a number", "a number in [0, 1]")
 
 
+def dr_ranges(text: str) -> str | None:
+    """--domain-randomization: a range set's name, or ``off`` (None)."""
+    if text not in ("train", "eval", "off"):
+        raise argparse.ArgumentTypeError(f"must be train, eval or off, got {text!r}")
+    return None if text == "off" else text
+
+
 def unit_float(text: str) -> float:
     value = positive_float(text)
     if value > 1:
@@ -166,9 +173,10 @@ class TrainOptions:
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""
 
-    domain_randomization: str | None = _opt(None, "environment", choices=("train", "eval"), default_text="off")
+    domain_randomization: str | None = _opt(None, "environment", type=dr_ranges, metavar="{train,eval,off}",
+                                            default_text="off")
     """per-episode draws of mass, inertia, thrust, drag, motor lag, action delay, observation noise, wind and a
-    push (train: the training ranges; eval: the wider evaluation ones; see docs/env.md)"""
+    push (train: the training ranges; eval: the wider evaluation ones; off: none; see docs/env.md)"""
     reward_scales: tuple[tuple[str, float], ...] | None = _opt(None, "environment", type=reward_scales, metavar="TERM=W,...",
                                                                 default_text="the variant's own weights")
     """weights of some of the reward variant's terms, e.g. proximity=0,crash=-50 (the other terms keep the
@@ -319,8 +327,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     "reference": {},  # the defaults above are report Table I
     "reference_script": {"gamma": 0.975, "learning_rate": 1e-3, "lr_schedule": "kl_adaptive", "ent_coef": 0.05},
     # QuadTrack's from-scratch recipe (docs/training.md, "The recipe"): the JAX learner, the shaped reward
-    # without its hover-paying proximity term, the previous target observed, episodes ending on completion.
+    # without its hover-paying proximity term, the previous target observed, episodes ending on completion,
+    # half the resets on procedural paths, the training DR ranges, waypoints counted as reached at 3.5 cm.
     "recipe": {"learner": "jax", "physics": "rigid_body", "num_envs": 1024, "reward_variant": "shaped",
+               "trajectories": "train+procedural", "domain_randomization": "train", "capture_radius": 0.035,
                "reward_scales": (("proximity", 0.0), ("cross_track", -10.0), ("crash", -50.0), ("yaw", -0.5)),
                "observe_previous_target": True, "end_on_completion": True, "reset_noise": 0.02,
                "random_start": 0.3, "stall_steps": 200, "init_log_std": -0.7,

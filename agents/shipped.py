@@ -1,18 +1,20 @@
-"""Policies shipped in the package, as named policies of the benchmark (``quadtrack.policies``).
+"""Policies shipped in the package beside ``pretrained``, as named policies of the benchmark
+(``quadtrack.policies``).
 
-``quadtrack-bench --policy ppo`` flies the recipe's PPO policy, trained from scratch with
-``quadtrack-train`` (its run record is ``pretrained/ppo_recipe.run.json``); ``pretrained`` stays
-the behaviour clone of the classical baseline (``pretrained/policy.npz``).
+``quadtrack-bench --policy pretrained`` flies the recipe's PPO policy, trained from scratch with
+``quadtrack-train`` (``pretrained/policy.npz``, run record ``pretrained/run.json``);
+``--policy bc_clone`` flies the behaviour clone of the classical baseline
+(``pretrained/bc_clone.npz``, run record ``pretrained/bc_clone.run.json``).
 """
 
 from __future__ import annotations
 
-PPO_FILE = "pretrained/ppo_recipe.npz"
+BC_CLONE_FILE = "pretrained/bc_clone.npz"
 
 
-def ppo_policy(env_config=None):
-    """The ``ppo`` entry of the named policies: the shipped from-scratch PPO policy."""
+def bc_clone_policy(env_config=None):
+    """The ``bc_clone`` entry of the named policies: the DAgger clone of the classical baseline."""
     from quad_envs._resources import data_file
     from quad_envs.benchmark.policy_file import load_policy
 
-    return load_policy(data_file("quad_envs.agents", "agents", PPO_FILE))
+    return load_policy(data_file("quad_envs.agents", "agents", BC_CLONE_FILE))

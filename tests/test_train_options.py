@@ -41,7 +41,8 @@ def exit_2(argv, capsys) -> str:
 # ------------------------------------------------------------------------------ one source of defaults
 def test_parser_defaults_are_the_dataclass_defaults():
     assert parse(["--preset", "reference"]) == TrainOptions()
-    # without --preset, a run takes the recipe
+    # without --preset, a run takes the recipe; its DR is switched off by name
+    assert parse([]).domain_randomization == "train" and parse(["--domain-randomization", "off"]).domain_randomization is None
     assert options_module.DEFAULT_PRESET == "recipe" and parse([]) == options_module.preset_options("recipe")
     assert parse([]).learner == "jax" and TrainOptions().learner == "sb3"
     parser = train.build_train_parser()
@@ -101,6 +102,7 @@ def test_an_old_run_json_options_dict_is_read():
     (["--random-start", "1.5"], "must be a number in [0, 1], got 1.5"),
     (["--stall-steps", "-3"], "must be an integer >= 0"),
     (["--capture-radius", "0"], "must be a positive finite number"),
+    (["--domain-randomization", "none"], "must be train, eval or off, got 'none'"),
     (["--trajectories", "nope"], "unknown trajectory"),
     (["--resume-previous"], "--resume-previous goes with --resume"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),

@@ -45,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--policy", default="baseline",
                    help="PATH to a weights-only .npz policy file, 'baseline' (classical controller), "
-                        "'pretrained' (the behaviour clone), 'ppo' (the shipped PPO policy trained from scratch) or "
+                        "'pretrained' (the shipped PPO policy, trained from scratch), 'bc_clone' (the behaviour clone of the "
+                        "baseline) or "
                         "another installed named policy (default: baseline); a .zip SB3 checkpoint needs "
                         "--trust-checkpoint")
     p.add_argument("--trajectories", default="common",
