@@ -143,7 +143,7 @@ def write_animation(frames, out: Path, frame_s: float) -> int:
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", default="pretrained", help="'baseline', 'pretrained' or a policy .npz")
+    p.add_argument("--policy", default="pretrained", help="'baseline', 'pretrained', 'bc_clone' (any named policy) or a policy .npz")
     p.add_argument("--trajectory", default="ouroboros", help="a dataset name or a CSV path")
     p.add_argument("--out", type=Path, required=True, help="*.png (strip), *.gif or *.mp4 (animation)")
     p.add_argument("--frames", type=int, default=4, help="PNG strip: number of moments shown")
