@@ -21,6 +21,8 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Mapping, Sequence
 
 from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
+from quad_envs.task.config import TaskConfig
+from quad_envs.task.randomization import DR_PRESETS
 
 PROG = "quadtrack-train"
 DEFAULT_PRESET = "recipe"
@@ -57,10 +59,12 @@ probability = _number_type(float, lambda v: 0.0 <= v <= 1.0, "a number", "a numb
 
 
 def dr_ranges(text: str) -> str | None:
-    """--domain-randomization: a range set's name, or ``off`` (None)."""
-    if text not in ("train", "eval", "off"):
-        raise argparse.ArgumentTypeError(f"must be train, eval or off, got {text!r}")
-    return None if text == "off" else text
+    """--domain-randomization: a range set's name (``DR_PRESETS``), or ``off`` (None)."""
+    if text == "off":
+        return None
+    if text not in DR_PRESETS:
+        raise argparse.ArgumentTypeError(f"must be {', '.join(DR_PRESETS)} or off, got {text!r}")
+    return text
 
 
 def unit_float(text: str) -> float:
@@ -163,7 +167,7 @@ class TrainOptions:
     stall_steps: int = _opt(0, "environment", type=nonneg_int, metavar="N")
     """end an episode as failed (paying the crash term) when no waypoint was reached for N steps (training only;
     0: never)"""
-    capture_radius: float = _opt(0.05, "environment", type=positive_float, metavar="M")
+    capture_radius: float = _opt(TaskConfig.capture_radius, "environment", type=positive_float, metavar="M")
     """distance at which a waypoint counts as reached in training (m); the benchmark always uses the task's
     0.05 m, so a smaller one trains the policy to pass closer to each waypoint than it is judged by"""
     observe_previous_target: bool = _opt(False, "environment", flag="bool")
@@ -173,7 +177,7 @@ class TrainOptions:
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""
 
-    domain_randomization: str | None = _opt(None, "environment", type=dr_ranges, metavar="{train,eval,off}",
+    domain_randomization: str | None = _opt(None, "environment", type=dr_ranges, metavar="{" + ",".join([*DR_PRESETS, "off"]) + "}",
                                             default_text="off")
     """per-episode draws of mass, inertia, thrust, drag, motor lag, action delay, observation noise, wind and a
     push (train: the training ranges; eval: the wider evaluation ones; off: none; see docs/env.md)"""
