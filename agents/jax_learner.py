@@ -62,15 +62,27 @@ def options_dict(options) -> dict:
 def make_learner(options, devices: int | None = None):
     """(PPO, env) for the options: the MJX batch (``physics`` "mjx" or "rigid_body") and the
     device mesh over ``devices`` local devices (all by default)."""
-    from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched
+    from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched, mixed_batched
 
     settings = PPOSettings.from_options(options)
     env_kwargs = {k: _get(options, k) for k in ENV_KEYS if _get(options, k) is not None}
     if _get(options, "reward_scales"):  # ((term, weight), ...) or a mapping
         env_kwargs["reward_scales"] = dict(_get(options, "reward_scales"))
-    env = MjxQuadTrack(_get(options, "trajectory_names") or _get(options, "trajectories", "train"),
-                       physics=_get(options, "physics", "mjx"), **env_kwargs)
-    reset_fn, step_fn = batched(env)
+    trajectories = _get(options, "trajectory_names") or _get(options, "trajectories", "train")
+    physics = _get(options, "physics", "mjx")
+    timed_fraction = float(_get(options, "timed_fraction", 0.0))
+    if timed_fraction > 0:  # a share of the batch flies the timed reference; the observation says which
+        n_timed = round(timed_fraction * settings.num_envs)
+        env = MjxQuadTrack(trajectories, physics=physics, observe_reference_mode=True, **env_kwargs)
+        timed_kwargs = dict(env_kwargs, random_start=0.0, stall_steps=0)
+        timed = MjxQuadTrack(trajectories, physics=physics, observe_reference_mode=True, reference_mode="timed",
+                             reference_speed=tuple(_get(options, "timed_speeds", (0.5, 4.0))), **timed_kwargs)
+        reset_fn, step_fn = mixed_batched([(env, settings.num_envs - n_timed), (timed, n_timed)])
+        if n_timed == settings.num_envs:
+            env = timed
+    else:
+        env = MjxQuadTrack(trajectories, physics=physics, **env_kwargs)
+        reset_fn, step_fn = batched(env)
     n_dev = devices or _get(options, "devices") or len(jax.local_devices())
     if n_dev > len(jax.local_devices()):
         raise ValueError(f"--devices {n_dev}: only {len(jax.local_devices())} local JAX devices")
@@ -284,6 +296,9 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None) -
     meta["env"]["n_targets"] = env.config.task.n_targets
     meta["env"]["action_mode"] = env.config.action_mode
     meta["env"]["observe_previous_target"] = env.config.task.observe_previous_target
+    meta["env"]["observe_reference_mode"] = env.config.task.observe_reference_mode
+    meta["env"]["timed_fraction"] = float(_get(options, "timed_fraction", 0.0))
+    meta["env"]["timed_speeds"] = list(_get(options, "timed_speeds", (0.5, 4.0)))
     to_policy(runner.params, runner.obs_stats, s, meta).save(out / POLICY)
     run = summary(status)
     write_json(out / RUN_INFO, run)

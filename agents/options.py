@@ -79,6 +79,19 @@ def comma_list(text: str) -> list[str]:
     return [item.strip() for item in str(text).split(",") if item.strip()]
 
 
+def speed_range_text(text: str) -> tuple[float, float]:
+    """LO,HI in m/s, 0 < LO <= HI (one number: a single speed)."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI speeds in m/s, got {text!r}") from None
+    if len(values) == 1:
+        values = values * 2
+    if len(values) != 2 or not all(math.isfinite(v) and v > 0 for v in values) or values[0] > values[1]:
+        raise argparse.ArgumentTypeError(f"must be LO,HI with 0 < LO <= HI (m/s), got {text!r}")
+    return values
+
+
 def layer_sizes(text: str) -> tuple[int, ...]:
     try:
         sizes = tuple(int(s) for s in comma_list(text))
@@ -170,6 +183,12 @@ class TrainOptions:
     capture_radius: float = _opt(TaskConfig.capture_radius, "environment", type=positive_float, metavar="M")
     """distance at which a waypoint counts as reached in training (m); the benchmark always uses the task's
     0.05 m, so a smaller one trains the policy to pass closer to each waypoint than it is judged by"""
+    timed_fraction: float = _opt(0.0, "environment", type=probability, metavar="F")
+    """share of the training envs that fly the timed reference (the target moving along the path, see
+    docs/variants.md) at a speed drawn per episode from --timed-speeds, the others the waypoints; F > 0 adds
+    the reference-mode entry to the observation (JAX learner only)"""
+    timed_speeds: tuple[float, float] = _opt((0.5, 4.0), "environment", type=speed_range_text, metavar="LO,HI")
+    """range of the timed reference's speed in training (m/s), with --timed-fraction"""
     observe_previous_target: bool = _opt(False, "environment", flag="bool")
     """append previous target - position to the observation (22 numbers instead of the reference's 19; the
     start of the segment the tracking error is measured from)"""

@@ -138,6 +138,10 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
         init_log_std=opts.init_log_std if opts.init_log_std is not None else (DEFAULT_INIT_LOG_STD if warm else None),
         init_obs_count=opts.init_obs_count if opts.init_obs_count is not None else (DEFAULT_INIT_OBS_COUNT if warm else None),
     )
+    if opts.timed_fraction > 0 and opts.learner != "jax":
+        parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
+    if 0 < opts.timed_fraction and not 1 <= round(opts.timed_fraction * opts.num_envs) < opts.num_envs:
+        parser.error(f"--timed-fraction {opts.timed_fraction} of {opts.num_envs} envs leaves one mode no env")
     if opts.num_envs * opts.n_steps < opts.mini_batches:
         parser.error(f"num_envs * n_steps = {opts.num_envs * opts.n_steps} is smaller than "
                      f"--mini-batches {opts.mini_batches}")

@@ -115,6 +115,33 @@ def test_resume_equals_an_uninterrupted_run_and_export_matches(tmp_path):
     assert policy.meta["env"]["observe_previous_target"] is True
 
 
+def test_timed_fraction_mixes_reference_modes_in_one_batch_and_the_policy_observes_which(tmp_path):
+    from quad_envs.benchmark.policies import policy_env_kwargs
+    from quad_envs.runtimes.cpu_env import QuadTrackEnv
+
+    opts = dict(SMALL, timed_fraction=0.25, timed_speeds=(1.0, 3.0), random_start=0.3,
+                total_steps=2 * STEPS_PER_UPDATE)
+    ppo, _ = jax_learner.make_learner(opts, devices=1)
+    runner = ppo.init(jax.random.PRNGKey(0))
+    mode = np.asarray(runner.batch.env.obs)[:, -1]
+    np.testing.assert_array_equal(mode, [0.0] * 24 + [1.0] * 8)  # 25 % of 32 envs fly the timed reference
+    waypoints, timed = runner.batch.parts
+    assert np.all(np.asarray(waypoints.env.task.speed) == 0.0)
+    speeds = np.asarray(timed.env.task.speed)
+    assert np.all((speeds >= 1.0) & (speeds <= 3.0)) and speeds.std() > 0
+    runner, _, _, roll = jax.jit(ppo.rollout)(runner)
+    assert {"reward_on_schedule", "reward_progress"} <= set(roll)  # both modes' terms, 0 where a mode lacks one
+    np.testing.assert_array_equal(np.asarray(runner.batch.env.obs)[:, -1], mode)  # auto-resets keep each env's mode
+
+    jax_learner.train(opts, tmp_path / "run")
+    policy = load_policy(tmp_path / "run" / "policy.npz")
+    assert policy.meta["env"]["observe_reference_mode"] is True and policy.meta["env"]["timed_fraction"] == 0.25
+    env = QuadTrackEnv(trajectory="line_x", reference_mode="timed", **policy_env_kwargs(policy))
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (policy.meta["obs_size"],) and obs[-1] == 1.0
+    assert np.all(np.isfinite(policy(obs)))
+
+
 def test_damaged_checkpoint_is_refused_with_its_name(tmp_path):
     (tmp_path / "jax_checkpoint.npz").write_bytes(b"PK\x03\x04 truncated")
     ppo, _ = jax_learner.make_learner(SMALL, devices=1)

@@ -105,6 +105,11 @@ def test_an_old_run_json_options_dict_is_read():
     (["--domain-randomization", "none"], "must be train, eval or off, got 'none'"),
     (["--trajectories", "nope"], "unknown trajectory"),
     (["--resume-previous"], "--resume-previous goes with --resume"),
+    (["--timed-speeds", "3,1"], "must be LO,HI with 0 < LO <= HI (m/s), got '3,1'"),
+    (["--timed-speeds", "fast"], "expected LO,HI speeds in m/s, got 'fast'"),
+    (["--timed-fraction", "0.3", "--preset", "reference"], "--timed-fraction mixes reference modes in the JAX "
+     "learner's batch; it needs --learner jax"),
+    (["--timed-fraction", "0.0001", "--num-envs", "64"], "of 64 envs leaves one mode no env"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
 ])
 def test_parse_errors_exit_2_and_leave_no_out_folder(argv, message, tmp_path, capsys):

@@ -3,6 +3,8 @@
 The CPU-vs-MJX parity of the variants is in tests/test_mjx.py.
 """
 
+import math
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -125,20 +127,35 @@ def test_mass_scale_changes_the_hover_acceleration_as_physics_says():
     assert env.state().vel[2] == pytest.approx(expected, rel=1e-3)
 
 
-def test_timed_targets_advance_at_the_commanded_speed():
-    env = QuadTrackEnv(trajectory="line_xy", reference_mode="timed", reference_speed=1.5)
+@pytest.mark.parametrize("accel", [math.inf, 5.0])
+def test_timed_targets_advance_at_the_commanded_speed(accel):
+    env = QuadTrackEnv(trajectory="line_xy", reference_mode="timed", reference_speed=1.5, reference_accel=accel)
     obs, info = env.reset(seed=0)
     assert info["reference_speed"] == 1.5
     start = env.trajectory.points[0]
     hover = CTBRController.from_model().hover_action()
-    for k in range(1, 6):
+    for k in range(1, 61):
         obs, *_ = env.step(hover)
+        t = k * env.ctrl_dt
         pos = env.state().pos
         first = obs[:3] * 3.0 + pos  # first observed schedule point, 0.1 s ahead
         arc = np.linalg.norm(first - start)  # line_xy is straight
-        assert arc == pytest.approx(1.5 * (k * env.ctrl_dt + SCHEDULE_DT), abs=1e-5)
         second = obs[3:6] * 3.0 + pos
-        assert np.linalg.norm(second - first) == pytest.approx(1.5 * SCHEDULE_DT, abs=1e-5)
+        gap = np.linalg.norm(second - first)
+        if accel == math.inf:  # full speed from t = 0
+            assert arc == pytest.approx(1.5 * (t + SCHEDULE_DT), abs=1e-5)
+            assert gap == pytest.approx(1.5 * SCHEDULE_DT, abs=1e-5)
+        elif t + 2 * SCHEDULE_DT <= 1.5 / accel:  # speeding up from rest at 5 m/s^2 for 0.3 s
+            assert arc == pytest.approx(0.5 * accel * (t + SCHEDULE_DT) ** 2, abs=1e-5)
+            assert gap == pytest.approx(0.5 * accel * ((t + 2 * SCHEDULE_DT) ** 2 - (t + SCHEDULE_DT) ** 2), abs=1e-5)
+        elif t >= 1.5 / accel:  # then at 1.5 m/s, 0.15 s x 1.5 m/s behind the unramped schedule
+            assert arc == pytest.approx(1.5 * (t + SCHEDULE_DT) - 1.5**2 / (2 * accel), abs=1e-5)
+            assert gap == pytest.approx(1.5 * SCHEDULE_DT, abs=1e-5)
+
+
+def test_timed_reference_accel_is_validated():
+    with pytest.raises(ValueError, match="reference_accel must be a number > 0"):
+        QuadTrackEnv(trajectory="line_x", reference_mode="timed", reference_accel=0.0)
 
 
 def test_timed_episode_completes_when_the_schedule_ends(tmp_path):
@@ -151,7 +168,7 @@ def test_timed_episode_completes_when_the_schedule_ends(tmp_path):
         if term or trunc:
             break
     assert term and info["completed"] and not info["out_of_corridor"]
-    assert k == 20  # 0.2 m at 1 m/s: the schedule ends after 0.2 s
+    assert k == 30  # 0.1 m while speeding up to 1 m/s at 5 m/s^2 (0.2 s), then 0.1 m at 1 m/s
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -273,3 +290,31 @@ def test_capture_radius_sets_when_a_waypoint_counts_as_reached():
     for bad in (0.0, 0.5, float("nan"), True):
         with pytest.raises(ValueError, match="capture_radius must be a number in"):
             make_config(capture_radius=bad)
+
+
+@pytest.mark.parametrize("mode, flag", [("waypoints", 0.0), ("timed", 1.0)])
+def test_observed_reference_mode_is_one_entry_that_dr_noise_leaves_alone(mode, flag):
+    plain = QuadTrackEnv(trajectory="circle", reference_mode=mode)
+    env = QuadTrackEnv(trajectory="circle", reference_mode=mode, observe_reference_mode=True, domain_randomization="eval")
+    assert env.observation_space.shape == (plain.observation_space.shape[0] + 1,)
+    obs, _ = env.reset(seed=0)
+    hover = CTBRController.from_model().hover_action()
+    for _ in range(5):
+        assert obs[-1] == flag  # exactly: the observation noise adds nothing to it
+        obs, *_ = env.step(hover)
+
+
+def test_given_reward_weights_of_the_same_name_weight_the_timed_terms():
+    env = QuadTrackEnv(trajectory="circle", reference_mode="timed", reward_variant="shaped",
+                       reward_scales={"proximity": 0.0, "crash": -50.0})
+    env.reset(seed=0)
+    _, reward, *_, info = env.step(CTBRController.from_model().hover_action())
+    terms = {k[len("reward_"):]: v for k, v in info.items() if k.startswith("reward_")}
+    assert set(terms) == {"proximity", "on_schedule", "crash"}
+    assert terms["proximity"] == 0.0 and terms["crash"] == 0.0 and terms["on_schedule"] > 0.5
+    for _ in range(400):  # hovering, the drone falls behind the schedule and leaves the corridor
+        _, reward, term, _, info = env.step(CTBRController.from_model().hover_action())
+        if term:
+            break
+    assert term and info["out_of_corridor"]
+    assert info["reward_crash"] == -50.0 and reward == pytest.approx(info["reward_on_schedule"] - 50.0, abs=1e-6)

@@ -110,7 +110,7 @@ def load_policy_spec(policy, env_config=None, trust_checkpoint: bool = False) ->
     return load_policy(path), f"policy file {path}"
 
 
-POLICY_ENV_KEYS = ("action_mode", "n_targets", "observe_previous_target")
+POLICY_ENV_KEYS = ("action_mode", "n_targets", "observe_previous_target", "observe_reference_mode")
 """Settings of a policy file's ``meta["env"]`` that the evaluation env is built with."""
 
 

@@ -198,6 +198,7 @@ _ENV_SCHEMA = {
     "action_mode": (lambda v: v is None or v in ACTION_MODES, f"null or one of {list(ACTION_MODES)}"),
     "n_targets": (lambda v: v is None or _positive_int(v), "null or an integer >= 1"),
     "observe_previous_target": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
+    "observe_reference_mode": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
 }
 
 

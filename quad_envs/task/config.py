@@ -128,6 +128,13 @@ class TaskConfig:
     reference_speed: float | tuple[float, float] = 1.0
     """Timed mode: speed of the reference along the path (m/s), or a (lo, hi) range drawn
     per episode."""
+    reference_accel: float = 5.0
+    """Timed mode: the reference starts at rest and speeds up at this rate (m/s^2) to
+    ``reference_speed``; ``math.inf`` starts it at full speed. A drone starting at rest cannot
+    follow a step to 4 m/s within the 0.5 m corridor (see docs/variants.md)."""
+    observe_reference_mode: bool = False
+    """Append the reference mode to the observation (1 number: 1.0 timed, 0.0 waypoints), for
+    a policy trained on both modes, whose targets look alike but mean different things."""
     reset_noise: float = 0.0
     """Half-width of a uniform start-position perturbation (m), and of the velocity (m/s), body
     rate (rad/s) and roll/pitch quaternion-component perturbations; in [0, MAX_RESET_NOISE].
@@ -191,6 +198,9 @@ class EnvConfig:
         if self.task.reference_mode not in REFERENCE_MODES:
             raise ValueError(f"reference_mode must be one of {REFERENCE_MODES}, got {self.task.reference_mode!r}")
         speed_range(self.task.reference_speed)
+        acc = self.task.reference_accel
+        if isinstance(acc, bool) or not isinstance(acc, (int, float)) or not acc > 0 or acc != acc:
+            raise ValueError(f"reference_accel must be a number > 0 (m/s^2; inf: no ramp), got {acc!r}")
         resolve_dr(self.domain_randomization)
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
@@ -238,6 +248,8 @@ def make_config(
     domain_randomization=False,
     reference_mode: str | None = None,
     reference_speed=None,
+    reference_accel: float | None = None,
+    observe_reference_mode: bool | None = None,
 ) -> EnvConfig:
     """An EnvConfig from a base config and the env constructors' keyword shortcuts.
 
@@ -276,6 +288,10 @@ def make_config(
         task_changes["reference_mode"] = reference_mode
     if reference_speed is not None:
         task_changes["reference_speed"] = reference_speed if np.isscalar(reference_speed) else tuple(reference_speed)
+    if reference_accel is not None:
+        task_changes["reference_accel"] = reference_accel
+    if observe_reference_mode is not None:
+        task_changes["observe_reference_mode"] = bool(observe_reference_mode)
     if domain_randomization is not False:  # None switches it off
         cfg = dataclasses.replace(cfg, domain_randomization=domain_randomization)
     if task_changes:

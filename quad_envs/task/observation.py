@@ -9,6 +9,8 @@ Layout (``n_targets`` = k = 3 gives 19 numbers)::
     ang_vel        [3k+7 : 3k+10]  body angular velocity times ang_vel_scale (1/pi)
     previous       [3k+10 : 3k+13] previous target - position, times pos_scale (only with
                                    observe_previous_target; the reference observes it not)
+    reference_mode [last]          1.0 for the timed reference, 0.0 for waypoints (only with
+                                   observe_reference_mode)
 
 each entry clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0.
 """
@@ -44,6 +46,9 @@ class ObsLayout:
     pos_scale: float = 1.0 / 3.0
     vel_scale: float = 0.5
     ang_vel_scale: float = 1.0 / math.pi
+    observe_reference_mode: bool = False
+    timed: bool = False
+    """The reference mode the observation's mode entry shows (with ``observe_reference_mode``)."""
 
     def __post_init__(self):
         if int(self.n_targets) < 1:
@@ -53,7 +58,7 @@ class ObsLayout:
     def from_task(cls, task) -> "ObsLayout":
         """The layout of a :class:`quad_envs.task.config.TaskConfig`."""
         return cls(task.n_targets, task.observe_previous_target, task.obs_pos_scale, task.obs_vel_scale,
-                   task.obs_ang_vel_scale)
+                   task.obs_ang_vel_scale, task.observe_reference_mode, task.reference_mode == "timed")
 
     # -------------------------------------------------------------- slices
     @property
@@ -81,14 +86,21 @@ class ObsLayout:
         return slice(k + 10, k + 13) if self.observe_previous_target else None
 
     @property
+    def reference_mode(self) -> int | None:
+        """Index of the reference-mode entry, or None when not observed."""
+        return self.size - 1 if self.observe_reference_mode else None
+
+    @property
     def size(self) -> int:
-        return 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
+        return 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0) + int(self.observe_reference_mode)
 
     # -------------------------------------------------------------- build / decode
-    def build_parts(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None) -> list:
+    def build_parts(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None,
+                    mode_value=None) -> list:
         """The clipped observation as a list of entries, from physical parts as components
         (:mod:`quad_envs.task.xp`): ``targets_rel`` is k triples. Non-finite entries become 0,
-        a check skipped when ``finite`` is a plain True (the inputs are known finite)."""
+        a check skipped when ``finite`` is a plain True (the inputs are known finite).
+        ``mode_value`` overrides the reference-mode entry (observation noise passes 0)."""
         ps, vs, ws = self.pos_scale, self.vel_scale, self.ang_vel_scale
         entries = []
         for r in targets_rel:
@@ -100,6 +112,9 @@ class ObsLayout:
         if finite is not True:
             where, isfinite = xp.where, xp.isfinite
             entries = [where(isfinite(o), o, 0.0) for o in entries]
+        if self.observe_reference_mode:
+            flag = (1.0 if self.timed else 0.0) if mode_value is None else mode_value
+            entries.append(entries[0] * 0.0 + flag)  # same type and batch shape as the others
         return clip_each(entries, -OBS_BOUND, OBS_BOUND, xp=xp)
 
     def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp):

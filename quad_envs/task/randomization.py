@@ -245,7 +245,7 @@ def observation_noise(normals, cfg: DRConfig, layout: ObsLayout, *, xp):
     pos = (-n[0] * sp, -n[1] * sp, -n[2] * sp)
     noise = layout.build_parts([pos] * layout.n_targets, [n[3] * sa, n[4] * sa, n[5] * sa, n[6] * sa],
                                (n[7] * sv, n[8] * sv, n[9] * sv), (n[10] * sr, n[11] * sr, n[12] * sr), pos, xp=xp,
-                               finite=True)  # normal draws are finite
+                               finite=True, mode_value=0.0)  # normal draws are finite
     return xp.stack(noise, axis=-1)
 
 

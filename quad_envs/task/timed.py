@@ -2,7 +2,8 @@
 
 The target is the point that moves along the waypoint path (straight segments between
 waypoints) at the episode's ``reference_speed`` (m/s; a (lo, hi) range is drawn per episode),
-starting at point 0 at t = 0. The observation holds the next ``n_targets`` points of that
+starting at rest at point 0 at t = 0 and speeding up at ``reference_accel`` (m/s^2) until it
+flies at that speed (:func:`schedule_arc`). The observation holds the next ``n_targets`` points of that
 schedule, ``SCHEDULE_DT`` (0.1 s) apart, as OmniDrones' Track task does: same size and layout
 as the waypoint mode. The tracking error is the distance to the current scheduled point; the
 episode ends, completed, when the schedule reaches the last waypoint (or terminates when the
@@ -11,7 +12,8 @@ drone is farther than ``corridor_radius`` from the scheduled point or below the 
 The report's reward has no timed form; the timed mode uses its own terms (``TIMED_SCALES``):
 ``proximity`` = sum_i 1 / (1 + d_i^2) over the observed schedule points, ``on_schedule`` =
 1 / (1 + (e / capture_radius)^2) with e the tracking error, and ``crash`` = 1 on failure,
-weighted 1, 1 and -10.
+weighted 1, 1 and -10. Weights given in ``RewardConfig.scales`` for terms of the same name
+(``proximity``, ``crash``) replace these (:func:`timed_scales`).
 
 Written on components as the waypoint mode (:mod:`quad_envs.task.xp`): the CPU env runs it on
 Python floats, the MJX env on JAX arrays.
@@ -33,6 +35,12 @@ SCHEDULE_DT = 0.1
 TIMED_SCALES = {"proximity": 1.0, "on_schedule": 1.0, "crash": -10.0}
 
 
+def timed_scales(config) -> dict[str, float]:
+    """The timed mode's weights: ``TIMED_SCALES``, with the ones ``config.reward.scales`` names."""
+    given = config.reward.scales or {}
+    return {k: float(given[k]) if k in given else v for k, v in TIMED_SCALES.items()}
+
+
 def speed_range(reference_speed) -> tuple[float, float]:
     """(lo, hi) of a speed or a range; clear errors for bad values."""
     lo, hi = (reference_speed, reference_speed) if np.isscalar(reference_speed) else tuple(reference_speed)
@@ -41,6 +49,14 @@ def speed_range(reference_speed) -> tuple[float, float]:
     if lo > hi:
         raise ValueError(f"reference_speed range is inverted: ({lo}, {hi})")
     return float(lo), float(hi)
+
+
+def schedule_arc(t, speed, accel, *, xp):
+    """Arc length of the reference at time ``t`` (s): ``accel * t^2 / 2`` while it speeds up to
+    ``speed`` (for ``speed / accel`` s), then ``speed`` m/s; ``accel = inf`` gives ``speed * t``."""
+    ramp = xp.maximum(speed / accel, 1e-9)
+    tr = xp.minimum(t, ramp)
+    return speed * (tr * tr / (2.0 * ramp) + t - tr)
 
 
 def draw_speed(u, reference_speed):
@@ -98,7 +114,9 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     offsets_s = [SCHEDULE_DT * k for k in range(1, t.n_targets + 1)]
     build = ObsLayout.from_task(t).build_parts
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
-    w_prox, w_sched, w_crash = (float(TIMED_SCALES[k]) for k in ("proximity", "on_schedule", "crash"))
+    accel = float(t.reference_accel)
+    weights = timed_scales(config)
+    w_prox, w_sched, w_crash = (weights[k] for k in ("proximity", "on_schedule", "crash"))
     new = tuple.__new__  # builds the NamedTuples without their Python-level __new__ (the CPU's hot path)
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
@@ -106,14 +124,15 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         px, py, pz = state.pos
         table = path_table(points, xp=xp)
         step = task.step + 1
-        arc_now = task.speed * (step * ctrl_dt)
+        t_now = step * ctrl_dt
+        arc_now = schedule_arc(t_now, task.speed, accel, xp=xp)
         now, idx = point_at_parts(points, table, n_points, arc_now, xp=xp)
         sqrt = xp.sqrt
         ex, ey, ez = now[0] - px, now[1] - py, now[2] - pz
         err = sqrt(ex * ex + ey * ey + ez * ez)
         rel, proximity = [], 0.0
         for o in offsets_s:
-            q, _ = point_at_parts(points, table, n_points, arc_now + task.speed * o, xp=xp)
+            q, _ = point_at_parts(points, table, n_points, schedule_arc(t_now + o, task.speed, accel, xp=xp), xp=xp)
             ox, oy, oz = q[0] - px, q[1] - py, q[2] - pz
             rel.append((ox, oy, oz))
             proximity = proximity + 1.0 / (1.0 + (ox * ox + oy * oy + oz * oz))
@@ -153,8 +172,9 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     return task_step
 
 
-def timed_reset_targets(points, n_points, speed, n_targets, *, xp):
+def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp):
     """The observed schedule points at t = 0 (components), and the current one (point 0)."""
     table = path_table(points, xp=xp)
-    ahead = [point_at_parts(points, table, n_points, speed * SCHEDULE_DT * k, xp=xp)[0] for k in range(1, n_targets + 1)]
+    ahead = [point_at_parts(points, table, n_points, schedule_arc(SCHEDULE_DT * k, speed, accel, xp=xp), xp=xp)[0]
+             for k in range(1, n_targets + 1)]
     return ahead, points[0]

@@ -184,7 +184,8 @@ def reset_observation(points, n_points, state: QuadState, config: EnvConfig, spe
     """The observation at reset; the timed mode needs the episode's reference ``speed``, a
     random start its first target's index."""
     if config.task.reference_mode == "timed":
-        targets, previous = timed_reset_targets(points, n_points, speed, config.task.n_targets, xp=xp)
+        targets, previous = timed_reset_targets(points, n_points, speed, config.task.n_targets,
+                                               float(config.task.reference_accel), xp=xp)
         return observation(targets, previous, state, config, xp=xp)
     targets = target_rows(points, n_points, target_idx, config.task.n_targets, xp=xp)
     return observation(targets, points[target_idx - 1], state, config, xp=xp)
