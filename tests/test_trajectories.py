@@ -379,3 +379,24 @@ def test_bad_cli_arguments_exit_nonzero(argv):
     with pytest.raises(SystemExit) as info:
         T.main(argv)
     assert info.value.code != 0
+
+
+def test_curvature_profile_of_the_unit_circle_is_one_per_metre_and_the_feasibility_script_uses_it(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    s, kappa = T.curvature_profile(T.load("circle").points)
+    inner = (s > 0.5) & (s < s[-1] - 0.5)  # away from the ends, where the smoothing window is cut
+    np.testing.assert_allclose(kappa[inner], 1.0, rtol=0.1)  # 30 waypoints: the corners ripple it by ~5 %
+    out = tmp_path / "feasibility.json"
+    script = Path(__file__).resolve().parent.parent / "benchmarks" / "timed_feasibility.py"
+    subprocess.run([sys.executable, str(script), "--trajectories", "line_x,circle,sin", "--speeds", "2,4",
+                    "--json", str(out)], check=True, capture_output=True)
+    report = json.loads(out.read_text())
+    assert 15.0 < report["max_sideways_accel"] < 25.0  # thrust to weight ~2.2
+    rows = {r["name"]: r for r in report["rows"]}
+    assert rows["line_x"]["4"]["max_accel"] == 0.0
+    assert rows["circle"]["2"]["max_accel"] == pytest.approx(4.0, rel=0.1)  # v^2 / r, r = 1 m
+    assert rows["circle"]["4"]["share_over_limit"] == 0.0
+    assert rows["sin"]["2"]["share_over_limit"] > 0.05  # sin 8t's turns need more than the rotors give at 2 m/s

@@ -151,6 +151,15 @@ def _kappa(pts: np.ndarray, lengths: np.ndarray, alpha: np.ndarray) -> tuple[np.
     return s_grid, kappa
 
 
+def curvature_profile(points) -> tuple[np.ndarray, np.ndarray]:
+    """(arc length s (m), curvature kappa (1/m)) along a path, as the "curvature" complexity
+    sees it: resampled every ``CURVATURE_SPACING_M`` and smoothed over ``CURVATURE_SMOOTHING_M``.
+    ``speed**2 * kappa`` is the sideways acceleration that flying it at ``speed`` takes."""
+    pts = _clean(points)
+    lengths, alpha = _turning_angles_deg(pts)
+    return _kappa(pts, lengths, alpha)
+
+
 def _speed_profile(s: np.ndarray, kappa: np.ndarray) -> np.ndarray:
     """Fastest speed along the path: v <= V, v^2 * kappa <= A, |d(v^2)/ds| <= 2 A (free ends)."""
     v2 = np.minimum(CURVATURE_V_MAX**2, CURVATURE_A_LAT / np.maximum(kappa, 1e-12))

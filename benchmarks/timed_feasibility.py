@@ -1,0 +1,85 @@
+"""Which timed-reference goals the vehicle can fly at all: the sideways acceleration each path
+takes at each commanded speed against the most the MJCF's rotors give.
+
+    python benchmarks/timed_feasibility.py                       # common 14 at 2 and 4 m/s
+    python benchmarks/timed_feasibility.py --speeds 1,2,3,4 --json out.json
+
+Flying a curve of curvature kappa at speed v takes v^2 kappa sideways; at constant height the
+rotors give at most sqrt((4 f_max / m)^2 - g^2) (19.1 m/s^2 for the shipped model, thrust to
+weight 2.18), less whatever attitude control needs. The curvature is the dataset's
+``curvature_profile`` (resampled every 0.1 m, smoothed over 0.1 m). Where a path takes more,
+no controller stays on it: it flies a wider arc, off the scheduled point.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from quad_envs import trajectories
+from quad_envs.task.model import VehicleParams, load_model
+
+
+def max_sideways_accel(vehicle: VehicleParams) -> float:
+    """Largest horizontal acceleration at constant height, all rotors at their limit (m/s^2)."""
+    a_thrust = vehicle.max_total_thrust / vehicle.mass
+    return math.sqrt(max(a_thrust**2 - vehicle.gravity**2, 0.0))
+
+
+def feasibility(name: str, speeds, a_max: float) -> dict:
+    """Per speed: the largest sideways acceleration the path takes and the share of its length
+    that takes more than ``a_max``."""
+    s, kappa = trajectories.curvature_profile(trajectories.load(name).points)
+    weights = np.gradient(s) if len(s) > 1 else np.ones_like(s)
+    row = {"name": name, "length_m": float(trajectories.load(name).length), "max_curvature": float(kappa.max())}
+    for v in speeds:
+        a = v * v * kappa
+        row[f"{v:g}"] = {"max_accel": float(a.max()),
+                         "share_over_limit": float(weights[a > a_max].sum() / weights.sum())}
+    return row
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--trajectories", default="common", help="a tag or comma-separated names (default: common)")
+    p.add_argument("--speeds", default="2,4", help="comma-separated speeds, m/s (default: 2,4)")
+    p.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    args = p.parse_args(argv)
+    try:
+        speeds = [float(v) for v in args.speeds.split(",")]
+        if not all(math.isfinite(v) and v > 0 for v in speeds):
+            raise ValueError
+    except ValueError:
+        p.error(f"--speeds must be positive numbers, e.g. 2,4; got {args.speeds!r}")
+    try:
+        names = trajectories.resolve_trajectories(args.trajectories.split(","))
+    except (KeyError, ValueError, FileNotFoundError) as exc:
+        p.error(f"--trajectories {args.trajectories!r}: {exc}")
+    vehicle = VehicleParams.from_model(load_model())
+    a_max = max_sideways_accel(vehicle)
+    rows = [feasibility(n, speeds, a_max) for n in names]
+    print(f"most sideways acceleration at constant height: {a_max:.1f} m/s^2 "
+          f"(thrust to weight {vehicle.max_total_thrust / vehicle.hover_thrust:.2f})\n")
+    head = " | ".join(f"{v:g} m/s: most needed, share over" for v in speeds)
+    print(f"| trajectory | length m | {head} |")
+    print("| --- | ---: |" + " ---: |" * len(speeds))
+    for r in rows:
+        cells = " | ".join(f"{r[f'{v:g}']['max_accel']:.0f} m/s^2, {100 * r[f'{v:g}']['share_over_limit']:.0f}%"
+                           for v in speeds)
+        print(f"| {r['name']} | {r['length_m']:.1f} | {cells} |")
+    for v in speeds:
+        ok = [r["name"] for r in rows if r[f"{v:g}"]["share_over_limit"] == 0.0]
+        print(f"\n{v:g} m/s: {len(ok)}/{len(rows)} within the limit everywhere: {', '.join(ok)}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"max_sideways_accel": a_max, "speeds": speeds, "rows": rows}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
