@@ -23,6 +23,7 @@ def test_agility_table_has_one_column_per_speed(tmp_path, capsys):
     assert (tmp_path / "agility.png").is_file()
     data = json.loads((tmp_path / "a.json").read_text())
     assert data["speeds"] == [0.5, 1.0] and set(data["results_by_speed"]) == {"0.5", "1"}
+    assert data["reference_accel"] == 5.0  # the schedule's ramp, which changed what timed results mean
     assert data["meta"]["benchmark_version"] and data["meta"]["trajectory_set"]  # versioned like every result
     from quad_envs.benchmark.leaderboard import _timed_cell
 

@@ -156,6 +156,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _agility(args, policy, description, specs, env_kwargs) -> int:
+    from quad_envs.task.config import make_config
+
     speeds = parse_speeds(args.speeds)
     by_speed = {}
     for speed in speeds:
@@ -168,6 +170,7 @@ def _agility(args, policy, description, specs, env_kwargs) -> int:
         meta = {"policy": description, "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
                 **benchmark_meta([r for rs in by_speed.values() for r in rs])}
         write_json_file(args.json, {"meta": meta, "policy": description, "reference_mode": "timed", "speeds": speeds,
+                                    "reference_accel": make_config(**env_kwargs).task.reference_accel,
                                     "env_kwargs": env_kwargs, "results_by_speed": rows})
     if args.markdown:
         atomic_write_text(args.markdown, table)

@@ -56,9 +56,13 @@ def config_dict(config) -> dict[str, Any]:
     return json_safe(config)
 
 
-NEUTRAL_ADDITIONS = {"domain_randomization": None, "task.reference_mode": "waypoints", "task.reference_speed": 1.0}
+NEUTRAL_ADDITIONS = {"domain_randomization": None, "task.reference_mode": "waypoints", "task.reference_speed": 1.0,
+                     "task.reference_accel": 5.0, "task.observe_reference_mode": False}
 """Config fields added after v0 whose default leaves the v0 task as it was (off, or used only when
-switched on): left out of the fingerprint while they hold that value; any other default changes it."""
+switched on): left out of the fingerprint while they hold that value; any other default changes it.
+``reference_accel`` acts only in the timed mode, an opt-in variant; adding it (2026-12-15) changed
+that mode's schedule, so timed results record it (``reference_accel`` in their JSON) and the
+leaderboard's were re-measured."""
 
 
 def task_fingerprint() -> dict[str, str]:
