@@ -31,7 +31,7 @@ from quad_envs.task.rigid_body import rigid_body_step
 from quad_envs.dataset.procedural import N_UNIFORMS, PROCEDURAL, ProceduralConfig, max_points, procedural_path
 from quad_envs.task import randomization as dr
 from quad_envs.task.randomization import DRState
-from quad_envs.task.timed import draw_speed
+from quad_envs.task.timed import draw_speed, path_table
 from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, RANDOM_START_DRAWS, START_NOISE_DRAWS, TaskState,
                                      initial_task_state, make_task_step, random_start, reset_observation, start_state,
                                      term_names)
@@ -52,7 +52,7 @@ class EnvState(NamedTuple):
     terms: dict  # weighted reward terms of the last step
     metrics: dict  # tracking error, target index, flags of the last step
     key: jax.Array
-    path: tuple | None = None  # (points (P, 3), n_points) when the pool has procedural paths
+    path: tuple | None = None  # (points (P, 3), n_points, arc (P,)) when the pool has procedural paths
     dr: DRState | None = None  # domain-randomisation draw, motor and action-queue state
 
 
@@ -62,6 +62,7 @@ class TrajectoryTable(NamedTuple):
     points: jax.Array  # (T, P, 3), each padded with its last point
     n_points: jax.Array  # (T,)
     names: tuple[str, ...]
+    arc: jax.Array | None = None  # (T, P) cumulative arc length at each point (for the timed mode)
 
     @classmethod
     def from_entries(cls, entries: Sequence[str], min_width: int = 0) -> "TrajectoryTable":
@@ -70,8 +71,9 @@ class TrajectoryTable(NamedTuple):
             trajs = [trajectory_data.Trajectory(PROCEDURAL, np.zeros((2, 3)))]
         width = max([len(t.points) for t in trajs] + [min_width])
         pts = np.stack([np.concatenate([t.points, np.repeat(t.points[-1:], width - len(t.points), 0)]) for t in trajs])
+        arc = np.concatenate([np.zeros((len(pts), 1)), np.cumsum(np.linalg.norm(np.diff(pts, axis=1), axis=-1), 1)], 1)
         return cls(jnp.asarray(pts, jnp.float32), jnp.asarray([len(t.points) for t in trajs], jnp.int32),
-                   tuple(t.name for t in trajs))
+                   tuple(t.name for t in trajs), jnp.asarray(arc, jnp.float32))
 
 
 class MjxQuadTrack:
@@ -114,12 +116,13 @@ class MjxQuadTrack:
         self.action_size = ACTION_SIZE
 
     # ------------------------------------------------------------------ pure API
-    def draw_path(self, key) -> tuple[jax.Array, jax.Array]:
-        """A procedural path padded to the table's width: (points (P, 3), n_points)."""
+    def draw_path(self, key) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """A procedural path padded to the table's width: (points (P, 3), n_points, cumulative
+        arc length at each point (P,))."""
         drawn, n_drawn, _ = procedural_path(jax.random.uniform(key, (N_UNIFORMS,)), ProceduralConfig(), xp=jnp)
         width = self.table.points.shape[1]
-        drawn = jnp.concatenate([drawn, jnp.repeat(drawn[-1:], width - drawn.shape[0], 0)])
-        return drawn.astype(self.table.points.dtype), n_drawn
+        drawn = jnp.concatenate([drawn, jnp.repeat(drawn[-1:], width - drawn.shape[0], 0)]).astype(self.table.points.dtype)
+        return drawn, n_drawn, path_table(drawn, xp=jnp)[1]
 
     def reset(self, key: jax.Array, traj_id: jax.Array | None = None, dr_params: dr.DRParams | None = None,
               path: tuple | None = None) -> EnvState:
@@ -133,13 +136,14 @@ class MjxQuadTrack:
         elif traj_id is None:
             traj_id = jax.random.randint(k_traj, (), 0, len(self.table.names))
         traj_id = jnp.asarray(traj_id, jnp.int32)
-        points, n_points = self.table.points[traj_id], self.table.n_points[traj_id]
+        points, n_points, arc = self.table.points[traj_id], self.table.n_points[traj_id], self.table.arc[traj_id]
         if self._procedural_fraction:
             key, k_path = jax.random.split(key)
-            drawn, n_drawn = self.draw_path(k_path) if path is None else path
+            drawn, n_drawn, arc_drawn = self.draw_path(k_path) if path is None else path
             is_proc = traj_id == self._n_fixed
             points = jnp.where(is_proc, drawn, points)
             n_points = jnp.where(is_proc, n_drawn, n_points)
+            arc = jnp.where(is_proc, arc_drawn, arc)
         draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
         first, start_pos, start_vel = 1, points[0], None
         if self.config.task.random_start > 0:
@@ -170,14 +174,15 @@ class MjxQuadTrack:
             qvel=qvel,
             task=initial_task_state(state.pos, speed, first, xp=jnp),
             traj_id=traj_id,
-            obs=self._clip(reset_observation(points, n_points, state, self.config, speed, first, xp=jnp) + obs_noise),
+            obs=self._clip(reset_observation(points, n_points, state, self.config, speed, first, xp=jnp, path_arc=arc)
+                           + obs_noise),
             reward=zero,
             terminated=jnp.zeros((), bool),
             truncated=jnp.zeros((), bool),
             terms=terms,
             metrics=metrics,
             key=key,
-            path=(points, n_points) if self._procedural_fraction else None,
+            path=(points, n_points, arc) if self._procedural_fraction else None,
             dr=dr_state,
         )
 
@@ -230,10 +235,12 @@ class MjxQuadTrack:
             qpos, qvel = self.physics(state.qpos, state.qvel, action)
         finite = jnp.isfinite(qpos).all() & jnp.isfinite(qvel).all()
         if state.path is not None:
-            points, n_points = state.path
+            points, n_points, arc = state.path
         else:
-            points, n_points = self.table.points[state.traj_id], self.table.n_points[state.traj_id]
-        res = self._task_step(points, n_points, state.task, state_from_qpos_qvel(qpos, qvel), finite, xp=jnp)
+            t = state.traj_id
+            points, n_points, arc = self.table.points[t], self.table.n_points[t], self.table.arc[t]
+        res = self._task_step(points, n_points, state.task, state_from_qpos_qvel(qpos, qvel), finite, xp=jnp,
+                              path_arc=arc)
         obs = res.obs
         if dr_state is not None:
             key, k_obs = jax.random.split(key)
@@ -261,7 +268,7 @@ class BatchState(NamedTuple):
     episode_length: jax.Array  # (N,)
     final_return: jax.Array  # (N,) return of the episode that ended this step
     final_length: jax.Array  # (N,)
-    path_pool: tuple | None = None  # procedural paths drawn ahead for auto-resets: (points, n, key)
+    path_pool: tuple | None = None  # procedural paths drawn ahead for auto-resets: (points, n, arc, key)
 
 
 POOL_SHARE = 64
@@ -285,8 +292,8 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
 
     def draw_pool(key, size):
         key, k_draw = jax.random.split(key)
-        points, n_points = jax.vmap(env.draw_path)(jax.random.split(k_draw, size))
-        return points, n_points, key
+        points, n_points, arc = jax.vmap(env.draw_path)(jax.random.split(k_draw, size))
+        return points, n_points, arc, key
 
     def reset(key, n: int) -> BatchState:
         s = jax.vmap(reset_one)(jax.random.split(key, n))
@@ -299,9 +306,10 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         s = jax.vmap(env.step)(b.env, actions)
         done = s.terminated | s.truncated
         keys = jax.vmap(jax.random.split)(s.key)
-        points, n_points, pool_key = b.path_pool
+        points, n_points, arc, pool_key = b.path_pool
         slot = (jnp.cumsum(done) - 1) % points.shape[0]
-        fresh = jax.vmap(lambda k, p, n: env.reset(k, fixed_traj_id, path=(p, n)))(keys[:, 1], points[slot], n_points[slot])
+        fresh = jax.vmap(lambda k, p, n, a: env.reset(k, fixed_traj_id, path=(p, n, a)))(
+            keys[:, 1], points[slot], n_points[slot], arc[slot])
         restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
                                path=fresh.path, dr=fresh.dr)
         where = jax.vmap(lambda d, a, c: jax.tree.map(lambda x, y: jnp.where(d, x, y), a, c))

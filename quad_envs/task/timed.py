@@ -81,6 +81,12 @@ def path_table(points, *, xp):
     return seg, xp.concatenate([xp.zeros(1, dtype=seg.dtype), xp.cumsum(seg)])
 
 
+def table_from_arc(arc, *, xp):
+    """:func:`path_table` from the cumulative arc lengths alone (precomputed once per path: on
+    JAX arrays the cumulative sum costs more than the rest of the step)."""
+    return arc[1:] - arc[:-1], arc
+
+
 def point_at_parts(points, table, n_points, arc, *, xp):
     """The point at arc length ``arc`` along the path (components), clamped at the last
     waypoint, and the index of its segment's end waypoint; ``table`` from :func:`path_table`."""
@@ -119,10 +125,10 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     w_prox, w_sched, w_crash = (weights[k] for k in ("proximity", "on_schedule", "crash"))
     new = tuple.__new__  # builds the NamedTuples without their Python-level __new__ (the CPU's hot path)
 
-    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
+    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
         state = state_parts(state)
         px, py, pz = state.pos
-        table = path_table(points, xp=xp)
+        table = path_table(points, xp=xp) if path_arc is None else table_from_arc(path_arc, xp=xp)
         step = task.step + 1
         t_now = step * ctrl_dt
         arc_now = schedule_arc(t_now, task.speed, accel, xp=xp)
@@ -172,9 +178,10 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     return task_step
 
 
-def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp):
-    """The observed schedule points at t = 0 (components), and the current one (point 0)."""
-    table = path_table(points, xp=xp)
+def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp, path_arc=None):
+    """The observed schedule points at t = 0 (components), and the current one (point 0);
+    ``path_arc``: the path's cumulative arc lengths, if known."""
+    table = path_table(points, xp=xp) if path_arc is None else table_from_arc(path_arc, xp=xp)
     ahead = [point_at_parts(points, table, n_points, schedule_arc(SCHEDULE_DT * k, speed, accel, xp=xp), xp=xp)[0]
              for k in range(1, n_targets + 1)]
     return ahead, points[0]

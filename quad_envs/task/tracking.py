@@ -180,12 +180,14 @@ def initial_task_state(start_pos, speed=0.0, target_idx=1, *, xp) -> TaskState:
     )
 
 
-def reset_observation(points, n_points, state: QuadState, config: EnvConfig, speed=None, target_idx=1, *, xp):
-    """The observation at reset; the timed mode needs the episode's reference ``speed``, a
-    random start its first target's index."""
+def reset_observation(points, n_points, state: QuadState, config: EnvConfig, speed=None, target_idx=1, *, xp,
+                      path_arc=None):
+    """The observation at reset; the timed mode needs the episode's reference ``speed`` (and
+    takes the path's cumulative arc lengths ``path_arc`` if known), a random start its first
+    target's index."""
     if config.task.reference_mode == "timed":
         targets, previous = timed_reset_targets(points, n_points, speed, config.task.n_targets,
-                                               float(config.task.reference_accel), xp=xp)
+                                               float(config.task.reference_accel), xp=xp, path_arc=path_arc)
         return observation(targets, previous, state, config, xp=xp)
     targets = target_rows(points, n_points, target_idx, config.task.n_targets, xp=xp)
     return observation(targets, points[target_idx - 1], state, config, xp=xp)
@@ -318,8 +320,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     new = tuple.__new__  # builds the NamedTuples below without their Python-level __new__ (the CPU's hot path)
     observe_previous = t.observe_previous_target
 
-    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp) -> StepResult:
-        state = state_parts(state)
+    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
+        state = state_parts(state)  # path_arc: used by the timed mode only
         pos, quat, vel, ang_vel = state
         px, py, pz = pos
         idx, prev_pos, step, was_completed, ref_speed, last_advance = task
