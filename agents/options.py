@@ -185,7 +185,7 @@ class TrainOptions:
     0.05 m, so a smaller one trains the policy to pass closer to each waypoint than it is judged by"""
     timed_fraction: float = _opt(0.0, "environment", type=probability, metavar="F")
     """share of the training envs that fly the timed reference (the target moving along the path, see
-    docs/variants.md) at a speed drawn per episode from --timed-speeds, the others the waypoints; F > 0 adds
+    docs/env.md) at a speed drawn per episode from --timed-speeds, the others the waypoints; F > 0 adds
     the reference-mode entry to the observation (JAX learner only)"""
     timed_speeds: tuple[float, float] = _opt((0.5, 4.0), "environment", type=speed_range_text, metavar="LO,HI")
     """range of the timed reference's speed in training (m/s), with --timed-fraction"""

@@ -4,9 +4,10 @@ JAX rigid-body step of the same dynamics, and of the SB3 adapter. Prints a table
     python benchmarks/bench_mjx.py --num-envs 1024 4096 16384 65536 262144 --json mjx.json
     python benchmarks/bench_mjx.py --variants --physics mjx --adapter-envs   # plain vs procedural+DR
 
-Every run record has a "variant": "plain" (the dataset, no randomisation) or "procedural+dr"
+Every run record has a "variant": "plain" (the dataset, no randomisation), "procedural+dr"
 (``--trajectories`` mixed with procedural paths drawn in the jitted reset, domain
-randomisation "train"); ``--variants`` measures both in one run and prints the ratio.
+randomisation "train") or "timed" (the timed reference at 1-4 m/s); ``--variants`` measures
+all three in one run and prints the ratios.
 """
 
 from __future__ import annotations
@@ -85,7 +86,8 @@ def main(argv=None):
     p.add_argument("--adapter-envs", type=int, nargs="*", default=[4096], help="SB3 adapter batch sizes (none to skip)")
     p.add_argument("--adapter-steps", type=int, default=50)
     p.add_argument("--variants", action="store_true",
-                   help="also measure procedural trajectories + domain randomisation ('procedural+dr')")
+                   help="also measure procedural trajectories + domain randomisation ('procedural+dr') and the "
+                   "timed reference ('timed')")
     p.add_argument("--json", default=None, help="write results here")
     args = p.parse_args(argv)
     if any(n < 1 for n in args.num_envs) or args.steps < 1:
@@ -98,6 +100,7 @@ def main(argv=None):
     variants = {"plain": (args.trajectories, {})}
     if args.variants:
         variants["procedural+dr"] = (f"{args.trajectories}+procedural", {"domain_randomization": "train"})
+        variants["timed"] = (args.trajectories, {"reference_mode": "timed", "reference_speed": (1.0, 4.0)})
     for physics in args.physics:
         for variant, (trajectories, kw) in variants.items():
             env = MjxQuadTrack(trajectories, physics=physics, **kw)

@@ -131,7 +131,7 @@ class TaskConfig:
     reference_accel: float = 5.0
     """Timed mode: the reference starts at rest and speeds up at this rate (m/s^2) to
     ``reference_speed``; ``math.inf`` starts it at full speed. A drone starting at rest cannot
-    follow a step to 4 m/s within the 0.5 m corridor (see docs/variants.md)."""
+    follow a step to 4 m/s within the 0.5 m corridor (see docs/env.md)."""
     observe_reference_mode: bool = False
     """Append the reference mode to the observation (1 number: 1.0 timed, 0.0 waypoints), for
     a policy trained on both modes, whose targets look alike but mean different things."""
