@@ -142,6 +142,18 @@ def test_timed_fraction_mixes_reference_modes_in_one_batch_and_the_policy_observ
     assert np.all(np.isfinite(policy(obs)))
 
 
+def test_a_mixed_batch_refuses_parts_of_other_sizes_and_a_wrong_count():
+    from quad_envs.runtimes.mjx_env import MjxQuadTrack, mixed_batched
+
+    three = MjxQuadTrack("line_x", physics="rigid_body")
+    four = MjxQuadTrack("line_x", physics="rigid_body", n_targets=4)
+    with pytest.raises(ValueError, match="must agree on observation and action sizes"):
+        mixed_batched([(three, 2), (four, 2)])
+    reset, _ = mixed_batched([(three, 2), (MjxQuadTrack("line_x", physics="rigid_body", reference_mode="timed"), 1)])
+    with pytest.raises(ValueError, match=r"holds 3 envs \(\[2, 1\]\), not 4"):
+        reset(jax.random.PRNGKey(0), 4)
+
+
 def test_damaged_checkpoint_is_refused_with_its_name(tmp_path):
     (tmp_path / "jax_checkpoint.npz").write_bytes(b"PK\x03\x04 truncated")
     ppo, _ = jax_learner.make_learner(SMALL, devices=1)
