@@ -27,6 +27,7 @@ import numpy as np
 
 from quad_envs._files import atomic_write, sha256_file, write_json
 from quad_envs.agents.ppo_jax import PPO, PPOSettings, Runner, to_policy
+from quad_envs.agents.options import DEFAULT_TIMED_SPEEDS
 from quad_envs.agents.run_folder import CHECKPOINT_INFO, POLICY, RUN_INFO, versions
 
 CHECKPOINT = "jax_checkpoint.npz"
@@ -76,7 +77,7 @@ def make_learner(options, devices: int | None = None):
         env = MjxQuadTrack(trajectories, physics=physics, observe_reference_mode=True, **env_kwargs)
         timed_kwargs = dict(env_kwargs, random_start=0.0, stall_steps=0)
         timed = MjxQuadTrack(trajectories, physics=physics, observe_reference_mode=True, reference_mode="timed",
-                             reference_speed=tuple(_get(options, "timed_speeds", (0.5, 4.0))), **timed_kwargs)
+                             reference_speed=tuple(_get(options, "timed_speeds", DEFAULT_TIMED_SPEEDS)), **timed_kwargs)
         reset_fn, step_fn = mixed_batched([(env, settings.num_envs - n_timed), (timed, n_timed)])
         if n_timed == settings.num_envs:
             env = timed
@@ -298,7 +299,7 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None) -
     meta["env"]["observe_previous_target"] = env.config.task.observe_previous_target
     meta["env"]["observe_reference_mode"] = env.config.task.observe_reference_mode
     meta["env"]["timed_fraction"] = float(_get(options, "timed_fraction", 0.0))
-    meta["env"]["timed_speeds"] = list(_get(options, "timed_speeds", (0.5, 4.0)))
+    meta["env"]["timed_speeds"] = list(_get(options, "timed_speeds", DEFAULT_TIMED_SPEEDS))
     to_policy(runner.params, runner.obs_stats, s, meta).save(out / POLICY)
     run = summary(status)
     write_json(out / RUN_INFO, run)

@@ -79,6 +79,10 @@ def comma_list(text: str) -> list[str]:
     return [item.strip() for item in str(text).split(",") if item.strip()]
 
 
+DEFAULT_TIMED_SPEEDS = (0.5, 4.0)
+"""m/s: the timed reference's speed range in training (``--timed-speeds``)."""
+
+
 def speed_range_text(text: str) -> tuple[float, float]:
     """LO,HI in m/s, 0 < LO <= HI (one number: a single speed)."""
     try:
@@ -187,7 +191,7 @@ class TrainOptions:
     """share of the training envs that fly the timed reference (the target moving along the path, see
     docs/env.md) at a speed drawn per episode from --timed-speeds, the others the waypoints; F > 0 adds
     the reference-mode entry to the observation (JAX learner only)"""
-    timed_speeds: tuple[float, float] = _opt((0.5, 4.0), "environment", type=speed_range_text, metavar="LO,HI")
+    timed_speeds: tuple[float, float] = _opt(DEFAULT_TIMED_SPEEDS, "environment", type=speed_range_text, metavar="LO,HI")
     """range of the timed reference's speed in training (m/s), with --timed-fraction"""
     observe_previous_target: bool = _opt(False, "environment", flag="bool")
     """append previous target - position to the observation (22 numbers instead of the reference's 19; the

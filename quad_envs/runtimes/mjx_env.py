@@ -62,7 +62,7 @@ class TrajectoryTable(NamedTuple):
     points: jax.Array  # (T, P, 3), each padded with its last point
     n_points: jax.Array  # (T,)
     names: tuple[str, ...]
-    arc: jax.Array | None = None  # (T, P) cumulative arc length at each point (for the timed mode)
+    arc: jax.Array  # (T, P) cumulative arc length at each point (for the timed mode)
 
     @classmethod
     def from_entries(cls, entries: Sequence[str], min_width: int = 0) -> "TrajectoryTable":
