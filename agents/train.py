@@ -140,8 +140,8 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
     )
     if opts.timed_fraction > 0 and opts.learner != "jax":
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
-    if 0 < opts.timed_fraction and not 1 <= round(opts.timed_fraction * opts.num_envs) < opts.num_envs:
-        parser.error(f"--timed-fraction {opts.timed_fraction} of {opts.num_envs} envs leaves one mode no env")
+    if 0 < opts.timed_fraction and round(opts.timed_fraction * opts.num_envs) < 1:  # 1: timed only
+        parser.error(f"--timed-fraction {opts.timed_fraction} of {opts.num_envs} envs gives the timed reference no env")
     if opts.num_envs * opts.n_steps < opts.mini_batches:
         parser.error(f"num_envs * n_steps = {opts.num_envs * opts.n_steps} is smaller than "
                      f"--mini-batches {opts.mini_batches}")

@@ -109,7 +109,7 @@ def test_an_old_run_json_options_dict_is_read():
     (["--timed-speeds", "fast"], "expected LO,HI speeds in m/s, got 'fast'"),
     (["--timed-fraction", "0.3", "--preset", "reference"], "--timed-fraction mixes reference modes in the JAX "
      "learner's batch; it needs --learner jax"),
-    (["--timed-fraction", "0.0001", "--num-envs", "64"], "of 64 envs leaves one mode no env"),
+    (["--timed-fraction", "0.0001", "--num-envs", "64"], "of 64 envs gives the timed reference no env"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
 ])
 def test_parse_errors_exit_2_and_leave_no_out_folder(argv, message, tmp_path, capsys):
