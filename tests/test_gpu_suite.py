@@ -23,7 +23,7 @@ def test_gpu_suite_small_runs_every_stage(tmp_path):
     assert {r["physics"] for r in mjx["runs"]} == {"mjx", "rigid_body"}
     assert all(r["steps_per_s"] > 0 and r["finite"] for r in mjx["runs"])
     variants = json.loads((out / "mjx_variants.json").read_text())
-    assert {r["variant"] for r in variants["runs"]} == {"plain", "procedural+dr"}
+    assert {r["variant"] for r in variants["runs"]} == {"plain", "procedural+dr", "timed"}
     for learner in ("sb3", "jax"):
         runs = json.loads((out / f"train_{learner}_64.json").read_text())["runs"]
         assert runs and all(r["steady_steps_per_s"] > 0 for r in runs)
