@@ -71,7 +71,7 @@ class TrajectoryTable(NamedTuple):
             trajs = [trajectory_data.Trajectory(PROCEDURAL, np.zeros((2, 3)))]
         width = max([len(t.points) for t in trajs] + [min_width])
         pts = np.stack([np.concatenate([t.points, np.repeat(t.points[-1:], width - len(t.points), 0)]) for t in trajs])
-        arc = np.concatenate([np.zeros((len(pts), 1)), np.cumsum(np.linalg.norm(np.diff(pts, axis=1), axis=-1), 1)], 1)
+        arc = np.stack([path_table(p, xp=np)[1] for p in pts])
         return cls(jnp.asarray(pts, jnp.float32), jnp.asarray([len(t.points) for t in trajs], jnp.int32),
                    tuple(t.name for t in trajs), jnp.asarray(arc, jnp.float32))
 

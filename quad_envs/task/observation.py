@@ -86,11 +86,6 @@ class ObsLayout:
         return slice(k + 10, k + 13) if self.observe_previous_target else None
 
     @property
-    def reference_mode(self) -> int | None:
-        """Index of the reference-mode entry, or None when not observed."""
-        return self.size - 1 if self.observe_reference_mode else None
-
-    @property
     def size(self) -> int:
         return 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0) + int(self.observe_reference_mode)
 
