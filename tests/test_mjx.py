@@ -22,7 +22,7 @@ import mujoco  # noqa: E402
 import quad_envs  # noqa: E402, F401
 from quad_envs.task.control import CTBRController  # noqa: E402
 from quad_envs.runtimes.cpu_env import QuadTrackEnv  # noqa: E402
-from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched, mjx  # noqa: E402
+from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched, mjx, put_physics_model, warp_problem  # noqa: E402
 from quad_envs.task.model import VehicleParams, load_model  # noqa: E402
 from quad_envs.task.rigid_body import rigid_body_step  # noqa: E402
 from quad_envs.task.tracking import APPROACH_EPS  # noqa: E402
@@ -41,9 +41,25 @@ GATE_RESOLUTION = 1e-5
 MAX_STEPS = 100  # short episodes: 300 steps cross two episode boundaries
 
 
+WARP_SKIP = pytest.mark.skipif(warp_problem() is not None, reason=f"MJX Warp cannot run here: {warp_problem()}")
+IMPLS = [pytest.param(("jax", "sparse"), id="jax-sparse"), pytest.param(("jax", "dense"), id="jax-dense"),
+         pytest.param(("warp", "sparse"), id="warp", marks=WARP_SKIP)]
+
+
 @pytest.fixture(scope="module")
 def mjx_env():
     return MjxQuadTrack(["circle"], max_steps=MAX_STEPS)
+
+
+@pytest.fixture(scope="module")
+def warp_env():
+    return MjxQuadTrack(["circle"], max_steps=MAX_STEPS, mjx_impl="warp")
+
+
+@WARP_SKIP
+def test_cpu_and_mjx_warp_agree_for_300_steps(warp_env):
+    """MuJoCo Warp through MJX (``mjx_impl="warp"``) at the JAX implementation's tolerances."""
+    test_cpu_and_mjx_agree_for_300_steps_across_episode_boundaries(warp_env, 4)
 
 
 def action_sequences(n_envs, steps, seed=0):
@@ -99,10 +115,13 @@ def test_cpu_and_mjx_agree_for_300_steps_across_episode_boundaries(mjx_env, n_en
         assert terminations >= 1
 
 
-def test_mjx_physics_matches_cpu_mujoco_after_one_step():
+@pytest.mark.parametrize("impl", IMPLS)
+def test_mjx_physics_matches_cpu_mujoco_after_one_step(impl):
+    """Every physics form the MJX env can use (implementation, mass-matrix form, the flags
+    put_physics_model switches off) steps as CPU MuJoCo does."""
     model = load_model()
     vehicle = VehicleParams.from_model(model)
-    mx = mjx.put_model(model)
+    mx, _ = put_physics_model(model, *impl)
     rng = np.random.default_rng(0)
     for _ in range(5):
         data = mujoco.MjData(model)
@@ -112,7 +131,7 @@ def test_mjx_physics_matches_cpu_mujoco_after_one_step():
         data.qvel[:] = rng.uniform(-2, 2, 6)
         data.ctrl[:] = rng.uniform(0, vehicle.f_max, 4)
         data.xfrc_applied[1] = rng.uniform(-0.01, 0.01, 6)
-        dx = mjx.put_data(model, data)
+        dx = mjx.put_data(model, data, impl=impl[0]) if impl[0] == "warp" else mjx.put_data(model, data)
         mujoco.mj_step(model, data)
         dx = jax.jit(mjx.step)(mx, dx)
         np.testing.assert_allclose(np.asarray(dx.qpos), data.qpos, atol=1e-4)

@@ -14,11 +14,13 @@ activations, no warm-start) and keeps the batch small in memory.
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 from typing import NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from quad_envs import dataset as trajectory_data
@@ -38,6 +40,46 @@ from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, RANDOM_START_DRA
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
+
+MJX_IMPLS = ("jax", "warp")
+"""MJX's implementations: its JAX one, or MuJoCo Warp through MJX (``pip install .[warp]``, CUDA or CPU)."""
+MJX_JACOBIANS = ("sparse", "dense")
+
+
+def warp_problem() -> str | None:
+    """Why MJX's Warp implementation cannot run here, or None when it can."""
+    try:
+        import warp  # noqa: F401
+    except ImportError as exc:
+        return f"warp-lang is not installed ({exc}); install the extra: pip install '.[warp]'"
+    from mujoco.mjx._src import io as mjx_io
+
+    if not getattr(mjx_io, "mjxw", None) or not mjx_io.mjxw.WARP_INSTALLED:
+        return "mujoco-mjx does not find its Warp implementation (check the versions pinned by the [warp] extra)"
+    return None
+
+
+def put_physics_model(model, impl: str = "jax", jacobian: str = "sparse"):
+    """(mjx.Model, data template) of ``model`` for ``impl``, with what this free body does not need
+    switched off. Exact for a model without dof damping: Euler's implicit-damping pass (a second
+    factorisation of M at every step) is skipped; the JAX implementation factorises M sparsely
+    (a 6-dof chain: elementwise updates instead of a batched dense Cholesky)."""
+    if impl not in MJX_IMPLS:
+        raise ValueError(f"mjx_impl must be one of {MJX_IMPLS}, got {impl!r}")
+    if jacobian not in MJX_JACOBIANS:
+        raise ValueError(f"mjx_jacobian must be one of {MJX_JACOBIANS}, got {jacobian!r}")
+    model = copy.copy(model)  # the caller's MjModel keeps its options
+    if not np.any(model.dof_damping):
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+    if impl == "warp":
+        problem = warp_problem()
+        if problem:
+            raise RuntimeError(f"mjx_impl='warp': {problem}")
+        with contextlib.redirect_stdout(io.StringIO()):
+            return mjx.put_model(model, impl="warp"), mjx.make_data(model, impl="warp")
+    model.opt.jacobian = int(mujoco.mjtJacobian.mjJAC_SPARSE if jacobian == "sparse" else mujoco.mjtJacobian.mjJAC_DENSE)
+    m = mjx.put_model(model, impl="jax")
+    return m, mjx.make_data(m)
 
 
 class EnvState(NamedTuple):
@@ -84,19 +126,23 @@ class MjxQuadTrack:
         trajectories: str | Sequence[str] | None = "all",
         config: EnvConfig | None = None,
         physics: str = "mjx",
+        mjx_impl: str = "jax",
+        mjx_jacobian: str = "sparse",
         **overrides,
     ):
         """``physics="rigid_body"`` swaps mjx.step for the hand-written step of
-        :mod:`quad_envs.task.rigid_body` (the benchmark's ceiling); everything else is the same."""
+        :mod:`quad_envs.task.rigid_body` (the benchmark's ceiling); everything else is the same.
+        ``mjx_impl`` picks MJX's implementation ("jax", or "warp": MuJoCo Warp), ``mjx_jacobian``
+        the JAX implementation's mass-matrix form (see :func:`put_physics_model`)."""
         if physics not in ("mjx", "rigid_body"):
             raise ValueError(f"physics must be 'mjx' or 'rigid_body', got {physics!r}")
         self.physics_kind = physics
+        self.mjx_impl = mjx_impl
         self.config = make_config(config, **overrides)
         self.model = load_model(self.config.timing.sim_dt)
         self.vehicle = VehicleParams.from_model(self.model)
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
-        self.mjx_model = mjx.put_model(self.model)
-        self._data0 = mjx.make_data(self.mjx_model)
+        self.mjx_model, self._data0 = put_physics_model(self.model, mjx_impl, mjx_jacobian)
         pool, self.skipped_trajectories = flyable_pool(trajectories, self.config.task)
         # entries: the dataset rows of the table; procedural paths get the id after them.
         self.entries, self._procedural_fraction = trajectory_data.split_pool(pool)
