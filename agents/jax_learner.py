@@ -70,19 +70,19 @@ def make_learner(options, devices: int | None = None):
     if _get(options, "reward_scales"):  # ((term, weight), ...) or a mapping
         env_kwargs["reward_scales"] = dict(_get(options, "reward_scales"))
     trajectories = _get(options, "trajectory_names") or _get(options, "trajectories", "train")
-    physics = _get(options, "physics", "mjx")
+    physics = dict(physics=_get(options, "physics", "mjx"), mjx_impl=_get(options, "mjx_impl", "jax"))
     timed_fraction = float(_get(options, "timed_fraction", 0.0))
     if timed_fraction > 0:  # a share of the batch flies the timed reference; the observation says which
         n_timed = round(timed_fraction * settings.num_envs)
-        env = MjxQuadTrack(trajectories, physics=physics, observe_reference_mode=True, **env_kwargs)
+        env = MjxQuadTrack(trajectories, **physics, observe_reference_mode=True, **env_kwargs)
         timed_kwargs = dict(env_kwargs, random_start=0.0, stall_steps=0)
-        timed = MjxQuadTrack(trajectories, physics=physics, observe_reference_mode=True, reference_mode="timed",
+        timed = MjxQuadTrack(trajectories, **physics, observe_reference_mode=True, reference_mode="timed",
                              reference_speed=tuple(_get(options, "timed_speeds", DEFAULT_TIMED_SPEEDS)), **timed_kwargs)
         reset_fn, step_fn = mixed_batched([(env, settings.num_envs - n_timed), (timed, n_timed)])
         if n_timed == settings.num_envs:
             env = timed
     else:
-        env = MjxQuadTrack(trajectories, physics=physics, **env_kwargs)
+        env = MjxQuadTrack(trajectories, **physics, **env_kwargs)
         reset_fn, step_fn = batched(env)
     n_dev = devices or _get(options, "devices") or len(jax.local_devices())
     if n_dev > len(jax.local_devices()):

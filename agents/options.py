@@ -279,6 +279,9 @@ class TrainOptions:
     physics: str = _opt("mjx", "JAX learner", choices=("mjx", "rigid_body"))
     """env physics of the JAX learner's batch: mjx.step, or the hand-written rigid-body step of the same
     dynamics (quad_envs.task.rigid_body; tested against mj_step, several times faster on the CPU)"""
+    mjx_impl: str = _opt("jax", "environment", choices=("jax", "warp"))  # quad_envs.runtimes.mjx_env.MJX_IMPLS
+    """MJX's implementation of mj_step in the MJX batch (with --physics mjx, either learner): its JAX one, or
+    MuJoCo Warp through MJX (pip install '.[warp]'; a CUDA GPU, or the CPU for tests)"""
     shared_trunk: bool = _opt(False, "JAX learner", flag="bool")
     """one trunk (net_arch) for policy and value, with two linear heads, as the reference's skrl model"""
     value_norm: bool = _opt(False, "JAX learner", flag="bool")

@@ -50,7 +50,7 @@ def build_vec_env(opts: TrainOptions, seed: int):
         os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # before JAX initialises
         from quad_envs.runtimes.sb3_vec_env import make_sb3_vec_env
 
-        venv = make_sb3_vec_env(opts.num_envs, trajectories=names, seed=seed, **env_options(opts))
+        venv = make_sb3_vec_env(opts.num_envs, trajectories=names, seed=seed, mjx_impl=opts.mjx_impl, **env_options(opts))
     else:
         import multiprocessing
 

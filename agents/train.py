@@ -138,6 +138,13 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
         init_log_std=opts.init_log_std if opts.init_log_std is not None else (DEFAULT_INIT_LOG_STD if warm else None),
         init_obs_count=opts.init_obs_count if opts.init_obs_count is not None else (DEFAULT_INIT_OBS_COUNT if warm else None),
     )
+    if opts.mjx_impl == "warp":
+        if backend != "mjx":
+            parser.error("--mjx-impl warp steps the MJX batch; it needs --backend mjx")
+        from quad_envs.runtimes.mjx_env import warp_problem
+
+        if warp_problem():
+            parser.error(f"--mjx-impl warp: {warp_problem()}")
     if opts.timed_fraction > 0 and opts.learner != "jax":
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
     if 0 < opts.timed_fraction and round(opts.timed_fraction * opts.num_envs) < 1:  # 1: timed only

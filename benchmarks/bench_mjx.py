@@ -3,6 +3,7 @@ JAX rigid-body step of the same dynamics, and of the SB3 adapter. Prints a table
 
     python benchmarks/bench_mjx.py --num-envs 1024 4096 16384 65536 262144 --json mjx.json
     python benchmarks/bench_mjx.py --variants --physics mjx --adapter-envs   # plain vs procedural+DR
+    python benchmarks/bench_mjx.py --physics mjx --mjx-impl jax warp --mjx-jacobian sparse dense
 
 Every run record has a "variant": "plain" (the dataset, no randomisation), "procedural+dr"
 (``--trajectories`` mixed with procedural paths drawn in the jitted reset, domain
@@ -21,8 +22,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from quad_envs.benchmark.provenance import hardware as host_hardware
+
 from quad_envs.task.control import CTBRController
-from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched
+from quad_envs.runtimes.mjx_env import MJX_IMPLS, MJX_JACOBIANS, MjxQuadTrack, batched, warp_problem
 
 
 def rollout_fn(env: MjxQuadTrack, steps: int):
@@ -83,6 +86,10 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--trajectories", default="all")
     p.add_argument("--physics", nargs="+", default=["mjx", "rigid_body"], choices=["mjx", "rigid_body"])
+    p.add_argument("--mjx-impl", nargs="+", default=["jax"], choices=MJX_IMPLS,
+                   help="MJX implementations measured with --physics mjx (default: jax)")
+    p.add_argument("--mjx-jacobian", nargs="+", default=["sparse"], choices=MJX_JACOBIANS,
+                   help="mass-matrix forms of the JAX implementation measured (default: sparse)")
     p.add_argument("--adapter-envs", type=int, nargs="*", default=[4096], help="SB3 adapter batch sizes (none to skip)")
     p.add_argument("--adapter-steps", type=int, default=50)
     p.add_argument("--variants", action="store_true",
@@ -92,24 +99,35 @@ def main(argv=None):
     args = p.parse_args(argv)
     if any(n < 1 for n in args.num_envs) or args.steps < 1:
         p.error("--num-envs and --steps must be positive")
+    if "warp" in args.mjx_impl and warp_problem():
+        p.error(f"--mjx-impl warp: {warp_problem()}")
 
     dev = jax.devices()[0]
     result = {"device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}", "jax": jax.__version__,
-              "host": platform.node(), "cpu": platform.processor(), "runs": [], "adapter": []}
+              "host": platform.node(), "cpu": host_hardware(), "runs": [], "adapter": []}
     print(f"device {result['device']}  jax {jax.__version__}")
     variants = {"plain": (args.trajectories, {})}
     if args.variants:
         variants["procedural+dr"] = (f"{args.trajectories}+procedural", {"domain_randomization": "train"})
         variants["timed"] = (args.trajectories, {"reference_mode": "timed", "reference_speed": (1.0, 4.0)})
+    forms = []  # (physics label, MjxQuadTrack keywords)
     for physics in args.physics:
+        if physics == "rigid_body":
+            forms.append(("rigid_body", {"physics": "rigid_body"}))
+            continue
+        for impl in args.mjx_impl:
+            for jac in (args.mjx_jacobian if impl == "jax" else ["sparse"]):
+                label = "mjx" if (impl, jac) == ("jax", "sparse") else f"mjx-{impl}" + ("-dense" if jac == "dense" else "")
+                forms.append((label, {"physics": "mjx", "mjx_impl": impl, "mjx_jacobian": jac}))
+    for physics, form in forms:
         for variant, (trajectories, kw) in variants.items():
-            env = MjxQuadTrack(trajectories, physics=physics, **kw)
+            env = MjxQuadTrack(trajectories, **form, **kw)
             for n in args.num_envs:
                 r = measure(env, n, args.steps, args.repeats)
-                r.update(physics=physics, variant=variant)
+                r.update(physics=physics, variant=variant, **{k: v for k, v in form.items() if k != "physics"})
                 result["runs"].append(r)
-                print(f"{physics:>10}  {variant:>13}  N={n:>7}  {r['steps_per_s']:>14,.0f} env steps/s  "
-                      f"compile {r['compile_s']:.1f} s")
+                print(f"{physics:>16}  {variant:>13}  N={n:>7}  {r['steps_per_s']:>14,.0f} env steps/s  "
+                      f"compile {r['compile_s']:.1f} s", flush=True)
     for n in args.adapter_envs or []:
         r = measure_adapter(n, args.adapter_steps, args.trajectories)
         result["adapter"].append(r)
@@ -120,8 +138,9 @@ def main(argv=None):
             base = by[(r["physics"], r["num_envs"])]
             print(f"  {r['physics']} N={r['num_envs']:>7}: {r['variant']} keeps {r['steps_per_s'] / base:.0%} of plain")
     for n in args.num_envs:
-        if ("mjx", n) in by and ("rigid_body", n) in by:
-            print(f"  N={n:>7}: MJX at {by[('mjx', n)] / by[('rigid_body', n)]:.2f} of the hand-written ceiling")
+        for label, _ in forms:
+            if label != "rigid_body" and (label, n) in by and ("rigid_body", n) in by:
+                print(f"  N={n:>7}: {label} at {by[(label, n)] / by[('rigid_body', n)]:.2f} of the hand-written ceiling")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(result, f, indent=2)
