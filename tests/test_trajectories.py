@@ -400,3 +400,84 @@ def test_curvature_profile_of_the_unit_circle_is_one_per_metre_and_the_feasibili
     assert rows["circle"]["2"]["max_accel"] == pytest.approx(4.0, rel=0.1)  # v^2 / r, r = 1 m
     assert rows["circle"]["4"]["share_over_limit"] == 0.0
     assert rows["sin"]["2"]["share_over_limit"] > 0.05  # sin 8t's turns need more than the rotors give at 2 m/s
+
+
+# ------------------------------------------------------------------ regenerate: only its own folder
+def _foreign_folder(tmp_path):
+    """Issue 23's reproduction: a user's folder whose index.json names a CSV of theirs, one
+    outside the folder and one by absolute path."""
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    victim, absolute = outside / "victim.csv", tmp_path / "absolute.csv"
+    for f in (victim, absolute):
+        f.write_text("x,y,z\n0,0,1\n1,0,1\n")
+    data = tmp_path / "mydata"
+    data.mkdir()
+    (data / "flight1.csv").write_text("x,y,z\n0,0,1\n2,0,1\n")
+    (data / "circle.csv").write_text("x,y,z\n0,0,1\n3,0,1\n")  # a same-named CSV of the user's
+    index = json.dumps([{"name": "flight1"}, {"name": "../outside/victim"}, {"name": str(absolute)[:-4]}])
+    (data / "index.json").write_text(index)
+    return data, [victim, absolute, data / "flight1.csv", data / "circle.csv", data / "index.json"]
+
+
+def test_regenerate_refuses_a_folder_it_did_not_write_and_touches_nothing(tmp_path, capsys):
+    data, files = _foreign_folder(tmp_path)
+    before = {f: f.read_bytes() for f in files}
+    assert T.main(["regenerate", "--out", str(data)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not written by quadtrack-dataset" in err, err
+    assert {f: f.read_bytes() for f in files} == before  # nothing deleted, nothing overwritten
+    assert sorted(p.name for p in data.iterdir()) == ["circle.csv", "flight1.csv", "index.json"]
+
+
+def test_regenerate_never_leaves_the_folder_even_for_an_index_in_its_own_format(tmp_path, capsys):
+    """An index laid out exactly as format_index writes it, listing names with separators, an
+    absolute path or '..': refused before anything is touched."""
+    outside = tmp_path / "victim.csv"
+    outside.write_text("x,y,z\n0,0,1\n1,0,1\n")
+    entry = {k: None for k in ("name", "tags", "n_points", "length_m", "complexity", "complexity_level_common")}
+    for bad in ("../victim", str(tmp_path / "victim"), "a/b", ".."):
+        data = tmp_path / "ours"
+        data.mkdir(exist_ok=True)
+        (data / "index.json").write_text(T.format_index([dict(entry, name=bad)]))
+        assert T.main(["regenerate", "--out", str(data)]) == 2
+        assert "not a plain file name" in capsys.readouterr().err
+        assert outside.is_file()
+        assert sorted(p.name for p in data.iterdir()) == ["index.json"]
+
+
+def test_regenerate_refuses_a_link_out_of_the_folder_and_a_non_empty_folder(tmp_path, capsys):
+    victim = tmp_path / "victim.csv"
+    victim.write_text("x,y,z\n0,0,1\n1,0,1\n")
+    data = tmp_path / "data"
+    assert T.main(["regenerate", "--out", str(data)]) == 0  # a new folder
+    (data / "circle.csv").unlink()
+    (data / "circle.csv").symlink_to(victim)
+    assert T.main(["regenerate", "--out", str(data)]) == 2
+    assert "outside" in capsys.readouterr().err and victim.read_text() == "x,y,z\n0,0,1\n1,0,1\n"
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert T.main(["regenerate", "--out", str(other)]) == 2
+    assert "not empty" in capsys.readouterr().err and sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+
+
+def test_regenerate_rewrites_its_own_folder_and_removes_only_its_stale_csvs(tmp_path, dataset):
+    data = tmp_path / "data"
+    small = {n: dataset[n] for n in ("line_x", "circle")}
+    T.write_dataset(data, small)
+    (data / "notes.txt").write_text("the user's")  # not listed by the index: left alone
+    T.write_dataset(data, {"circle": dataset["circle"]})
+    assert sorted(p.name for p in data.iterdir()) == ["circle.csv", "index.json", "notes.txt"]
+    assert T.main(["regenerate", "--out", str(data)]) == 0
+    assert len(list(data.glob("*.csv"))) == len(dataset) and (data / "notes.txt").is_file()
+
+
+def test_plots_out_an_existing_file_is_one_line_exit_2(tmp_path, capsys):
+    target = tmp_path / "taken.png"
+    target.write_bytes(b"mine")
+    with pytest.raises(SystemExit) as info:
+        T.main(["plots", "--out", str(target)])
+    err = capsys.readouterr().err.strip()
+    assert info.value.code == 2 and len(err.splitlines()) == 1 and "is a file" in err
+    assert target.read_bytes() == b"mine"

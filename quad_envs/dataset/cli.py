@@ -11,14 +11,21 @@ from quad_envs.dataset.records import _INDEX_FILE, _SOURCE_FOLDER
 from quad_envs.dataset.generate import generate, write_dataset
 from quad_envs.dataset.plots import plot_complexity, plot_gallery
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (no usage block), exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
 def _default_out() -> Path | None:
     return _SOURCE_FOLDER if (_SOURCE_FOLDER.parent / "pyproject.toml").is_file() else None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``quadtrack-dataset regenerate [--out DIR]`` | ``quadtrack-dataset plots --out DIR [--names ...]``."""
-    parser = argparse.ArgumentParser(prog="quadtrack-dataset", description="The QuadTrack trajectory dataset.")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = OneLineParser(prog="quadtrack-dataset", description="The QuadTrack trajectory dataset.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     regen = sub.add_parser("regenerate", help="rewrite the CSVs and index.json from generate()")
     regen.add_argument("--out", type=Path, default=None,
                        help="folder to write (default: the source checkout's trajectories/ folder)")
@@ -30,7 +37,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     plots.add_argument("--procedural", type=int, default=0, metavar="N",
                        help="also draw N procedural paths (seeds 0..N-1) into procedural_gallery.png")
     args = parser.parse_args(argv)
+    try:
+        return _run(parser, args)
+    except (ValueError, OSError) as exc:  # a refused folder, an unwritable path: one line, exit 2
+        print(f"{parser.prog}: error: {' '.join(str(exc).split()) or type(exc).__name__}", file=sys.stderr)
+        return 2
 
+
+def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.command == "regenerate":
         out = args.out if args.out is not None else _default_out()
         if out is None:
@@ -38,6 +52,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         folder = write_dataset(out)
         print(f"wrote {len(names_in(folder))} trajectories and {_INDEX_FILE} to {folder}")
         return 0
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out {args.out} is a file; the PNGs go into a folder")
     if args.dpi <= 0:
         parser.error("--dpi must be positive")
     if args.procedural < 0:

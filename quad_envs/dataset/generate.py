@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from pathlib import Path
 from typing import Mapping
 import numpy as np
@@ -63,25 +64,74 @@ def format_index(index: list[dict]) -> str:
     return "[\n" + ",\n".join(rows) + "\n]\n"
 
 
+_INDEX_KEYS = ("name", "tags", "n_points", "length_m", "complexity", "complexity_level_common")
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+class DatasetFolderError(ValueError):
+    """A folder ``write_dataset`` refuses to write: not one it wrote, or a name leaving it."""
+
+
+def _csv_path(folder: Path, name: object) -> Path:
+    """``folder/<name>.csv``, refusing a name that is not a plain file name (separators, ``..``,
+    an absolute path) or a file that resolves outside ``folder`` (a symbolic link)."""
+    if not isinstance(name, str) or not _PLAIN_NAME.fullmatch(name) or ".." in name:
+        raise DatasetFolderError(f"{folder / _INDEX_FILE}: trajectory name {name!r} is not a plain file name; "
+                                 "refusing to touch a path outside the folder")
+    path = folder / f"{name}.csv"
+    if path.resolve().parent != folder.resolve():
+        raise DatasetFolderError(f"{path} resolves outside {folder} (a link?); refusing to write it")
+    return path
+
+
+def _names_written_here(folder: Path) -> list[str]:
+    """The names of the ``index.json`` this module wrote in ``folder`` ([] for a new or empty
+    folder). Refused: a non-empty folder without one, or an index that ``format_index`` did not
+    write (other keys, other layout): the user's own files are never overwritten."""
+    if not folder.exists():
+        return []
+    if not folder.is_dir():
+        raise DatasetFolderError(f"--out {folder} is a file, not a folder")
+    index = folder / _INDEX_FILE
+    if not index.is_file():
+        if any(folder.iterdir()):
+            raise DatasetFolderError(f"{folder} is not empty and holds no {_INDEX_FILE} written by quadtrack-dataset; "
+                                     "pass --out a new or empty folder")
+        return []
+    if index.is_symlink():
+        raise DatasetFolderError(f"{index} is a link; refusing to write through it")
+    try:
+        text = index.read_text(encoding="utf-8")
+        entries = json.loads(text)
+        ours = (isinstance(entries, list) and all(isinstance(e, dict) and tuple(e) == _INDEX_KEYS for e in entries)
+                and text == format_index(entries))
+    except (ValueError, OSError):
+        ours = False
+    if not ours:
+        raise DatasetFolderError(f"{index} was not written by quadtrack-dataset; refusing to overwrite the folder "
+                                 "(pass --out a new or empty folder)")
+    return [e["name"] for e in entries]
+
+
 def write_dataset(folder: str | os.PathLike, dataset: Mapping[str, Trajectory] | None = None) -> Path:
     """Write one CSV per trajectory and ``index.json`` into ``folder`` (created if needed).
 
-    CSVs listed in an ``index.json`` already there but no longer in the dataset are removed.
+    ``folder`` must be new, empty, or one this function wrote (its ``index.json`` as
+    :func:`format_index` writes it); else :class:`DatasetFolderError`, before anything is
+    touched. CSVs listed in the old index but no longer in the dataset are removed. Every name
+    must be a plain file name: no path outside ``folder`` is ever read, written or removed.
     """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    old_names = _names_written_here(folder)
     dataset = generate() if dataset is None else dataset
-    old_index = folder / _INDEX_FILE
-    if old_index.is_file():
-        try:
-            stale = {e["name"] for e in json.loads(old_index.read_text(encoding="utf-8"))} - set(dataset)
-        except (ValueError, KeyError, TypeError):
-            stale = set()
-        for name in stale:
-            (folder / f"{name}.csv").unlink(missing_ok=True)
+    stale = [_csv_path(folder, n) for n in old_names if n not in dataset]
+    targets = {name: _csv_path(folder, name) for name in dataset}
+    folder.mkdir(parents=True, exist_ok=True)
+    for path in stale:
+        path.unlink(missing_ok=True)
     for name, traj in dataset.items():
-        (folder / f"{name}.csv").write_text(format_csv(traj.points), encoding="utf-8", newline="\n")
-    old_index.write_text(format_index(build_index(dataset)), encoding="utf-8", newline="\n")
+        targets[name].write_text(format_csv(traj.points), encoding="utf-8", newline="\n")
+    (folder / _INDEX_FILE).write_text(format_index(build_index(dataset)), encoding="utf-8", newline="\n")
     _index.cache_clear()
     _load_named.cache_clear()
     return folder
