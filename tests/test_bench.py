@@ -14,7 +14,7 @@ from quad_envs.benchmark.policies import _pretrained_path
 from quad_envs.bench import (TABLE_II, evaluate, main, polyline_distance, spearman, summarize,
                              to_json, to_markdown)
 from quad_envs.benchmark.policy_file import MLPPolicy
-from quad_envs.trajectories import COMPLEXITY_METHODS
+from quad_envs.trajectories import COMPLEXITY_METHODS, names
 
 REQUIRED = ("name", "mean_cm", "std_cm", "max_cm", "min_cm", "rmse_cm", "completed", "completion_rate",
             "crash_rate", "time_s", "mean_speed", "peak_speed", "episodes", "complexity", "null_reasons")
@@ -319,3 +319,28 @@ def test_cli_subprocess_writes_files(tmp_path):
     assert text == proc.stdout
     assert "| line_x | **" in text and "1.74 ± 0.87" in text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # nothing written elsewhere
+
+
+def test_cli_defaults_ignore_folders_and_files_named_like_tags(capsys, tmp_path, monkeypatch):
+    """Issue 23 #5: `quadtrack-bench` with defaults in a folder holding common/, train/ and a
+    file held_out: the dataset's tags win."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "common").mkdir()
+    (tmp_path / "train").mkdir()
+    (tmp_path / "held_out").write_text("x,y,z\n0,0,1\n1,0,1\n")
+    rc, out, err = run_cli(capsys, "--max-steps", "2", "--json", "common.json", "--quiet")
+    assert rc == 0, err
+    flown = [r["name"] for r in json.loads(Path("common.json").read_text())["rows"]]
+    assert flown == names("common") and len(flown) == 14
+    rc, out, err = run_cli(capsys, "--max-steps", "2", "--trajectories", "held_out", "--json", "held.json", "--quiet")
+    assert rc == 0, err
+    files = json.loads(Path("held.json").read_text())["meta"]["trajectory_set"]["files"]
+    assert {f["source"] for f in files} == {"dataset"} and {f["name"] for f in files} <= set(names("held_out"))
+    assert len(files) >= 10  # the held-out split the task can fly, not the 2-point file
+
+
+def test_cli_trajectories_with_an_empty_entry_is_refused(capsys):
+    rc, _, err = run_cli(capsys, "--trajectories", "circle,", "--max-steps", "2")
+    assert_one_line_error(rc, err, "empty entry")
+    rc, _, err = run_cli(capsys, "--trajectories", "train+", "--max-steps", "2")
+    assert_one_line_error(rc, err, "empty entry in the trajectory mix")

@@ -126,3 +126,14 @@ def test_a_tag_pool_leaves_out_unflyable_dataset_entries_with_a_warning():
     assert "cross_lifted" in env._pool
     with pytest.raises(ValueError, match="'cross' cannot be flown"):
         QuadTrackEnv(trajectory="cross")
+
+
+def test_a_name_in_a_plus_mix_is_as_explicit_as_one_in_a_list():
+    """Issue 23: "cross+circle" warned while ["circle", "cross"] (and `--trajectories
+    circle,cross`) refused. A name is refused wherever it is named; only a tag leaves it out."""
+    for spec in ("cross+circle", ["circle", "cross"], "circle+cross+procedural"):
+        with pytest.raises(ValueError, match="'cross' cannot be flown"):
+            QuadTrackEnv(trajectories=spec)
+    with pytest.warns(UserWarning, match="cross"):
+        env = QuadTrackEnv(trajectories="uncommon+circle")  # cross came with the tag: left out
+    assert "cross" not in env._pool and "circle" in env._pool

@@ -481,3 +481,30 @@ def test_plots_out_an_existing_file_is_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert info.value.code == 2 and len(err.splitlines()) == 1 and "is a file" in err
     assert target.read_bytes() == b"mine"
+
+
+@pytest.mark.parametrize("spec", ["train+", "+train", "train++procedural", "+", "train+ +circle"])
+def test_a_plus_mix_with_an_empty_part_is_refused(spec):
+    """Issue 23: "train+" was accepted as "train". Every part of a mix must name something."""
+    with pytest.raises(ValueError, match="empty entry in the trajectory mix"):
+        T.resolve_trajectories(spec)
+
+
+def test_names_and_tags_win_over_files_and_folders_of_the_same_name(tmp_path, monkeypatch):
+    """Issue 23 #5: a folder common/ or train/ in the working directory broke the default
+    selection; a file named held_out replaced the tag. A path must look like one."""
+    monkeypatch.chdir(tmp_path)
+    for folder in ("common", "train", "circle"):
+        (tmp_path / folder).mkdir()
+    (tmp_path / "held_out").write_text("x,y,z\n0,0,1\n1,0,1\n")
+    (tmp_path / "line_x").write_text("x,y,z\n0,0,1\n5,0,1\n")
+    assert T.resolve_trajectories("common") == T.names("common")
+    assert T.resolve_trajectories("train") == T.names("train")
+    assert T.resolve_trajectories("held_out") == T.names("held_out")
+    assert T.resolve_trajectories("held_out+circle") == T.names("held_out") + ["circle"]
+    assert T.load("line_x").tags != ("user",) and T.load("circle").n_points > 2
+    user = T.load("./held_out")  # a separator makes it a path
+    assert user.tags == ("user",) and user.n_points == 2
+    assert T.resolve_trajectories("./held_out") == ["./held_out"]
+    with pytest.raises(ValueError, match="must end in .csv or hold a separator"):
+        T.load("mystery")  # neither a name nor path-like: never read from the working directory

@@ -85,9 +85,9 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
     text = (text or "").strip()
     specs: list[str] = []
     if text.lower() != "none":
-        items = [t.strip() for t in text.split(",") if t.strip()]
-        if not items:
-            raise ValueError("--trajectories is empty")
+        items = [t.strip() for t in text.split(",")]
+        if not all(items):
+            raise ValueError(f"--trajectories {text!r} has an empty entry (comma-separated names, or one tag)")
         for item in items:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")

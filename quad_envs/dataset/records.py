@@ -152,7 +152,8 @@ def _unknown_name(name: str) -> ValueError:
     all_names = names()
     close = difflib.get_close_matches(name, all_names, n=5, cutoff=0.5)
     hint = f"; did you mean {', '.join(close)}?" if close else f"; known names: {', '.join(all_names)}"
-    return ValueError(f"unknown trajectory {name!r} (not a dataset name nor an existing .csv file){hint}")
+    return ValueError(f"unknown trajectory {name!r} (not a dataset name nor a tag; a file path must end in .csv "
+                      f"or hold a separator, as ./{name}){hint}")
 
 
 
@@ -161,8 +162,8 @@ def _unknown_name(name: str) -> ValueError:
 def load(name_or_path: str | os.PathLike) -> Trajectory:
     """A dataset trajectory by name, or a user's CSV by path (``str`` or ``pathlib.Path``).
 
-    A ``Path``, or a string that is not a dataset name and looks like a path (ends in ``.csv``,
-    contains a path separator, or names an existing file), is read with :func:`read_csv`; its
+    A ``Path``, or a string that is not a dataset name and looks like a path (ends in ``.csv``
+    or contains a path separator, see :func:`looks_like_path`), is read with :func:`read_csv`; its
     trajectory is named after the file stem and tagged ``("user",)``. An unknown name raises
     ``ValueError`` naming close matches; a missing file raises ``FileNotFoundError``.
     """
@@ -175,10 +176,16 @@ def load(name_or_path: str | os.PathLike) -> Trajectory:
     name = name_or_path
     if name in names():
         return _load_named(name)
-    looks_like_path = name.lower().endswith(".csv") or "/" in name or os.sep in name or Path(name).is_file()
-    if looks_like_path:
+    if looks_like_path(name):
         return read_csv(name)
     raise _unknown_name(name)
+
+
+def looks_like_path(text: str) -> bool:
+    """A selection string names a file only if it looks like a path: it ends in ``.csv`` or
+    holds a path separator (``./held_out``). Dataset names and tags never do, so a file or folder
+    named ``common`` or ``held_out`` in the working directory never replaces them."""
+    return text.lower().endswith(".csv") or any(sep and sep in text for sep in ("/", os.sep, os.altsep))
 
 
 def dataset_files() -> dict[str, Path]:
@@ -277,26 +284,39 @@ def _all_numbers(fields: Sequence[str]) -> bool:
     return True
 
 
+def mix_parts(spec: str) -> list[str]:
+    """The parts of a ``+`` mix (``"train+procedural"`` -> ``["train", "procedural"]``); any other
+    string as a list of itself. An empty part (``"train+"``, ``"+"``) is refused. A string that
+    looks like a path to an existing file (``my+path.csv``) is that file, not a mix."""
+    if "+" not in spec or (looks_like_path(spec) and os.path.isfile(spec)):
+        return [spec]
+    items = [s.strip() for s in spec.split("+")]
+    if not all(items):
+        raise ValueError(f"empty entry in the trajectory mix {spec!r}: write entries joined by '+', "
+                         "such as 'train+procedural'")
+    return items
+
+
 def resolve_trajectories(spec: str | Sequence[str] | None) -> list[str]:
-    """Entries to draw from: a dataset name or CSV path (exact names win), a tag ("all",
+    """Entries to draw from: a dataset name, a CSV path (:func:`looks_like_path`: ends in
+    ``.csv`` or holds a separator; names and tags win over files of the same name), a tag ("all",
     "common", "train", "held_out", a family), ``"procedural"`` (a new random path at every
     reset, see :mod:`quad_envs.dataset.procedural`), a mix joined by ``+`` such as
-    ``"train+procedural"``, or a list of those. ``"procedural"`` stays in the list once as a
-    token; :func:`split_pool` separates it."""
+    ``"train+procedural"`` (no empty part), or a list of those. ``"procedural"`` stays in the
+    list once as a token; :func:`split_pool` separates it."""
     if spec is None or (isinstance(spec, str) and spec == "all"):
         return names()
     if isinstance(spec, str) and spec == PROCEDURAL:
         return [PROCEDURAL]
-    if isinstance(spec, str) and "+" in spec and not os.path.exists(spec):
-        return resolve_trajectories([s.strip() for s in spec.split("+") if s.strip()])
+    if isinstance(spec, str) and mix_parts(spec) != [spec]:
+        return resolve_trajectories(mix_parts(spec))
     if isinstance(spec, str):
-        if spec in names() or spec.lower().endswith(".csv") or os.path.exists(spec):
+        if spec in names() or looks_like_path(spec):
             return [spec]
         try:
             return names(spec)
         except ValueError:
-            load(spec)  # raises with close matches, or a file error
-            return [spec]
+            raise _unknown_name(spec) from None
     out = [s for item in spec for s in resolve_trajectories(item)]
     if not out:
         raise ValueError("no trajectories selected")

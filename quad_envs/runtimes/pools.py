@@ -41,11 +41,13 @@ def check_flyable(trajectory: trajectory_data.Trajectory, task: TaskConfig) -> t
 def flyable_pool(spec: str | Sequence[str] | None, task: TaskConfig) -> tuple[list[str], dict[str, str]]:
     """(entries, skipped) for a selection (see :func:`quad_envs.dataset.resolve_trajectories`).
 
-    A trajectory named on its own (a dataset name or a CSV path) that the task cannot fly is
-    refused with the reason; one that only came with a tag ("all", a family, ...) is left out
-    of the pool and listed in ``skipped`` (name -> reason) with a warning. An empty pool is refused.
+    A trajectory named on its own (a dataset name or a CSV path, alone, in a list or in a ``+``
+    mix) that the task cannot fly is refused with the reason; one that only came with a tag
+    ("all", a family, ...) is left out of the pool and listed in ``skipped`` (name -> reason)
+    with a warning. An empty pool is refused.
     """
     items = [spec] if spec is None or isinstance(spec, (str, os.PathLike)) else list(spec)
+    items = [part for item in items for part in (trajectory_data.mix_parts(item) if isinstance(item, str) else [item])]
     entries: list[str] = []
     skipped: dict[str, str] = {}
     for item in items:
