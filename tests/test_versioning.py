@@ -177,3 +177,84 @@ def test_leaderboard_entry_must_cover_the_common_14(tmp_path, result_json, capsy
     assert bench.main(["leaderboard", "--entries", str(tmp_path / "lb"), "--out", str(tmp_path / "x.md")]) == 2
     assert "must cover the 14 common trajectories" in capsys.readouterr().err
     assert len(names("common")) == 14
+
+
+# ------------------------------------------------------------------ issue 23: faked or odd result files
+def _one_line_error(capsys, *fragments):
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("quadtrack-bench: error: ") and "Traceback" not in err, err
+    for f in fragments:
+        assert f in err, err
+    return err
+
+
+def test_leaderboard_refuses_results_on_csvs_named_like_the_common_trajectories(tmp_path, capsys):
+    """Issue 23 #6: 14 three-point CSVs named like the common trajectories, benched and added as
+    an entry, ranked first. Their digests are not the dataset's: refused."""
+    fakes = tmp_path / "fakes"
+    fakes.mkdir()
+    for name in names("common"):
+        (fakes / f"{name}.csv").write_text("x,y,z\n0,0,1\n0.1,0,1\n0.2,0,1\n")
+    results = bench.evaluate("baseline", sorted(fakes.glob("*.csv")), env_kwargs={"max_steps": 60})
+    assert sorted(r.name for r in results) == sorted(names("common"))
+    assert min(r.completion_rate for r in results) == 1.0  # it would rank first
+    entry = tmp_path / "lb" / "fake"
+    entry.mkdir(parents=True)
+    bench.write_json(results, entry / "common.json", meta={"policy": "baseline"})
+    (entry / "entry.json").write_text(json.dumps({"name": "fake", "results": {"common": "common.json"}}))
+    out = tmp_path / "x.md"
+    assert bench.main(["leaderboard", "--entries", str(tmp_path / "lb"), "--out", str(out)]) == 2
+    _one_line_error(capsys, "results.common", "not flown on the shipped dataset", "source 'file'")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("set_name", ["common", "timed"])
+@pytest.mark.parametrize("field, value", [("sha256", "0" * 64), ("source", "file")])
+def test_leaderboard_refuses_an_entry_whose_recorded_digest_is_not_the_datasets(tmp_path, capsys, set_name, field,
+                                                                                value):
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES / "baseline", entries / "baseline")
+    result = entries / "baseline" / f"{set_name}.json"
+    data = json.loads(result.read_text())
+    data["meta"]["trajectory_set"]["files"][3][field] = value
+    result.write_text(json.dumps(data))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(tmp_path / "x.md")]) == 2
+    _one_line_error(capsys, f"results.{set_name}", "not flown on the shipped dataset")
+    del data["meta"]["trajectory_set"]
+    result.write_text(json.dumps(data))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(tmp_path / "x.md")]) == 2
+    _one_line_error(capsys, "records no trajectory files")
+
+
+def test_compare_tabulates_a_timed_result_per_speed(capsys):
+    """Issue 23 #7: `compare A.json timed.json` was a KeyError traceback."""
+    common, timed = ENTRIES / "baseline" / "common.json", ENTRIES / "baseline" / "timed.json"
+    assert bench.main(["compare", str(common), str(timed)]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith(f"| {timed}")]
+    data = json.loads(timed.read_text())
+    assert [r.split(" | ")[0] for r in rows] == [f"| {timed} at {s} m/s" for s in data["results_by_speed"]]
+    for row, (speed, speed_rows) in zip(rows, data["results_by_speed"].items()):
+        mean = sum(r["mean_cm"] for r in speed_rows) / len(speed_rows)
+        assert f"| {len(speed_rows)} (" in row and f"| {mean:.2f} | n/m |" in row
+
+
+def test_leaderboard_refuses_a_timed_file_as_another_set(tmp_path, capsys):
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES / "baseline", entries / "baseline")
+    entry = json.loads((entries / "baseline" / "entry.json").read_text())
+    entry["results"]["common"] = "timed.json"
+    (entries / "baseline" / "entry.json").write_text(json.dumps(entry))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(tmp_path / "x.md")]) == 2
+    _one_line_error(capsys, "results.common (timed.json) is a timed-mode file")
+
+
+def test_compare_on_a_binary_or_malformed_file_names_it(tmp_path, capsys):
+    """Issue 23 #15: a binary .json gave a UnicodeDecodeError message without the file."""
+    binary = tmp_path / "blob.json"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff")
+    assert bench.main(["compare", str(binary)]) == 2
+    _one_line_error(capsys, str(binary), "not JSON text")
+    odd = tmp_path / "odd.json"
+    odd.write_text(json.dumps({"meta": {}, "rows": "x", "summary": {}}))
+    assert bench.main(["compare", str(odd)]) == 2
+    _one_line_error(capsys, str(odd), "malformed")

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from quad_envs import dataset as trajectory_data
-from quad_envs._files import atomic_write_text
+from quad_envs._files import atomic_write_text, sha256_file
 from quad_envs.benchmark.provenance import result_version
 from quad_envs.benchmark.results import PROG
 
@@ -33,20 +33,85 @@ class MixedVersionsError(ValueError):
     """Results of different benchmark versions were put in one table without asking."""
 
 
+def _read_json(path: Path):
+    """The JSON in ``path``; a ValueError naming the file if it is not UTF-8 JSON text."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path} is not JSON text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start} "
+                         "is not UTF-8)") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON ({exc})") from None
+
+
+def is_timed(data: Mapping) -> bool:
+    """A timed-mode agility file (``--reference-mode timed``): rows per commanded speed."""
+    return "results_by_speed" in data
+
+
+def result_rows(data: Mapping) -> list[dict]:
+    """Every row of a loaded result: its ``rows``, or those of every speed of a timed file."""
+    if is_timed(data):
+        return [r for rows in data["results_by_speed"].values() for r in rows]
+    return list(data["rows"])
+
+
 def load_result(path) -> dict[str, Any]:
     """A result JSON written by ``quadtrack-bench --json`` / ``write_json`` (clear errors)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"result file not found: {path}")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path} is not valid JSON ({exc})") from None
+    data = _read_json(path)
     agility = isinstance(data, dict) and {"meta", "results_by_speed"} <= set(data)
     if not agility and (not isinstance(data, dict) or not {"meta", "rows", "summary"} <= set(data)):
         raise ValueError(f"{path} is not a QuadTrack result file (expected keys meta, rows, summary; "
                          "or meta, results_by_speed for a timed-mode agility file)")
+    groups = list(data["results_by_speed"].values()) if agility and isinstance(data["results_by_speed"], dict) \
+        else [data.get("rows")]
+    shapes_ok = isinstance(data["meta"], dict) and (agility or isinstance(data["summary"], dict)) and \
+        (not agility or isinstance(data["results_by_speed"], dict)) and \
+        all(isinstance(g, list) and g and all(isinstance(r, dict) and "name" in r for r in g) for g in groups)
+    if not shapes_ok:
+        raise ValueError(f"{path} is a malformed QuadTrack result file (meta and summary must be objects, "
+                         "rows non-empty lists of rows with a name)")
     return data
+
+
+def _summaries(label: str, data: Mapping) -> list[tuple[str, Mapping, list]]:
+    """(row label, summary, rows): the file's, or one per speed of a timed file (its summary the
+    means of the speed's rows; a timed result is not compared with Table II)."""
+    if not is_timed(data):
+        return [(label, data["summary"], data["rows"])]
+    out = []
+    for speed, rows in data["results_by_speed"].items():
+        errors = [r.get("mean_cm") for r in rows]
+        out.append((f"{label} at {speed} m/s", {
+            "n_trajectories": len(rows),
+            "mean_cm": None if None in errors else sum(errors) / len(errors),
+            "completion_rate": sum(r.get("completion_rate") or 0.0 for r in rows) / len(rows),
+            "beats_table_ii": None}, rows))
+    return out
+
+
+def check_dataset_trajectories(data: Mapping, where: str) -> None:
+    """Refuse a result not flown on the shipped dataset: every trajectory file its ``meta``
+    records must be a dataset CSV whose SHA-256 is the shipped one, and every row one of them.
+    A user's own CSVs (even named like dataset trajectories) are not a leaderboard set."""
+    shipped = {Path(k).stem: sha256_file(p) for k, p in trajectory_data.dataset_files().items() if k.endswith(".csv")}
+    files = ((data.get("meta") or {}).get("trajectory_set") or {}).get("files")
+    if not isinstance(files, list) or not files:
+        raise ValueError(f"{where} records no trajectory files with digests (meta.trajectory_set); "
+                         "evaluate with a current quadtrack-bench --json")
+    for f in files:
+        f = f if isinstance(f, dict) else {}
+        name = f.get("name")
+        if f.get("source") != "dataset" or shipped.get(name) != f.get("sha256"):
+            raise ValueError(f"{where}: trajectory {name!r} was not flown on the shipped dataset's file "
+                             f"(source {f.get('source')!r}, SHA-256 differs or missing); the leaderboard "
+                             "ranks results on the dataset's trajectories only")
+    unrecorded = sorted({r["name"] for r in result_rows(data)} - {f["name"] for f in files})
+    if unrecorded:
+        raise ValueError(f"{where}: rows {unrecorded} have no recorded trajectory file")
 
 
 def check_versions(labelled: Sequence[tuple[str, Mapping]], allow_mixed: bool = False) -> list[str]:
@@ -104,13 +169,14 @@ def compare_markdown(paths: Sequence[str], allow_mixed: bool = False) -> str:
     versions = check_versions(loaded, allow_mixed)
     lines = ["| result | policy | benchmark | trajectories (set digest) | mean error (cm) | beats Table II "
              "| completion | mean speed (m/s) |", "| --- | --- | --- | --- | ---: | ---: | ---: | ---: |"]
-    for label, data in loaded:
-        meta, s = data["meta"], data["summary"]
+    for file_label, data in loaded:
+        meta = data["meta"]
         digest = (meta.get("trajectory_set") or {}).get("sha256")
-        lines.append(f"| {label} | {meta.get('policy', '?')} | {result_version(data)} | {s.get('n_trajectories')} "
-                     f"({digest[:12] if digest else 'no digest'}) | {_fmt(s.get('mean_cm'))} | "
-                     f"{s.get('beats_table_ii') or NOT_MEASURED} | {_pct(s.get('completion_rate'))} | "
-                     f"{_fmt(_mean_speed(data))} |")
+        for label, s, rows in _summaries(file_label, data):
+            lines.append(f"| {label} | {meta.get('policy', '?')} | {result_version(data)} | {s.get('n_trajectories')} "
+                         f"({digest[:12] if digest else 'no digest'}) | {_fmt(s.get('mean_cm'))} | "
+                         f"{s.get('beats_table_ii') or NOT_MEASURED} | {_pct(s.get('completion_rate'))} | "
+                         f"{_fmt(_mean_speed({'rows': rows}))} |")
     if len(versions) > 1:
         lines += ["", f"Mixed benchmark versions ({', '.join(versions)}): these rows were not measured on the same task."]
     digests = {(d["meta"].get("trajectory_set") or {}).get("sha256") for _, d in loaded}
@@ -129,10 +195,7 @@ def load_entries(folder) -> list[dict[str, Any]]:
         raise FileNotFoundError(f"no leaderboard entries (*/{ENTRY_FILE}) under {folder}")
     entries = []
     for file in files:
-        try:
-            entry = json.loads(file.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{file} is not valid JSON ({exc})") from None
+        entry = _read_json(file)
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise ValueError(f"{file}: an entry needs a 'name'")
         results = entry.get("results") or {}
@@ -142,11 +205,17 @@ def load_entries(folder) -> list[dict[str, Any]]:
         if entry.get("status") != "placeholder" and not results.get("common"):
             raise ValueError(f"{file}: a measured entry needs results.common (the 14 common trajectories)")
         entry["loaded"] = {k: load_result(file.parent / v) for k, v in results.items() if v}
+        for set_name, data in entry["loaded"].items():
+            if set_name != "timed" and is_timed(data):
+                raise ValueError(f"{file}: results.{set_name} ({results[set_name]}) is a timed-mode file "
+                                 "(results_by_speed); it belongs under results.timed")
         common = entry["loaded"].get("common")
         if common is not None:
             flown = [r["name"] for r in common["rows"]]
             if sorted(flown) != sorted(trajectory_data.names("common")):
                 raise ValueError(f"{file}: results.common must cover the 14 common trajectories, got {flown}")
+        for set_name, data in entry["loaded"].items():
+            check_dataset_trajectories(data, f"{file}: results.{set_name} ({results[set_name]})")
         entry["folder"] = file.parent.name
         entries.append(entry)
     return entries
