@@ -15,14 +15,37 @@ import numpy as np
 def atomic_write(path: str | os.PathLike, write: Callable) -> Path:
     """``write(binary file)`` into a temporary file beside ``path``, fsync, then rename over it:
     readers see the old file or the whole new one, never a part."""
-    path = Path(path)
+    path = check_output_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # never leave the temporary file behind
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def check_output_path(path: str | os.PathLike, what: str = "output file", folder: bool = False) -> Path:
+    """``path`` as a Path if a file (``folder``: a folder) can be written there, else an
+    ``OSError`` in one line: a folder where a file is wanted or the reverse, a nearest existing
+    parent that is a file, or one that is not writable. Call it before long work."""
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        raise NotADirectoryError(f"{what} {path} is a file, not a folder")
+    if not folder and path.is_dir():
+        raise IsADirectoryError(f"{what} {path} is a folder; give a file name")
+    nearest = path if folder else path.parent
+    while not nearest.exists() and nearest != nearest.parent:
+        nearest = nearest.parent
+    if not nearest.is_dir():
+        raise NotADirectoryError(f"{what} {path}: {nearest} is a file, not a folder")
+    if not os.access(nearest, os.W_OK | os.X_OK):
+        raise PermissionError(f"{what} {path}: {nearest} is not writable")
     return path
 
 

@@ -344,3 +344,39 @@ def test_cli_trajectories_with_an_empty_entry_is_refused(capsys):
     assert_one_line_error(rc, err, "empty entry")
     rc, _, err = run_cli(capsys, "--trajectories", "train+", "--max-steps", "2")
     assert_one_line_error(rc, err, "empty entry in the trajectory mix")
+
+
+def test_cli_bad_output_paths_fail_before_the_evaluation(capsys, tmp_path, monkeypatch):
+    """Issue 23 #13: --json/--markdown at a folder failed only after the whole evaluation and
+    left a .NAME.tmp behind."""
+    import quad_envs.benchmark.cli as cli
+
+    monkeypatch.setattr(cli, "evaluate", lambda *a, **k: pytest.fail("evaluated before checking the outputs"))
+    folder = tmp_path / "taken"
+    folder.mkdir()
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("mine")
+    cases = [(["--json", str(folder)], "--json", "is a folder"),
+             (["--markdown", str(folder)], "--markdown", "is a folder"),
+             (["--json", str(blocker / "sub" / "r.json")], "--json", "is a file, not a folder"),
+             (["--plots", str(blocker)], "--plots", "is a file, not a folder"),
+             (["--reference-mode", "timed", "--json", str(folder)], "--json", "is a folder")]
+    for argv, *fragments in cases:
+        rc, _, err = run_cli(capsys, "--trajectories", "line_x", *argv)
+        assert_one_line_error(rc, err, *fragments)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["file.txt", "taken"]  # no .NAME.tmp
+
+
+def test_atomic_write_leaves_no_temporary_file_on_failure(tmp_path):
+    from quad_envs._files import atomic_write
+
+    def broken(f):
+        f.write(b"half")
+        raise RuntimeError("disk on fire")
+
+    with pytest.raises(RuntimeError):
+        atomic_write(tmp_path / "out.json", broken)
+    (tmp_path / "dir.json").mkdir()
+    with pytest.raises(IsADirectoryError, match="is a folder"):
+        atomic_write(tmp_path / "dir.json", lambda f: f.write(b"{}"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.json"]

@@ -11,7 +11,7 @@ from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
 from quad_envs.benchmark.evaluate import evaluate
 from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
-from quad_envs._files import atomic_write_text
+from quad_envs._files import atomic_write_text, check_output_path
 from quad_envs._files import write_json as write_json_file
 from quad_envs.benchmark.variants import agility_markdown, parse_speeds, plot_agility, robustness_markdown
 from quad_envs.benchmark.provenance import benchmark_meta
@@ -120,6 +120,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, or a bad option (one line already printed)
         return int(exc.code or 0)
     try:
+        for flag, value, folder in (("--json", args.json, False), ("--markdown", args.markdown, False),
+                                    ("--plots", args.plots, True)):
+            if value:  # before the evaluation: a bad output path fails at once
+                check_output_path(value, flag, folder=folder)
         specs = _trajectory_selection(args.trajectories, args.trajectory_file)
         # Resolve the policy before flying, so a bad file fails at once.
         from quad_envs.task.config import make_config
