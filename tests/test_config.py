@@ -137,3 +137,43 @@ def test_a_name_in_a_plus_mix_is_as_explicit_as_one_in_a_list():
     with pytest.warns(UserWarning, match="cross"):
         env = QuadTrackEnv(trajectories="uncommon+circle")  # cross came with the tag: left out
     assert "cross" not in env._pool and "circle" in env._pool
+
+
+# ------------------------------------------------------------------ issue 23 #14: option types
+@pytest.mark.parametrize("option, value, message", [
+    ("observe_previous_target", "false", "observe_previous_target must be True or False, got 'false'"),
+    ("end_on_completion", 1, "end_on_completion must be True or False, got 1"),
+    ("observe_reference_mode", "yes", "observe_reference_mode must be True or False"),
+    ("max_steps", 1.5, "max_steps must be an integer, got 1.5"),
+    ("max_steps", "30", "max_steps must be an integer, got '30'"),
+    ("max_steps", True, "max_steps must be an integer, got True"),
+    ("n_targets", 2.7, "n_targets must be an integer, got 2.7"),
+    ("n_targets", 0, "n_targets must be >= 1, got 0"),
+])
+def test_bool_and_int_options_refuse_other_types_naming_the_option(option, value, message):
+    """"false" counted as True and 1.5 / 2.7 were truncated."""
+    with pytest.raises(ValueError, match="^" + message.replace("(", r"\(").replace(")", r"\)")):
+        gym.make("QuadTrack-v0", trajectory="line_x", **{option: value})
+
+
+def test_integral_numbers_and_numpy_bools_are_taken_as_their_values():
+    cfg = make_config(max_steps=np.int64(30), n_targets=2.0, observe_previous_target=np.bool_(True))
+    assert cfg.timing.max_steps == 30 and type(cfg.timing.max_steps) is int
+    assert cfg.task.n_targets == 2 and type(cfg.task.n_targets) is int
+    assert cfg.task.observe_previous_target is True
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="max_steps must be an integer, got 1.5"):
+        replace(EnvConfig(), timing=replace(EnvConfig().timing, max_steps=1.5))  # direct construction too
+
+
+@pytest.mark.parametrize("value", [True, "2", b"2", (1.0,), (1.0, 2.0, 3.0), ("1", "2"), None])
+def test_reference_speed_must_be_a_number_or_a_pair_of_numbers(value):
+    """True flew at 1 m/s, "2" was a numpy TypeError: both refused in one line."""
+    with pytest.raises(ValueError, match=r"^reference_speed must be a number \(m/s\) or a \(lo, hi\) pair"):
+        EnvConfig(task=EnvConfig().task.__class__(reference_mode="timed", reference_speed=value))
+    if value is not None:  # make_config's None means "keep the default"
+        with pytest.raises(ValueError, match="^reference_speed must be"):
+            make_config(reference_mode="timed", reference_speed=value)
+    assert make_config(reference_mode="timed", reference_speed=np.float32(2.0)).task.reference_speed == 2.0
+    assert make_config(reference_mode="timed", reference_speed=[1, 3]).task.reference_speed == (1, 3)

@@ -67,3 +67,53 @@ def test_sb3_vec_env_passes_set_options():
     with pytest.raises(ValueError, match="unknown reset options"):
         venv.reset()
     assert venv._options == [{}, {}]  # options apply to one reset only
+
+
+# ------------------------------------------------------------------ issue 23 #9: the CPU env's checks
+@pytest.mark.parametrize("make", [lambda n: np.ones((n, 4), bool), lambda n: np.ones((n, 4), complex),
+                                  lambda n: [["0.1"] * 4] * n, lambda n: np.zeros((n, 4), object),
+                                  lambda n: np.zeros((n, 3)), lambda n: np.zeros(4)])
+def test_vector_env_refuses_actions_the_cpu_env_refuses(venv, make):
+    """Bool, complex, string and object actions were converted to float32 (complex silently lost
+    its imaginary part); they are refused as by the CPU env, before anything is stepped."""
+    venv.reset(seed=0)
+    bad = make(3)
+    with pytest.raises(ValueError, match=r"action must be 3 x 4 real numbers, shape \(3, 4\); got shape"):
+        venv.step(bad)
+    cpu = QuadTrackEnv(trajectory="line_x")
+    cpu.reset(seed=0)
+    if np.asarray(bad).ndim == 2 and np.asarray(bad).shape[1] == 4:
+        with pytest.raises(ValueError, match=r"action must be 4 real numbers"):
+            cpu.step(np.asarray(bad)[0])
+
+
+@pytest.mark.parametrize("num_envs", [2.5, "4", True, 0, -3])
+def test_vector_env_refuses_a_num_envs_that_is_not_a_positive_integer(num_envs):
+    with pytest.raises(ValueError, match="num_envs must be"):
+        gym.make_vec("QuadTrack-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", trajectory="line_x")
+
+
+@pytest.mark.parametrize("seed", [-1, 3.7, "5", np.float64(2.0)])
+def test_vector_env_refuses_the_seeds_gymnasium_refuses(venv, seed):
+    from gymnasium.error import Error
+
+    with pytest.raises(Error, match="Seed must be"):
+        venv.reset(seed=seed)
+    with pytest.raises(Error, match="Seed must be"):
+        QuadTrackEnv(trajectory="line_x").reset(seed=seed)
+
+
+def test_vector_env_takes_large_seeds_as_distinct_replayable_episodes(venv):
+    """reset(seed=2**70) was an OverflowError, and PRNGKey wrapped 2**32 onto seed 0."""
+    zero, _ = venv.reset(seed=0)
+    for big in (2**32, 2**70):
+        a, _ = venv.reset(seed=big)
+        again, _ = venv.reset(seed=big)
+        np.testing.assert_array_equal(a, again)
+        assert not np.allclose(a, zero)
+    import jax
+
+    from quad_envs.runtimes.mjx_batch import seed_key
+
+    for small in (0, 7, 2**32 - 1):  # seeds below 2**32 keep their keys, so their episodes
+        np.testing.assert_array_equal(seed_key(small), jax.random.PRNGKey(small))

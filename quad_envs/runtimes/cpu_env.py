@@ -2,7 +2,8 @@
 
 Safe behaviour on bad actions: an action must be real numbers of shape (4,) (a list, or a
 numpy array of an integer or float dtype); any other shape or dtype (bool, complex, (4, 1)) is
-refused with a ValueError saying what was expected. Entries are clipped to [-1, 1]; NaN
+refused with a ValueError saying what was expected (:func:`quad_envs.task.control.check_action`,
+which the MJX batch applies too). Entries are clipped to [-1, 1]; NaN
 becomes 0 and +-inf becomes +-1 (see :func:`quad_envs.task.control.sanitize_action`), and
 ``info["nonfinite_action"]`` is True for that step. A non-finite physics state, or one MuJoCo
 flagged unstable (its warning counters: it would silently reset the body to qpos0), terminates
@@ -22,7 +23,7 @@ from quad_envs import dataset as trajectory_data
 from quad_envs.runtimes.pools import DR_RESET_OPTIONS, RESET_OPTIONS, check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, make_actuation_parts, sanitize_action_parts
+from quad_envs.task.control import ACTION_SIZE, check_action, make_actuation_parts, sanitize_action_parts
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
 from quad_envs.dataset.procedural import PROCEDURAL
 from quad_envs.dataset.procedural import draw as draw_procedural
@@ -36,15 +37,6 @@ from quad_envs.task.xp import clip_each, scalar
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
 _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                              mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL))
-
-
-def check_action(action) -> np.ndarray:
-    """The action as a float64 array of shape (4,), or a ValueError saying what was expected."""
-    a = np.asarray(action)
-    if a.shape != (ACTION_SIZE,) or a.dtype.kind not in "fiu":
-        raise ValueError(f"action must be {ACTION_SIZE} real numbers, shape ({ACTION_SIZE},); "
-                         f"got shape {a.shape} of dtype {a.dtype}")
-    return a.astype(np.float64)
 
 
 class QuadTrackEnv(gym.Env):

@@ -15,10 +15,18 @@ import numpy as np
 
 from quad_envs import dataset as trajectory_data
 from quad_envs.runtimes.mjx_env import BatchState, MjxQuadTrack, batched
-from quad_envs.runtimes.pools import check_flyable, check_reset_options
-from quad_envs.task.config import EnvConfig
-from quad_envs.task.control import ACTION_SIZE
+from quad_envs.runtimes.pools import check_flyable, check_reset_options, check_seed
+from quad_envs.task.config import EnvConfig, check_int
+from quad_envs.task.control import check_action
 from quad_envs.task.tracking import BOOL_METRICS, METRIC_KEYS, term_names
+
+
+def seed_key(seed: int) -> jax.Array:
+    """The JAX key of a seed: ``PRNGKey(seed)`` below 2**32 (which it would wrap silently above:
+    2**32 gave seed 0's episodes); a larger seed's key comes from numpy's SeedSequence."""
+    if seed < 2**32:
+        return jax.random.PRNGKey(seed)
+    return jnp.asarray(np.random.SeedSequence(seed).generate_state(2, np.uint32))
 
 
 class MjxBatch:
@@ -33,16 +41,14 @@ class MjxBatch:
         seed: int = 0,
         **overrides,
     ):
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.num_envs = int(num_envs)
+        self.num_envs = check_int("num_envs", num_envs, 1)
         self.env = MjxQuadTrack([trajectory] if trajectory is not None else trajectories, config, **overrides)
         self.config = self.env.config
         self.term_names = tuple(sorted(term_names(self.config)))
         self._pool_env = self.env
         self._compiled: dict = {}  # trajectory (None: the pool) -> (env, reset, packed step)
         self._reset, self._packed_step = self._functions(None)
-        self._seed = seed
+        self._seed = check_seed(seed)
         self._unseeded_resets = 0
         self._batch: BatchState | None = None
         self.obs_size = self.env.obs_size
@@ -99,22 +105,20 @@ class MjxBatch:
         options = check_reset_options(options)
         self._reset, self._packed_step = self._functions(options.get("trajectory"))
         if seed is not None:
-            self._seed, self._unseeded_resets = int(seed), 0
-            key = jax.random.PRNGKey(self._seed)
+            self._seed, self._unseeded_resets = check_seed(seed), 0
+            key = seed_key(self._seed)
         elif self._batch is None:
-            key = jax.random.PRNGKey(self._seed)
+            key = seed_key(self._seed)
         else:
             self._unseeded_resets += 1
-            key = jax.random.fold_in(jax.random.PRNGKey(self._seed), self._unseeded_resets)
+            key = jax.random.fold_in(seed_key(self._seed), self._unseeded_resets)
         self._batch = self._reset(key, self.num_envs)
         return np.asarray(self._batch.env.obs)
 
     def step(self, actions) -> dict[str, np.ndarray]:
         if self._batch is None:
             raise RuntimeError("call reset() before step()")
-        actions = np.asarray(actions, dtype=np.float32)
-        if actions.shape != (self.num_envs, ACTION_SIZE):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {ACTION_SIZE}), got {actions.shape}")
+        actions = check_action(actions, self.num_envs).astype(np.float32)  # the CPU env's check
         self._batch, packed = self._packed_step(self._batch, actions)
         return self._unpack(np.asarray(packed))
 

@@ -30,6 +30,16 @@ def check_reset_options(options, accepted: Sequence[str] = RESET_OPTIONS) -> dic
     return options
 
 
+def check_seed(seed) -> int | None:
+    """A reset seed by Gymnasium's rule, which the CPU env applies (``gymnasium.Env.reset``):
+    None or a Python int >= 0; else ``gymnasium.error.Error`` in one line (-1, 3.7, "5")."""
+    if seed is not None:
+        from gymnasium.utils.seeding import np_random
+
+        np_random(seed)  # raises on a bad seed
+    return seed
+
+
 def check_flyable(trajectory: trajectory_data.Trajectory, task: TaskConfig) -> trajectory_data.Trajectory:
     """The trajectory, or a ValueError saying why the task's rules make it unflyable."""
     reason = unflyable_reason(trajectory.points, task)

@@ -21,6 +21,25 @@ MAX_RESET_NOISE = 0.5
 REFERENCE_MODES = ("waypoints", "timed")
 
 
+def check_int(name: str, value, lo: int | None = None) -> int:
+    """``value`` as an int if it is an integral number (an int, a numpy integer or a whole float;
+    never a bool or a string) of at least ``lo``; else a one-line ValueError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value) or value != int(value):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if lo is not None and value < lo:
+        raise ValueError(f"{name} must be >= {lo}, got {value!r}")
+    return int(value)
+
+
+def check_bool(name: str, value) -> bool:
+    """``value`` if it is a bool (Python or numpy); else a one-line ValueError naming ``name``
+    (the string "false" is not False)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
 class FrozenScales(Mapping):
     """A read-only, hashable copy of a {term: weight} mapping (configs are frozen and hashable)."""
 
@@ -206,10 +225,11 @@ class EnvConfig:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.task.corridor_mode not in CORRIDOR_MODES:
             raise ValueError(f"corridor_mode must be one of {CORRIDOR_MODES}, got {self.task.corridor_mode!r}")
-        if self.timing.n_substeps < 1 or self.timing.max_steps < 1:
-            raise ValueError("n_substeps and max_steps must be >= 1")
-        if self.task.n_targets < 1:
-            raise ValueError("n_targets must be >= 1")
+        for name, value in (("n_substeps", self.timing.n_substeps), ("max_steps", self.timing.max_steps),
+                            ("n_targets", self.task.n_targets)):
+            check_int(name, value, 1)
+        for name in ("end_on_completion", "observe_previous_target", "observe_reference_mode"):
+            check_bool(name, getattr(self.task, name))
         rs, rs_speed = self.task.random_start, self.task.random_start_speed
         if isinstance(rs, bool) or not isinstance(rs, (int, float)) or not 0.0 <= rs <= 1.0:
             raise ValueError(f"random_start must be a probability in [0, 1], got {rs!r}")
@@ -264,16 +284,16 @@ def make_config(
         scales = {**(cfg.reward.scales or {}), **(reward_scales or {})} or None
         cfg = dataclasses.replace(cfg, reward=RewardConfig(variant=variant, scales=scales))
     if max_steps is not None:
-        cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, max_steps=int(max_steps)))
+        cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, max_steps=check_int("max_steps", max_steps, 1)))
     task_changes = {}
     if n_targets is not None:
-        task_changes["n_targets"] = int(n_targets)
+        task_changes["n_targets"] = check_int("n_targets", n_targets, 1)
     if reset_noise is not None:
         task_changes["reset_noise"] = float(reset_noise)
     if observe_previous_target is not None:
-        task_changes["observe_previous_target"] = bool(observe_previous_target)
+        task_changes["observe_previous_target"] = check_bool("observe_previous_target", observe_previous_target)
     if end_on_completion is not None:
-        task_changes["end_on_completion"] = bool(end_on_completion)
+        task_changes["end_on_completion"] = check_bool("end_on_completion", end_on_completion)
     if random_start is not None:
         task_changes["random_start"] = random_start
     if random_start_speed is not None:
@@ -287,11 +307,12 @@ def make_config(
     if reference_mode is not None:
         task_changes["reference_mode"] = reference_mode
     if reference_speed is not None:
-        task_changes["reference_speed"] = reference_speed if np.isscalar(reference_speed) else tuple(reference_speed)
+        task_changes["reference_speed"] = tuple(reference_speed) if np.ndim(reference_speed) == 1 \
+            else reference_speed  # speed_range refuses what is neither a number nor a pair
     if reference_accel is not None:
         task_changes["reference_accel"] = reference_accel
     if observe_reference_mode is not None:
-        task_changes["observe_reference_mode"] = bool(observe_reference_mode)
+        task_changes["observe_reference_mode"] = check_bool("observe_reference_mode", observe_reference_mode)
     if domain_randomization is not False:  # None switches it off
         cfg = dataclasses.replace(cfg, domain_randomization=domain_randomization)
     if task_changes:

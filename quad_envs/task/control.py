@@ -33,6 +33,18 @@ ACTION_SIZE = 4
 _INF = float("inf")
 
 
+def check_action(action, num_envs: int | None = None) -> np.ndarray:
+    """The action as a float64 array of shape (4,) (a batch of ``num_envs``: (num_envs, 4)), or
+    a ValueError saying what was expected: real numbers, a list or an array of an integer or
+    float dtype; bool, complex, strings and objects are refused, never converted."""
+    shape = (ACTION_SIZE,) if num_envs is None else (num_envs, ACTION_SIZE)
+    a = np.asarray(action)
+    if a.shape != shape or a.dtype.kind not in "fiu":
+        what = f"{ACTION_SIZE} real numbers" if num_envs is None else f"{num_envs} x {ACTION_SIZE} real numbers"
+        raise ValueError(f"action must be {what}, shape {shape}; got shape {a.shape} of dtype {a.dtype}")
+    return a.astype(np.float64)
+
+
 def sanitize_action_parts(action, *, xp):
     """Clip to [-1, 1]; NaN becomes 0 (the action-space centre), +-inf become +-1.
 

@@ -43,7 +43,12 @@ def timed_scales(config) -> dict[str, float]:
 
 def speed_range(reference_speed) -> tuple[float, float]:
     """(lo, hi) of a speed or a range; clear errors for bad values."""
-    lo, hi = (reference_speed, reference_speed) if np.isscalar(reference_speed) else tuple(reference_speed)
+    value = reference_speed
+    pair = tuple(value) if not isinstance(value, str) and np.ndim(value) == 1 else (value, value)
+    if len(pair) != 2 or not all(isinstance(v, (int, float, np.integer, np.floating))
+                                 and not isinstance(v, (bool, np.bool_)) for v in pair):
+        raise ValueError(f"reference_speed must be a number (m/s) or a (lo, hi) pair of numbers, got {value!r}")
+    lo, hi = pair
     if not (np.isfinite(lo) and np.isfinite(hi)) or lo <= 0 or hi <= 0:
         raise ValueError(f"reference_speed must be positive m/s, got {reference_speed!r}")
     if lo > hi:
