@@ -148,7 +148,7 @@ def test_a_name_in_a_plus_mix_is_as_explicit_as_one_in_a_list():
     ("max_steps", "30", "max_steps must be an integer, got '30'"),
     ("max_steps", True, "max_steps must be an integer, got True"),
     ("n_targets", 2.7, "n_targets must be an integer, got 2.7"),
-    ("n_targets", 0, "n_targets must be >= 1, got 0"),
+    ("n_targets", 0, "n_targets must be an integer >= 1, got 0"),
 ])
 def test_bool_and_int_options_refuse_other_types_naming_the_option(option, value, message):
     """"false" counted as True and 1.5 / 2.7 were truncated."""

@@ -28,7 +28,7 @@ def check_int(name: str, value, lo: int | None = None) -> int:
             or not math.isfinite(value) or value != int(value):
         raise ValueError(f"{name} must be an integer, got {value!r}")
     if lo is not None and value < lo:
-        raise ValueError(f"{name} must be >= {lo}, got {value!r}")
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
     return int(value)
 
 
@@ -299,7 +299,7 @@ def make_config(
     if random_start_speed is not None:
         task_changes["random_start_speed"] = random_start_speed
     if stall_steps is not None:
-        task_changes["stall_steps"] = stall_steps
+        task_changes["stall_steps"] = check_int("stall_steps", stall_steps, 0)
     if capture_radius is not None:
         task_changes["capture_radius"] = capture_radius
     if corridor_mode is not None:
