@@ -318,3 +318,54 @@ def test_given_reward_weights_of_the_same_name_weight_the_timed_terms():
             break
     assert term and info["out_of_corridor"]
     assert info["reward_crash"] == -50.0 and reward == pytest.approx(info["reward_on_schedule"] - 50.0, abs=1e-6)
+
+
+# ------------------------------------------------------------------ issue 23 #10 and the DR settings
+def _draw(**changes):
+    nominal = dr.DRParams(mass_scale=1.0, inertia_scale=1.0, thrust_scale=1.0, drag_scale=1.0, motor_tau=0.0,
+                          action_delay=0, wind=np.zeros(3), push=np.zeros(3), push_start=100)
+    return nominal._replace(**changes)
+
+
+@pytest.mark.parametrize("changes, message", [
+    (dict(mass_scale=-5.0), "domain_params.mass_scale must be >= 0.001, got -5.0"),
+    (dict(mass_scale=0.0), "domain_params.mass_scale must be >= 0.001, got 0.0"),
+    (dict(inertia_scale=float("nan")), "domain_params.inertia_scale must be a finite number"),
+    (dict(motor_tau=-0.01), "domain_params.motor_tau must be >= 0, got -0.01"),
+    (dict(action_delay=-1), r"domain_params.action_delay must be a whole number in \[0, 2\]"),
+    (dict(action_delay=5), r"domain_params.action_delay must be a whole number in \[0, 2\] \(this env's largest"),
+    (dict(action_delay=1.5), "domain_params.action_delay must be a whole number"),
+    (dict(wind=np.zeros(2)), "domain_params.wind must be 3 finite numbers"),
+    (dict(push_start=-3), "domain_params.push_start must be a whole number >= 0"),
+    (dict(thrust_scale="1"), "domain_params.thrust_scale must be a finite number"),
+])
+def test_a_given_domain_draw_is_validated_naming_the_field(changes, message):
+    """Mass -5 or 0, delay -1 or beyond the allocated queue, a negative motor lag were silent or a
+    ZeroDivisionError / IndexError in step (the MJX vector env has no domain_params option)."""
+    env = QuadTrackEnv(trajectory="circle", domain_randomization="eval")  # eval: delays 0..2
+    with pytest.raises(ValueError, match="^" + message):
+        env.reset(seed=0, options={"domain_params": _draw(**changes)})
+    _, info = env.reset(seed=0, options={"domain_params": _draw(action_delay=2.0, mass_scale=1.1)})
+    assert info["dr_action_delay"] == 2 and info["dr_mass_scale"] == 1.1
+    env.step(np.zeros(4))  # a whole float delay indexes the queue as an int
+
+
+def test_dr_ranges_must_be_pairs_and_the_delay_is_capped():
+    with pytest.raises(ValueError, match=r"^domain randomisation mass_scale must be a \(lo, hi\) pair of numbers, "
+                                         r"got \(1.0,\)"):
+        dr.DRConfig(mass_scale=(1.0,))
+    for bad in (1.0, "1", (True, True), (1.0, 1.0, 1.0)):
+        with pytest.raises(ValueError, match="must be a \\(lo, hi\\) pair"):
+            dr.DRConfig(thrust_scale=bad)
+    with pytest.raises(ValueError, match=f"action_delay must be at most {dr.MAX_ACTION_DELAY} policy steps"):
+        dr.DRConfig(action_delay=(0, 10**7))  # allocated ~320 MB and no action ever acted
+    dr.DRConfig(action_delay=(0, dr.MAX_ACTION_DELAY))
+
+
+def test_a_custom_draw_must_act_within_the_episode():
+    with pytest.raises(ValueError, match=r"action_delay \(0, 50\) must stay below max_steps = 50"):
+        make_config(max_steps=50, domain_randomization=dr.DRConfig(action_delay=(0, 50)))
+    with pytest.raises(ValueError, match=r"push_window \(100, 2000\) reaches beyond the episode \(max_steps = 1600\)"):
+        make_config(domain_randomization=dr.DRConfig(push_force=(0.1, 0.2), push_window=(100, 2000)))
+    make_config(domain_randomization=dr.DRConfig(push_window=(100, 2000)))  # no push: the window is unused
+    make_config(max_steps=50, domain_randomization="train")  # a preset: a short episode just sees no push

@@ -155,8 +155,8 @@ class QuadTrackEnv(gym.Env):
             params = options.get("domain_params")
             if params is None:
                 params = dr.draw_params(self.np_random.uniform(size=dr.N_DR_UNIFORMS), self._dr, xp=np)
-            elif not isinstance(params, dr.DRParams):
-                raise ValueError(f"reset option domain_params must be a DRParams, got {type(params).__name__}")
+            else:
+                params = dr.check_params(params, self._dr)
             dr_state = dr.initial_dr_state(params, self._dr, self.vehicle, xp=np)
             # Python numbers for the float path; the action queue stays a numpy array.
             self._dr_state = dr_state._replace(params=dr.DRParams(*(np.asarray(v).tolist() for v in params)),

@@ -211,7 +211,7 @@ class EnvConfig:
     """None, "train", "eval" or a :class:`quad_envs.task.randomization.DRConfig`."""
 
     def __post_init__(self):
-        from quad_envs.task.randomization import resolve_dr
+        from quad_envs.task.randomization import DRConfig, resolve_dr
         from quad_envs.task.timed import speed_range
 
         if self.task.reference_mode not in REFERENCE_MODES:
@@ -221,6 +221,8 @@ class EnvConfig:
         if isinstance(acc, bool) or not isinstance(acc, (int, float)) or not acc > 0 or acc != acc:
             raise ValueError(f"reference_accel must be a number > 0 (m/s^2; inf: no ramp), got {acc!r}")
         resolve_dr(self.domain_randomization)
+        if isinstance(self.domain_randomization, DRConfig):  # a custom draw: it must act within the episode
+            self.domain_randomization.check_episode(check_int("max_steps", self.timing.max_steps, 1))
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.task.corridor_mode not in CORRIDOR_MODES:

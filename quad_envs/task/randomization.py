@@ -39,7 +39,20 @@ from quad_envs.task.observation import ObsLayout
 from quad_envs.task.xp import parts
 
 
+MIN_SCALE = 1e-3
+"""Smallest mass, inertia and thrust scale (a scale of 0 divides by zero in the physics)."""
+MAX_ACTION_DELAY = 100
+"""Largest action delay, in policy steps (1 s at the 100 Hz policy rate): the queue is allocated
+per env (N x delay x 4 numbers in the MJX batch); a real link delays by a few steps."""
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
 def _range(name, value, lo_bound=0.0):
+    if isinstance(value, (str, bytes)) or np.ndim(value) != 1 or len(value) != 2 or not all(map(_is_number, value)):
+        raise ValueError(f"domain randomisation {name} must be a (lo, hi) pair of numbers, got {value!r}")
     lo, hi = value
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ValueError(f"domain randomisation {name} must be finite, got {value}")
@@ -79,7 +92,7 @@ class DRConfig:
 
     def __post_init__(self):
         for name in ("mass_scale", "inertia_scale", "thrust_scale"):
-            _range(name, getattr(self, name), 1e-3)
+            _range(name, getattr(self, name), MIN_SCALE)
         for name in ("drag_scale", "motor_tau", "action_delay", "wind_force", "push_force", "push_window"):
             _range(name, getattr(self, name))
         for name in ("obs_noise_pos", "obs_noise_vel", "obs_noise_att", "obs_noise_rate", "push_steps"):
@@ -87,6 +100,22 @@ class DRConfig:
                 raise ValueError(f"domain randomisation {name} must be >= 0, got {getattr(self, name)}")
         if any(int(v) != v for v in self.action_delay):
             raise ValueError(f"domain randomisation action_delay must be whole steps, got {self.action_delay}")
+        if self.action_delay[1] > MAX_ACTION_DELAY:
+            raise ValueError(f"domain randomisation action_delay must be at most {MAX_ACTION_DELAY} policy steps "
+                             f"(1 s), got {self.action_delay}")
+
+    def check_episode(self, max_steps: int) -> None:
+        """Refuse a draw that cannot act within an episode of ``max_steps`` policy steps: a delay
+        of max_steps or more (no action would ever act), or a push window reaching beyond the
+        episode (a push drawn there never happens). The env applies it to a DRConfig given as
+        such; the presets' push window (100-800) is kept for shorter episodes, which see no push
+        when the drawn start lies beyond them (``info["dr_push_start"]``)."""
+        if self.action_delay[1] >= max_steps:
+            raise ValueError(f"domain randomisation action_delay {self.action_delay} must stay below max_steps = "
+                             f"{max_steps}: no action would ever act")
+        if self.push_force[1] > 0 and self.push_window[1] > max_steps:
+            raise ValueError(f"domain randomisation push_window {self.push_window} reaches beyond the episode "
+                             f"(max_steps = {max_steps}): a push drawn there never happens")
 
     def is_nominal(self) -> bool:
         return self == DRConfig(push_steps=self.push_steps, push_window=self.push_window)
@@ -171,6 +200,42 @@ def draw_params(u, cfg: DRConfig, *, xp) -> DRParams:
         push=between(9, cfg.push_force) * _direction(u[10], u[11], xp=xp),
         push_start=xp.floor(wlo + (whi - wlo) * u[12]).astype(xp.int32),
     )
+
+
+def check_params(params, cfg: DRConfig) -> DRParams:
+    """A draw given to ``reset(options={"domain_params": ...})``, checked field by field with a
+    one-line ValueError naming the field: finite numbers, scales >= :data:`MIN_SCALE`, drag
+    scale and motor lag >= 0, wind and push 3-vectors, a whole action delay within the queue the
+    env allocates (0 .. ``cfg``'s largest delay) and a whole push start >= 0."""
+    if not isinstance(params, DRParams):
+        raise ValueError(f"reset option domain_params must be a DRParams, got {type(params).__name__}")
+
+    def value(name, shape=()):
+        v = np.asarray(getattr(params, name))
+        if v.shape != shape or v.dtype.kind not in "fiu" or not np.isfinite(v).all():
+            what = "a finite number" if shape == () else f"{shape[0]} finite numbers"
+            raise ValueError(f"domain_params.{name} must be {what}, got {getattr(params, name)!r}")
+        return v
+
+    def at_least(name, lo):
+        if value(name) < lo:
+            raise ValueError(f"domain_params.{name} must be >= {lo:g}, got {getattr(params, name)!r}")
+
+    for name in ("mass_scale", "inertia_scale", "thrust_scale"):
+        at_least(name, MIN_SCALE)
+    for name in ("drag_scale", "motor_tau"):
+        at_least(name, 0.0)
+    value("wind", (3,))
+    value("push", (3,))
+    steps = {}
+    for name, hi in (("action_delay", cfg.max_delay), ("push_start", None)):
+        v = value(name)
+        if v != np.floor(v) or v < 0 or (hi is not None and v > hi):
+            bound = f"a whole number in [0, {hi}] (this env's largest delay, DRConfig.action_delay)" if hi is not None \
+                else "a whole number >= 0"
+            raise ValueError(f"domain_params.{name} must be {bound}, got {getattr(params, name)!r}")
+        steps[name] = int(v)
+    return params._replace(**steps)
 
 
 def initial_dr_state(params: DRParams, cfg: DRConfig, vehicle, *, xp) -> DRState:
