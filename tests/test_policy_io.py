@@ -114,3 +114,19 @@ def test_zip_of_non_npy_members_is_refused(tmp_path):
         z.writestr("w0.txt", "1 2 3")
     with pytest.raises(PolicyFileError, match=r"members \['meta', 'w0.txt'\] are not .npy arrays"):
         load_policy(path)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: dict(m, obs_size=22), "meta.obs_size is 22 but the weights give 19"),
+    (lambda m: dict(m, action_size=3), "meta.action_size is 3 but the weights give 4"),
+    (lambda m: dict(m, hidden=[8]), "meta.hidden lists 1 hidden layer(s) but the file holds more weight matrices (w2)"),
+    (lambda m: {k: v for k, v in m.items() if k != "hidden"}, "meta.hidden lists 0 hidden layer(s)"),
+    (lambda m: dict(m, hidden=[8, 5]), "meta.hidden is [8, 5] but the weights give [8, 6]"),
+])
+def test_meta_that_disagrees_with_the_weights_is_refused(tmp_path, change, message):
+    """Issue 23: meta.obs_size was not checked against the weights; a shorter meta.hidden
+    silently dropped a layer (a different policy flew)."""
+    path = _with_meta(tmp_path, "meta.npz", change)
+    with pytest.raises(PolicyFileError) as info:
+        load_policy(path)
+    assert message in str(info.value) and "meta.npz" in str(info.value)

@@ -154,11 +154,14 @@ def load_policy(path: str | os.PathLike) -> MLPPolicy:
     missing = [k for i in range(n_layers) for k in (f"w{i}", f"b{i}") if k not in arrays]
     if missing:
         raise PolicyFileError(f"{path}: missing arrays {missing}")
+    if f"w{n_layers}" in arrays:  # a shorter meta.hidden would silently drop layers
+        raise PolicyFileError(f"{path}: meta.hidden lists {n_layers - 1} hidden layer(s) but the file holds more "
+                              f"weight matrices (w{n_layers})")
     norm = meta.get("obs_norm")
     if norm is not None and not {"obs_mean", "obs_var"} <= set(arrays):
         raise PolicyFileError(f"{path}: obs_norm is set but obs_mean / obs_var are missing")
     try:
-        return MLPPolicy(
+        policy = MLPPolicy(
             [arrays[f"w{i}"] for i in range(n_layers)],
             [arrays[f"b{i}"] for i in range(n_layers)],
             meta.get("activation", "elu"),
@@ -170,6 +173,12 @@ def load_policy(path: str | os.PathLike) -> MLPPolicy:
         )
     except PolicyFileError as exc:
         raise PolicyFileError(f"{path}: {exc}") from None
+    widths = [w.shape[0] for w in policy.weights[:-1]]
+    for key, recorded, actual in (("hidden", meta.get("hidden"), widths), ("obs_size", meta.get("obs_size"), policy.obs_size),
+                                  ("action_size", meta.get("action_size"), policy.action_size)):
+        if recorded is not None and recorded != actual:
+            raise PolicyFileError(f"{path}: meta.{key} is {json.dumps(recorded)} but the weights give {actual}")
+    return policy
 
 
 # ---------------------------------------------------------------------- meta schema
