@@ -35,3 +35,13 @@ def test_agility_table_has_one_column_per_speed(tmp_path, capsys):
 def test_bad_speeds_get_a_clear_error(capsys):
     assert main(["--trajectories", "line_x", "--reference-mode", "timed", "--speeds", "1,-2"]) == 2
     assert "--speeds" in capsys.readouterr().err
+
+
+def test_speeds_without_the_timed_mode_or_repeated_are_refused(capsys):
+    """Issue 23: --speeds was ignored without --reference-mode timed, and "1,1" kept one entry."""
+    assert main(["--trajectories", "line_x", "--speeds", "2,4"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--speeds applies to --reference-mode timed only" in err
+    assert main(["--trajectories", "line_x", "--reference-mode", "timed", "--speeds", "1,1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--speeds: each speed once, got '1,1'" in err

@@ -29,6 +29,10 @@ def _int_at_least(lo: int):
     return parse
 
 
+DEFAULT_SPEEDS = "1,2,3,4,5,6"
+"""``--speeds`` of the timed mode when not given (m/s)."""
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage block
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
@@ -69,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "mean and worst-case error and completion over K draws per trajectory")
     p.add_argument("--reference-mode", choices=("waypoints", "timed"), default="waypoints",
                    help="'timed': the target moves along the path at the commanded speed (default: waypoints)")
-    p.add_argument("--speeds", default="1,2,3,4,5,6",
+    p.add_argument("--speeds", default=None,
                    help="timed mode: comma-separated commanded speeds, m/s; gives an agility table and, with "
                         "--plots, agility.png (default 1,2,3,4,5,6)")
     p.add_argument("--quiet", action="store_true", help="do not print the table")
@@ -124,6 +128,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                                     ("--plots", args.plots, True)):
             if value:  # before the evaluation: a bad output path fails at once
                 check_output_path(value, flag, folder=folder)
+        if args.speeds is not None:
+            if args.reference_mode != "timed":
+                raise ValueError("--speeds applies to --reference-mode timed only")
+            parse_speeds(args.speeds)  # before the evaluation
         specs = _trajectory_selection(args.trajectories, args.trajectory_file)
         # Resolve the policy before flying, so a bad file fails at once.
         from quad_envs.task.config import make_config
@@ -162,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _agility(args, policy, description, specs, env_kwargs) -> int:
     from quad_envs.task.config import make_config
 
-    speeds = parse_speeds(args.speeds)
+    speeds = parse_speeds(args.speeds or DEFAULT_SPEEDS)
     by_speed = {}
     for speed in speeds:
         kw = dict(env_kwargs, reference_mode="timed", reference_speed=speed)

@@ -25,6 +25,8 @@ def parse_speeds(text: str) -> list[float]:
         speeds = []
     if not speeds or not all(np.isfinite(s) and s > 0 for s in speeds):
         raise ValueError(f"--speeds: expected comma-separated positive m/s, got {text!r}")
+    if len(set(speeds)) != len(speeds):
+        raise ValueError(f"--speeds: each speed once, got {text!r}")
     return speeds
 
 
