@@ -254,3 +254,28 @@ def test_end_on_completion_ends_the_episode_at_the_last_waypoint():
         assert info["completed"] and info["target_index"] == len(pts) - 1
         assert term == end and not info["out_of_corridor"]
         assert info["reward_access"] == 10.0  # the final capture is still paid
+
+
+def test_stepping_after_the_end_without_a_reset_is_refused():
+    """Issue 23: after termination the env kept paying reward below the floor. Gymnasium leaves
+    stepping on undefined; QuadTrack refuses it until the next reset."""
+    env = QuadTrackEnv(trajectory="line_x")
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        env.step(np.zeros(4))
+    env.reset(seed=0)
+    cut = np.array([0.0, 0.0, 0.0, -1.0])
+    for _ in range(200):
+        *_, terminated, truncated, info = env.step(cut)
+        if terminated or truncated:
+            break
+    assert terminated and info["below_floor"]
+    with pytest.raises(RuntimeError, match=r"the episode has ended \(terminated or truncated\): call reset\(\)"):
+        env.step(cut)
+    env.reset(seed=0)
+    env.step(cut)  # a new episode steps again
+    short = QuadTrackEnv(trajectory="line_x", max_steps=2)
+    short.reset(seed=0)
+    short.step(np.zeros(4))
+    assert short.step(np.zeros(4))[3]  # truncated
+    with pytest.raises(RuntimeError, match="has ended"):
+        short.step(np.zeros(4))

@@ -129,7 +129,13 @@ def test_mass_scale_changes_the_hover_acceleration_as_physics_says():
 
 @pytest.mark.parametrize("accel", [math.inf, 5.0])
 def test_timed_targets_advance_at_the_commanded_speed(accel):
-    env = QuadTrackEnv(trajectory="line_xy", reference_mode="timed", reference_speed=1.5, reference_accel=accel)
+    from quad_envs.task.config import EnvConfig, TaskConfig
+
+    # A wide corridor: the hovering drone falls 0.5 m behind the schedule within 60 steps, which
+    # would end the episode (and a step after the end is refused).
+    wide = EnvConfig(task=TaskConfig(corridor_radius=5.0))
+    env = QuadTrackEnv(trajectory="line_xy", config=wide, reference_mode="timed", reference_speed=1.5,
+                       reference_accel=accel)
     obs, info = env.reset(seed=0)
     assert info["reference_speed"] == 1.5
     start = env.trajectory.points[0]

@@ -7,7 +7,8 @@ which the MJX batch applies too). Entries are clipped to [-1, 1]; NaN
 becomes 0 and +-inf becomes +-1 (see :func:`quad_envs.task.control.sanitize_action`), and
 ``info["nonfinite_action"]`` is True for that step. A non-finite physics state, or one MuJoCo
 flagged unstable (its warning counters: it would silently reset the body to qpos0), terminates
-the episode with ``info["nonfinite_state"]`` True and a zeroed observation.
+the episode with ``info["nonfinite_state"]`` True and a zeroed observation. ``step`` after the
+episode ended (terminated or truncated) without a ``reset`` raises a RuntimeError.
 """
 
 from __future__ import annotations
@@ -111,6 +112,7 @@ class QuadTrackEnv(gym.Env):
         self.trajectory = self._fixed or self._draw_trajectory()
         self._set_points()
         self._task = None
+        self._step_refused = "call reset() before step()"  # None while an episode runs
         self._renderer = None
         self._viewer = None
         self._width, self._height = width, height
@@ -147,6 +149,7 @@ class QuadTrackEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
         state = QuadState(*(v.tolist() for v in state))
         self._task = initial_task_state(state.pos, speed, first, xp=scalar)
+        self._step_refused = None
         obs = reset_observation(self._point_list, self._n_points, state, self.config, speed, first, xp=scalar)
         info = {"trajectory": self.trajectory.name, "target_index": first, "tracking_error": 0.0}
         if self.config.task.reference_mode == "timed":
@@ -183,8 +186,8 @@ class QuadTrackEnv(gym.Env):
         return clip_each([o + n for o, n in zip(obs, noise)], -OBS_BOUND, OBS_BOUND, xp=scalar)
 
     def step(self, action):
-        if self._task is None:
-            raise RuntimeError("call reset() before step()")
+        if self._step_refused:
+            raise RuntimeError(self._step_refused)
         if type(action) is np.ndarray and action.shape == (ACTION_SIZE,) and action.dtype.kind == "f":
             values = action.tolist()  # the common case, without a copy through numpy
         else:
@@ -200,6 +203,9 @@ class QuadTrackEnv(gym.Env):
         if self._dr is not None:
             obs = self._noisy(obs)
         self._task = task
+        if terminated or truncated:  # Gymnasium: stepping on after the end is undefined; refused here
+            self._step_refused = ("the episode has ended (terminated or truncated): call reset() before "
+                                  "stepping again")
         info = dict(zip(self._reward_keys, terms.values()))  # Python numbers throughout
         info.update(metrics)
         info["trajectory"] = self.trajectory.name
