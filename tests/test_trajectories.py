@@ -508,3 +508,27 @@ def test_names_and_tags_win_over_files_and_folders_of_the_same_name(tmp_path, mo
     assert T.resolve_trajectories("./held_out") == ["./held_out"]
     with pytest.raises(ValueError, match="must end in .csv or hold a separator"):
         T.load("mystery")  # neither a name nor path-like: never read from the working directory
+
+
+def test_a_huge_csv_is_refused_before_it_is_read_or_parsed(tmp_path):
+    """Issue 23: a 100 MB CSV took 3 min and 4 GB. Files beyond MAX_CSV_BYTES are refused from
+    their size (a sparse file: nothing is read), beyond MAX_WAYPOINTS rows before parsing."""
+    import time
+
+    big = tmp_path / "big.csv"
+    with open(big, "wb") as f:
+        f.write(b"x,y,z\n0,0,1\n1,0,1\n")
+        f.truncate(100_000_000)
+    start = time.perf_counter()
+    with pytest.raises(ValueError, match=r"big.csv: 100,000,000 bytes is more than a trajectory CSV may hold"):
+        T.load(str(big))
+    assert time.perf_counter() - start < 1.0
+    rows = "\n".join(f"{i % 400 * 0.1:.1f},{i // 400 * 0.1:.1f},1" for i in range(T.MAX_WAYPOINTS + 1))
+    many = tmp_path / "many.csv"
+    many.write_text("x,y,z\n" + rows + "\n")
+    assert many.stat().st_size < T.MAX_CSV_BYTES
+    with pytest.raises(ValueError, match=rf"many.csv: line {T.MAX_WAYPOINTS + 2}: too many waypoints"):
+        T.load(str(many))
+    ok = tmp_path / "ok.csv"
+    ok.write_text("x,y,z\n" + "\n".join(rows.splitlines()[: T.MAX_WAYPOINTS]) + "\n")
+    assert T.load(str(ok)).n_points == T.MAX_WAYPOINTS

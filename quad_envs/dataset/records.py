@@ -29,6 +29,12 @@ _CLASS_TAGS = ("common", "uncommon")
 _USER_TAG = "user"
 _RESERVED_TAGS = frozenset(_CLASS_TAGS + SPLITS + (_USER_TAG,))
 
+#: Caps on a trajectory CSV: a file larger than MAX_CSV_BYTES is refused before it is read, one
+#: with more than MAX_WAYPOINTS waypoints before it is parsed (the dataset's longest has 241;
+#: 100,000 points 0.1 m apart are 10 km, far beyond a 16 s episode). A 100 MB file took 3 min and 4 GB.
+MAX_CSV_BYTES = 10_000_000
+MAX_WAYPOINTS = 100_000
+
 _HEADER = ("x", "y", "z")
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _INDEX_FILE = "index.json"
@@ -208,6 +214,10 @@ def read_csv(path: str | os.PathLike) -> Trajectory:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"trajectory file not found: {path}")
+    size = path.stat().st_size
+    if size > MAX_CSV_BYTES:
+        raise ValueError(f"{path}: {size:,} bytes is more than a trajectory CSV may hold ({MAX_CSV_BYTES:,} bytes, "
+                         f"at most {MAX_WAYPOINTS:,} waypoints)")
     raw = path.read_bytes()
     try:
         text = raw.decode("utf-8-sig")
@@ -226,7 +236,7 @@ def parse_csv(text: str, source: str = "<string>") -> np.ndarray:
     with a ``ValueError`` of the form ``"<source>: line <k>: <problem>"`` (k counts lines of the
     file from 1): an empty file, a missing or wrong header, a row without exactly 3 columns, a
     non-numeric or non-finite value, a coordinate outside :data:`COORDINATE_BOUNDS`, a point equal
-    to the one before it, and fewer than 2 distinct points.
+    to the one before it, fewer than 2 distinct points, and more than :data:`MAX_WAYPOINTS`.
     """
     lines = text.splitlines()
     numbered = [(k, line) for k, line in enumerate(lines, start=1) if line.strip()]
@@ -236,6 +246,8 @@ def parse_csv(text: str, source: str = "<string>") -> np.ndarray:
 
     if not numbered:
         raise fail(1, "empty file: expected a header line 'x,y,z' and at least 2 waypoints")
+    if len(numbered) - 1 > MAX_WAYPOINTS:
+        raise fail(numbered[MAX_WAYPOINTS + 1][0], f"too many waypoints: more than {MAX_WAYPOINTS:,} (MAX_WAYPOINTS)")
     head_no, head = numbered[0]
     fields = tuple(f.strip() for f in head.split(","))
     if fields != _HEADER:
