@@ -6,6 +6,7 @@ import sys
 import warnings
 from typing import Sequence
 from quad_envs import dataset as trajectory_data
+from quad_envs.dataset.cli import OneLineParser
 from quad_envs.benchmark.results import PROG
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
 from quad_envs.benchmark.evaluate import evaluate
@@ -33,9 +34,7 @@ DEFAULT_SPEEDS = "1,2,3,4,5,6"
 """``--speeds`` of the timed mode when not given (m/s)."""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, no usage block
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+_Parser = OneLineParser  # errors in one line, no usage block
 
 
 def build_parser() -> argparse.ArgumentParser:
