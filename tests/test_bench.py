@@ -380,3 +380,15 @@ def test_atomic_write_leaves_no_temporary_file_on_failure(tmp_path):
     with pytest.raises(IsADirectoryError, match="is a folder"):
         atomic_write(tmp_path / "dir.json", lambda f: f.write(b"{}"))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.json"]
+
+
+def test_a_trajectory_file_without_extension_or_separator_is_still_a_file(capsys, tmp_path, monkeypatch):
+    """Paths must look like paths in a selection string; --trajectory-file and Path objects are
+    files whatever their names."""
+    monkeypatch.chdir(tmp_path)
+    Path("hook").write_text("x,y,z\n0,0,1\n0.2,0,1\n0.4,0,1\n")
+    rc, out, err = run_cli(capsys, "--trajectories", "none", "--trajectory-file", "hook", "--max-steps", "3")
+    assert rc == 0, err
+    assert "| hook |" in out
+    (result,) = evaluate("baseline", [Path("hook")], env_kwargs={"max_steps": 3})
+    assert result.name == "hook" and result.steps == 3

@@ -100,7 +100,7 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
                 print(f"{PROG}: note: left out {name}: {reason}", file=sys.stderr)
     for f in files:
         trajectory_data.read_csv(f)  # FileNotFoundError / ValueError with the line at fault
-        specs.append(str(f))
+        specs.append(trajectory_data.path_spec(f))  # a file, whatever its name
     if not specs:
         raise ValueError("no trajectories selected (--trajectories none and no --trajectory-file)")
     return specs

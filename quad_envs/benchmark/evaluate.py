@@ -26,7 +26,7 @@ def _resolve_specs(trajectories, task) -> list[str]:
     specs: list = []
     for item in trajectories:
         if isinstance(item, os.PathLike):
-            specs.append(os.fspath(item))
+            specs.append(trajectory_data.path_spec(item))
         elif isinstance(item, trajectory_data.Trajectory):
             raise TypeError("pass trajectories by dataset name or CSV path, not Trajectory objects")
         else:

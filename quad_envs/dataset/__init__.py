@@ -20,11 +20,11 @@ See docs/dataset.md.
 
 from __future__ import annotations
 
-from quad_envs.dataset.records import COMMON_NAMES, BASE_NAMES, SPLITS, COMPLEXITY_METHODS, COORDINATE_BOUNDS, MAX_CSV_BYTES, MAX_WAYPOINTS, Trajectory, names, tags, load, read_csv, parse_csv, resolve_trajectories, mix_parts, looks_like_path, split_pool, dataset_files
+from quad_envs.dataset.records import COMMON_NAMES, BASE_NAMES, SPLITS, COMPLEXITY_METHODS, COORDINATE_BOUNDS, MAX_CSV_BYTES, MAX_WAYPOINTS, Trajectory, names, tags, load, read_csv, parse_csv, resolve_trajectories, mix_parts, looks_like_path, path_spec, split_pool, dataset_files
 from quad_envs.dataset.procedural import PROCEDURAL, ProceduralConfig, procedural_path
 from quad_envs.dataset.complexity import CURVATURE_SPACING_M, CURVATURE_SMOOTHING_M, CURVATURE_V_MAX, CURVATURE_A_LAT, CURVATURE_COLLINEAR_DEG, complexity, complexity_levels, curvature_profile
 from quad_envs.dataset.generate import generate, format_csv, build_index, format_index, write_dataset
 from quad_envs.dataset.plots import plot_gallery, plot_complexity
 from quad_envs.dataset.cli import main, names_in
 
-__all__ = ['COMMON_NAMES', 'BASE_NAMES', 'SPLITS', 'COMPLEXITY_METHODS', 'COORDINATE_BOUNDS', 'MAX_CSV_BYTES', 'MAX_WAYPOINTS', 'Trajectory', 'names', 'tags', 'load', 'read_csv', 'parse_csv', 'resolve_trajectories', 'mix_parts', 'looks_like_path', 'split_pool', 'dataset_files', 'PROCEDURAL', 'ProceduralConfig', 'procedural_path', 'CURVATURE_SPACING_M', 'CURVATURE_SMOOTHING_M', 'CURVATURE_V_MAX', 'CURVATURE_A_LAT', 'CURVATURE_COLLINEAR_DEG', 'complexity', 'complexity_levels', 'curvature_profile', 'generate', 'format_csv', 'build_index', 'format_index', 'write_dataset', 'plot_gallery', 'plot_complexity', 'main', 'names_in']
+__all__ = ['COMMON_NAMES', 'BASE_NAMES', 'SPLITS', 'COMPLEXITY_METHODS', 'COORDINATE_BOUNDS', 'MAX_CSV_BYTES', 'MAX_WAYPOINTS', 'Trajectory', 'names', 'tags', 'load', 'read_csv', 'parse_csv', 'resolve_trajectories', 'mix_parts', 'looks_like_path', 'path_spec', 'split_pool', 'dataset_files', 'PROCEDURAL', 'ProceduralConfig', 'procedural_path', 'CURVATURE_SPACING_M', 'CURVATURE_SMOOTHING_M', 'CURVATURE_V_MAX', 'CURVATURE_A_LAT', 'CURVATURE_COLLINEAR_DEG', 'complexity', 'complexity_levels', 'curvature_profile', 'generate', 'format_csv', 'build_index', 'format_index', 'write_dataset', 'plot_gallery', 'plot_complexity', 'main', 'names_in']

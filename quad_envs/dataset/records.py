@@ -296,6 +296,13 @@ def _all_numbers(fields: Sequence[str]) -> bool:
     return True
 
 
+def path_spec(path: str | os.PathLike) -> str:
+    """A selection string that names ``path`` as a file: the path itself when it looks like one,
+    else with ``./`` before it (a file ``mine`` without extension, given as a file)."""
+    text = os.fspath(path)
+    return text if looks_like_path(text) else os.path.join(os.curdir, text)
+
+
 def mix_parts(spec: str) -> list[str]:
     """The parts of a ``+`` mix (``"train+procedural"`` -> ``["train", "procedural"]``); any other
     string as a list of itself. An empty part (``"train+"``, ``"+"``) is refused. A string that

@@ -57,6 +57,7 @@ def flyable_pool(spec: str | Sequence[str] | None, task: TaskConfig) -> tuple[li
     with a warning. An empty pool is refused.
     """
     items = [spec] if spec is None or isinstance(spec, (str, os.PathLike)) else list(spec)
+    items = [trajectory_data.path_spec(i) if isinstance(i, os.PathLike) else i for i in items]
     items = [part for item in items for part in (trajectory_data.mix_parts(item) if isinstance(item, str) else [item])]
     entries: list[str] = []
     skipped: dict[str, str] = {}
