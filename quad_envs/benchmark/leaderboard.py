@@ -66,12 +66,11 @@ def load_result(path) -> dict[str, Any]:
     if not agility and (not isinstance(data, dict) or not {"meta", "rows", "summary"} <= set(data)):
         raise ValueError(f"{path} is not a QuadTrack result file (expected keys meta, rows, summary; "
                          "or meta, results_by_speed for a timed-mode agility file)")
-    groups = list(data["results_by_speed"].values()) if agility and isinstance(data["results_by_speed"], dict) \
-        else [data.get("rows")]
-    shapes_ok = isinstance(data["meta"], dict) and (agility or isinstance(data["summary"], dict)) and \
-        (not agility or isinstance(data["results_by_speed"], dict)) and \
-        all(isinstance(g, list) and g and all(isinstance(r, dict) and "name" in r for r in g) for g in groups)
-    if not shapes_ok:
+    by_speed = data.get("results_by_speed")
+    groups = list(by_speed.values()) if agility and isinstance(by_speed, dict) else [by_speed if agility else data["rows"]]
+    well_formed = isinstance(data["meta"], dict) and (agility or isinstance(data["summary"], dict)) and groups and all(
+        isinstance(g, list) and g and all(isinstance(r, dict) and "name" in r for r in g) for g in groups)
+    if not well_formed:
         raise ValueError(f"{path} is a malformed QuadTrack result file (meta and summary must be objects, "
                          "rows non-empty lists of rows with a name)")
     return data
