@@ -240,6 +240,9 @@ def test_cpu_and_mjx_agree_with_domain_randomisation_in_timed_mode():
         assert float(s.reward) == pytest.approx(r, rel=REWARD_RTOL, abs=REWARD_ATOL), t
         assert bool(s.terminated) == term and bool(s.truncated) == trunc, t
         assert float(s.metrics["tracking_error"]) == pytest.approx(info["tracking_error"], abs=OBS_ATOL), t
+        if term or trunc:  # the CPU env refuses a step after the end (it falls below the floor at step 40)
+            break
+    assert t >= 30  # the push (steps 20-29) lies inside the compared flight
     assert info0["dr_push_start"] == 20 and info0["reference_speed"] == 0.5 and info0["dr_action_delay"] == 2
 
 

@@ -117,3 +117,13 @@ def test_vector_env_takes_large_seeds_as_distinct_replayable_episodes(venv):
 
     for small in (0, 7, 2**32 - 1):  # seeds below 2**32 keep their keys, so their episodes
         np.testing.assert_array_equal(seed_key(small), jax.random.PRNGKey(small))
+
+
+def test_sb3_vec_env_refuses_bool_actions_too():
+    pytest.importorskip("stable_baselines3")
+    from quad_envs.runtimes.sb3_vec_env import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(2, trajectories=["line_x"], physics="rigid_body")
+    venv.reset()
+    with pytest.raises(ValueError, match=r"action must be 2 x 4 real numbers.*dtype bool"):
+        venv.step(np.ones((2, 4), bool))

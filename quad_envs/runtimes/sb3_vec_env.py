@@ -43,7 +43,7 @@ class MjxSB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, ACTION_SIZE)
+        self._actions = np.asarray(actions).reshape(self.num_envs, ACTION_SIZE)  # the batch checks the dtype
 
     def step_wait(self):
         out = self.batch.step(self._actions)
