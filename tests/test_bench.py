@@ -14,7 +14,7 @@ from quad_envs.benchmark.policies import _pretrained_path
 from quad_envs.bench import (TABLE_II, evaluate, main, polyline_distance, spearman, summarize,
                              to_json, to_markdown)
 from quad_envs.benchmark.policy_file import MLPPolicy
-from quad_envs.trajectories import COMPLEXITY_METHODS
+from quad_envs.trajectories import COMPLEXITY_METHODS, names
 
 REQUIRED = ("name", "mean_cm", "std_cm", "max_cm", "min_cm", "rmse_cm", "completed", "completion_rate",
             "crash_rate", "time_s", "mean_speed", "peak_speed", "episodes", "complexity", "null_reasons")
@@ -319,3 +319,76 @@ def test_cli_subprocess_writes_files(tmp_path):
     assert text == proc.stdout
     assert "| line_x | **" in text and "1.74 ± 0.87" in text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # nothing written elsewhere
+
+
+def test_cli_defaults_ignore_folders_and_files_named_like_tags(capsys, tmp_path, monkeypatch):
+    """Issue 23 #5: `quadtrack-bench` with defaults in a folder holding common/, train/ and a
+    file held_out: the dataset's tags win."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "common").mkdir()
+    (tmp_path / "train").mkdir()
+    (tmp_path / "held_out").write_text("x,y,z\n0,0,1\n1,0,1\n")
+    rc, out, err = run_cli(capsys, "--max-steps", "2", "--json", "common.json", "--quiet")
+    assert rc == 0, err
+    flown = [r["name"] for r in json.loads(Path("common.json").read_text())["rows"]]
+    assert flown == names("common") and len(flown) == 14
+    rc, out, err = run_cli(capsys, "--max-steps", "2", "--trajectories", "held_out", "--json", "held.json", "--quiet")
+    assert rc == 0, err
+    files = json.loads(Path("held.json").read_text())["meta"]["trajectory_set"]["files"]
+    assert {f["source"] for f in files} == {"dataset"} and {f["name"] for f in files} <= set(names("held_out"))
+    assert len(files) >= 10  # the held-out split the task can fly, not the 2-point file
+
+
+def test_cli_trajectories_with_an_empty_entry_is_refused(capsys):
+    rc, _, err = run_cli(capsys, "--trajectories", "circle,", "--max-steps", "2")
+    assert_one_line_error(rc, err, "empty entry")
+    rc, _, err = run_cli(capsys, "--trajectories", "train+", "--max-steps", "2")
+    assert_one_line_error(rc, err, "empty entry in the trajectory mix")
+
+
+def test_cli_bad_output_paths_fail_before_the_evaluation(capsys, tmp_path, monkeypatch):
+    """Issue 23 #13: --json/--markdown at a folder failed only after the whole evaluation and
+    left a .NAME.tmp behind."""
+    import quad_envs.benchmark.cli as cli
+
+    monkeypatch.setattr(cli, "evaluate", lambda *a, **k: pytest.fail("evaluated before checking the outputs"))
+    folder = tmp_path / "taken"
+    folder.mkdir()
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("mine")
+    cases = [(["--json", str(folder)], "--json", "is a folder"),
+             (["--markdown", str(folder)], "--markdown", "is a folder"),
+             (["--json", str(blocker / "sub" / "r.json")], "--json", "is a file, not a folder"),
+             (["--plots", str(blocker)], "--plots", "is a file, not a folder"),
+             (["--reference-mode", "timed", "--json", str(folder)], "--json", "is a folder")]
+    for argv, *fragments in cases:
+        rc, _, err = run_cli(capsys, "--trajectories", "line_x", *argv)
+        assert_one_line_error(rc, err, *fragments)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["file.txt", "taken"]  # no .NAME.tmp
+
+
+def test_atomic_write_leaves_no_temporary_file_on_failure(tmp_path):
+    from quad_envs._files import atomic_write
+
+    def broken(f):
+        f.write(b"half")
+        raise RuntimeError("disk on fire")
+
+    with pytest.raises(RuntimeError):
+        atomic_write(tmp_path / "out.json", broken)
+    (tmp_path / "dir.json").mkdir()
+    with pytest.raises(IsADirectoryError, match="is a folder"):
+        atomic_write(tmp_path / "dir.json", lambda f: f.write(b"{}"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.json"]
+
+
+def test_a_trajectory_file_without_extension_or_separator_is_still_a_file(capsys, tmp_path, monkeypatch):
+    """Paths must look like paths in a selection string; --trajectory-file and Path objects are
+    files whatever their names."""
+    monkeypatch.chdir(tmp_path)
+    Path("hook").write_text("x,y,z\n0,0,1\n0.2,0,1\n0.4,0,1\n")
+    rc, out, err = run_cli(capsys, "--trajectories", "none", "--trajectory-file", "hook", "--max-steps", "3")
+    assert rc == 0, err
+    assert "| hook |" in out
+    (result,) = evaluate("baseline", [Path("hook")], env_kwargs={"max_steps": 3})
+    assert result.name == "hook" and result.steps == 3

@@ -6,12 +6,13 @@ import sys
 import warnings
 from typing import Sequence
 from quad_envs import dataset as trajectory_data
+from quad_envs.dataset.cli import OneLineParser
 from quad_envs.benchmark.results import PROG
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
 from quad_envs.benchmark.evaluate import evaluate
 from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
-from quad_envs._files import atomic_write_text
+from quad_envs._files import atomic_write_text, check_output_path
 from quad_envs._files import write_json as write_json_file
 from quad_envs.benchmark.variants import agility_markdown, parse_speeds, plot_agility, robustness_markdown
 from quad_envs.benchmark.provenance import benchmark_meta
@@ -29,9 +30,11 @@ def _int_at_least(lo: int):
     return parse
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, no usage block
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+DEFAULT_SPEEDS = "1,2,3,4,5,6"
+"""``--speeds`` of the timed mode when not given (m/s)."""
+
+
+_Parser = OneLineParser  # errors in one line, no usage block
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -69,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "mean and worst-case error and completion over K draws per trajectory")
     p.add_argument("--reference-mode", choices=("waypoints", "timed"), default="waypoints",
                    help="'timed': the target moves along the path at the commanded speed (default: waypoints)")
-    p.add_argument("--speeds", default="1,2,3,4,5,6",
+    p.add_argument("--speeds", default=None,
                    help="timed mode: comma-separated commanded speeds, m/s; gives an agility table and, with "
                         "--plots, agility.png (default 1,2,3,4,5,6)")
     p.add_argument("--quiet", action="store_true", help="do not print the table")
@@ -85,9 +88,9 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
     text = (text or "").strip()
     specs: list[str] = []
     if text.lower() != "none":
-        items = [t.strip() for t in text.split(",") if t.strip()]
-        if not items:
-            raise ValueError("--trajectories is empty")
+        items = [t.strip() for t in text.split(",")]
+        if not all(items):
+            raise ValueError(f"--trajectories {text!r} has an empty entry (comma-separated names, or one tag)")
         for item in items:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -97,7 +100,7 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
                 print(f"{PROG}: note: left out {name}: {reason}", file=sys.stderr)
     for f in files:
         trajectory_data.read_csv(f)  # FileNotFoundError / ValueError with the line at fault
-        specs.append(str(f))
+        specs.append(trajectory_data.path_spec(f))  # a file, whatever its name
     if not specs:
         raise ValueError("no trajectories selected (--trajectories none and no --trajectory-file)")
     return specs
@@ -120,6 +123,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, or a bad option (one line already printed)
         return int(exc.code or 0)
     try:
+        for flag, value, folder in (("--json", args.json, False), ("--markdown", args.markdown, False),
+                                    ("--plots", args.plots, True)):
+            if value:  # before the evaluation: a bad output path fails at once
+                check_output_path(value, flag, folder=folder)
+        if args.speeds is not None:
+            if args.reference_mode != "timed":
+                raise ValueError("--speeds applies to --reference-mode timed only")
+            parse_speeds(args.speeds)  # before the evaluation
         specs = _trajectory_selection(args.trajectories, args.trajectory_file)
         # Resolve the policy before flying, so a bad file fails at once.
         from quad_envs.task.config import make_config
@@ -158,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _agility(args, policy, description, specs, env_kwargs) -> int:
     from quad_envs.task.config import make_config
 
-    speeds = parse_speeds(args.speeds)
+    speeds = parse_speeds(args.speeds or DEFAULT_SPEEDS)
     by_speed = {}
     for speed in speeds:
         kw = dict(env_kwargs, reference_mode="timed", reference_speed=speed)

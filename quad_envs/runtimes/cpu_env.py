@@ -2,11 +2,13 @@
 
 Safe behaviour on bad actions: an action must be real numbers of shape (4,) (a list, or a
 numpy array of an integer or float dtype); any other shape or dtype (bool, complex, (4, 1)) is
-refused with a ValueError saying what was expected. Entries are clipped to [-1, 1]; NaN
+refused with a ValueError saying what was expected (:func:`quad_envs.task.control.check_action`,
+which the MJX batch applies too). Entries are clipped to [-1, 1]; NaN
 becomes 0 and +-inf becomes +-1 (see :func:`quad_envs.task.control.sanitize_action`), and
 ``info["nonfinite_action"]`` is True for that step. A non-finite physics state, or one MuJoCo
 flagged unstable (its warning counters: it would silently reset the body to qpos0), terminates
-the episode with ``info["nonfinite_state"]`` True and a zeroed observation.
+the episode with ``info["nonfinite_state"]`` True and a zeroed observation. ``step`` after the
+episode ended (terminated or truncated) without a ``reset`` raises a RuntimeError.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from quad_envs import dataset as trajectory_data
 from quad_envs.runtimes.pools import DR_RESET_OPTIONS, RESET_OPTIONS, check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, make_actuation_parts, sanitize_action_parts
+from quad_envs.task.control import ACTION_SIZE, check_action, make_actuation_parts, sanitize_action_parts
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
 from quad_envs.dataset.procedural import PROCEDURAL
 from quad_envs.dataset.procedural import draw as draw_procedural
@@ -36,15 +38,6 @@ from quad_envs.task.xp import clip_each, scalar
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
 _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                              mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL))
-
-
-def check_action(action) -> np.ndarray:
-    """The action as a float64 array of shape (4,), or a ValueError saying what was expected."""
-    a = np.asarray(action)
-    if a.shape != (ACTION_SIZE,) or a.dtype.kind not in "fiu":
-        raise ValueError(f"action must be {ACTION_SIZE} real numbers, shape ({ACTION_SIZE},); "
-                         f"got shape {a.shape} of dtype {a.dtype}")
-    return a.astype(np.float64)
 
 
 class QuadTrackEnv(gym.Env):
@@ -119,6 +112,7 @@ class QuadTrackEnv(gym.Env):
         self.trajectory = self._fixed or self._draw_trajectory()
         self._set_points()
         self._task = None
+        self._step_refused = "call reset() before step()"  # None while an episode runs
         self._renderer = None
         self._viewer = None
         self._width, self._height = width, height
@@ -155,6 +149,7 @@ class QuadTrackEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
         state = QuadState(*(v.tolist() for v in state))
         self._task = initial_task_state(state.pos, speed, first, xp=scalar)
+        self._step_refused = None
         obs = reset_observation(self._point_list, self._n_points, state, self.config, speed, first, xp=scalar)
         info = {"trajectory": self.trajectory.name, "target_index": first, "tracking_error": 0.0}
         if self.config.task.reference_mode == "timed":
@@ -163,8 +158,8 @@ class QuadTrackEnv(gym.Env):
             params = options.get("domain_params")
             if params is None:
                 params = dr.draw_params(self.np_random.uniform(size=dr.N_DR_UNIFORMS), self._dr, xp=np)
-            elif not isinstance(params, dr.DRParams):
-                raise ValueError(f"reset option domain_params must be a DRParams, got {type(params).__name__}")
+            else:
+                params = dr.check_params(params, self._dr)
             dr_state = dr.initial_dr_state(params, self._dr, self.vehicle, xp=np)
             # Python numbers for the float path; the action queue stays a numpy array.
             self._dr_state = dr_state._replace(params=dr.DRParams(*(np.asarray(v).tolist() for v in params)),
@@ -191,8 +186,8 @@ class QuadTrackEnv(gym.Env):
         return clip_each([o + n for o, n in zip(obs, noise)], -OBS_BOUND, OBS_BOUND, xp=scalar)
 
     def step(self, action):
-        if self._task is None:
-            raise RuntimeError("call reset() before step()")
+        if self._step_refused:
+            raise RuntimeError(self._step_refused)
         if type(action) is np.ndarray and action.shape == (ACTION_SIZE,) and action.dtype.kind == "f":
             values = action.tolist()  # the common case, without a copy through numpy
         else:
@@ -208,6 +203,9 @@ class QuadTrackEnv(gym.Env):
         if self._dr is not None:
             obs = self._noisy(obs)
         self._task = task
+        if terminated or truncated:  # Gymnasium: stepping on after the end is undefined; refused here
+            self._step_refused = ("the episode has ended (terminated or truncated): call reset() before "
+                                  "stepping again")
         info = dict(zip(self._reward_keys, terms.values()))  # Python numbers throughout
         info.update(metrics)
         info["trajectory"] = self.trajectory.name

@@ -30,6 +30,16 @@ def check_reset_options(options, accepted: Sequence[str] = RESET_OPTIONS) -> dic
     return options
 
 
+def check_seed(seed) -> int | None:
+    """A reset seed by Gymnasium's rule, which the CPU env applies (``gymnasium.Env.reset``):
+    None or a Python int >= 0; else ``gymnasium.error.Error`` in one line (-1, 3.7, "5")."""
+    if seed is not None:
+        from gymnasium.utils.seeding import np_random
+
+        np_random(seed)  # raises on a bad seed
+    return seed
+
+
 def check_flyable(trajectory: trajectory_data.Trajectory, task: TaskConfig) -> trajectory_data.Trajectory:
     """The trajectory, or a ValueError saying why the task's rules make it unflyable."""
     reason = unflyable_reason(trajectory.points, task)
@@ -41,11 +51,14 @@ def check_flyable(trajectory: trajectory_data.Trajectory, task: TaskConfig) -> t
 def flyable_pool(spec: str | Sequence[str] | None, task: TaskConfig) -> tuple[list[str], dict[str, str]]:
     """(entries, skipped) for a selection (see :func:`quad_envs.dataset.resolve_trajectories`).
 
-    A trajectory named on its own (a dataset name or a CSV path) that the task cannot fly is
-    refused with the reason; one that only came with a tag ("all", a family, ...) is left out
-    of the pool and listed in ``skipped`` (name -> reason) with a warning. An empty pool is refused.
+    A trajectory named on its own (a dataset name or a CSV path, alone, in a list or in a ``+``
+    mix) that the task cannot fly is refused with the reason; one that only came with a tag
+    ("all", a family, ...) is left out of the pool and listed in ``skipped`` (name -> reason)
+    with a warning. An empty pool is refused.
     """
     items = [spec] if spec is None or isinstance(spec, (str, os.PathLike)) else list(spec)
+    items = [trajectory_data.path_spec(i) if isinstance(i, os.PathLike) else i for i in items]
+    items = [part for item in items for part in (trajectory_data.mix_parts(item) if isinstance(item, str) else [item])]
     entries: list[str] = []
     skipped: dict[str, str] = {}
     for item in items:
