@@ -36,7 +36,12 @@ The cascade, at every policy step:
    ``e_R = vee(R_d^T R - R^T R_d) / 2`` gives a desired angular acceleration
    ``alpha = -K_ATT e_R - K_RATE_DAMP omega``. The env's rate loop is
    ``tau = J Kp (omega_des - omega) + omega x J omega``, so the rate command producing
-   ``alpha`` is ``omega_des = omega + alpha / Kp``.
+   ``alpha`` is ``omega_des = omega + alpha / Kp``. The gains are angular accelerations, so
+   they hold for any vehicle whose rotors give what the rate loop may ask,
+   ``Kp * 2 max_body_rate`` (100 rad/s^2 by default; the built-in vehicles give 120 to 460,
+   ``VehicleParams.max_angular_accel``). A vehicle that gives less gets the loop slowed by
+   ``attitude_scale = sqrt(ratio)`` (``K_ATT`` times its square, ``K_RATE_DAMP`` times it: the
+   same damping at a bandwidth its rotors can give).
 5. **Thrust** ``m a . z_body``. Rates are divided by ``max_body_rate``, thrust mapped to
    [-1, 1] as the CTBR layer expects, and the action clipped.
 """
@@ -166,6 +171,7 @@ class BaselineController:
     rate_kp: np.ndarray  # (3,) the env's rate-loop gain
     max_body_rate: np.ndarray  # (3,) rad/s at action +-1
     layout: ObsLayout  # the env's observation layout (targets, scales)
+    attitude_scale: float = 1.0  # attitude-loop bandwidth factor, < 1 for a vehicle short of torque (module docstring)
     _memory: dict | None = field(default=None, init=False, repr=False)
 
     @classmethod
@@ -180,8 +186,10 @@ class BaselineController:
             raise ValueError(f"the baseline outputs CTBR actions; config.action_mode is {config.action_mode!r}")
         if config.task.n_targets < 2:
             raise ValueError("the baseline needs at least 2 targets in the observation")
-        vehicle = VehicleParams.from_model(model if model is not None else load_model(config.timing.sim_dt))
+        vehicle = VehicleParams.from_model(model if model is not None else load_model(config.timing.sim_dt, config.vehicle))
         t = config.task
+        asked = 2.0 * np.asarray(config.controller.kp[:2], float) * np.asarray(config.controller.max_body_rate[:2], float)
+        ratio = float(np.min(vehicle.max_angular_accel[:2] / asked))
         return cls(
             mass=vehicle.mass,
             gravity=vehicle.gravity,
@@ -190,6 +198,7 @@ class BaselineController:
             rate_kp=np.asarray(config.controller.kp, dtype=float),
             max_body_rate=np.asarray(config.controller.max_body_rate, dtype=float),
             layout=ObsLayout.from_task(t),
+            attitude_scale=min(1.0, float(np.sqrt(ratio))),
         )
 
     @property
@@ -327,7 +336,8 @@ class BaselineController:
         rot = quat_to_rotmat(quat, xp=np)
         err_mat = r_des.T @ rot - rot.T @ r_des
         e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
-        alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * e_rot - K_RATE_DAMP * ang_vel
+        k = self.attitude_scale
+        alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * (k * k) * e_rot - (K_RATE_DAMP * k) * ang_vel
         rate_des = ang_vel + alpha / self.rate_kp
 
         thrust = self.mass * float(acc @ rot[:, 2])

@@ -7,7 +7,7 @@ import warnings
 from typing import Sequence
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import PROG
-from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
+from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs, policy_vehicle, vehicle_mismatch
 from quad_envs.benchmark.evaluate import evaluate
 from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
@@ -72,6 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speeds", default="1,2,3,4,5,6",
                    help="timed mode: comma-separated commanded speeds, m/s; gives an agility table and, with "
                         "--plots, agility.png (default 1,2,3,4,5,6)")
+    p.add_argument("--vehicle", default="crazyflie", metavar="NAME|MJCF",
+                   help="the quadrotor flown: crazyflie, hummingbird, racer, or the path of your own MJCF in the "
+                        "convention of docs/env.md (default: crazyflie)")
+    p.add_argument("--allow-vehicle-mismatch", action="store_true",
+                   help="fly a policy file on another vehicle than the one it was trained on (refused otherwise); "
+                        "the result JSON records both")
     p.add_argument("--quiet", action="store_true", help="do not print the table")
     return p
 
@@ -127,14 +133,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         env_kwargs = {} if args.max_steps is None else {"max_steps": args.max_steps}
         if args.domain_randomization:
             env_kwargs["domain_randomization"] = args.domain_randomization
+        if args.vehicle != "crazyflie":
+            from quad_envs.task.model import load_model
+
+            load_model(vehicle=args.vehicle)  # a bad name or file fails here, in one line
+            env_kwargs["vehicle"] = args.vehicle
         policy, description = load_policy_spec(args.policy, make_config(**env_kwargs), args.trust_checkpoint)
+        mismatch = vehicle_mismatch(policy, args.vehicle)
+        if mismatch and not args.allow_vehicle_mismatch:
+            raise ValueError(mismatch)
+        vehicles = {} if policy_vehicle(policy) is None else {"policy_vehicle": policy_vehicle(policy)}
+        if args.vehicle != "crazyflie":
+            description = f"{description} on {args.vehicle}"
         if args.reference_mode == "timed":
-            return _agility(args, policy, description, specs, env_kwargs)
+            return _agility(args, policy, description, specs, env_kwargs, vehicles)
         results = evaluate(policy, specs, episodes=args.episodes, seed=args.seed, reset_noise=args.reset_noise,
-                           env_kwargs=env_kwargs)
+                           env_kwargs=env_kwargs, allow_vehicle_mismatch=args.allow_vehicle_mismatch)
         meta = {"policy": description, "trajectories": args.trajectories, "trajectory_files": list(args.trajectory_file),
                 "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
-                "max_steps": args.max_steps, "env_kwargs": {**policy_env_kwargs(policy), **env_kwargs}}
+                "max_steps": args.max_steps, "env_kwargs": {**policy_env_kwargs(policy), **env_kwargs}, **vehicles}
         table = to_markdown(results, title=f"QuadTrack benchmark: {description}")
         if args.domain_randomization:
             table += "\n" + robustness_markdown(
@@ -155,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _agility(args, policy, description, specs, env_kwargs) -> int:
+def _agility(args, policy, description, specs, env_kwargs, vehicles) -> int:
     from quad_envs.task.config import make_config
 
     speeds = parse_speeds(args.speeds)
@@ -163,12 +180,13 @@ def _agility(args, policy, description, specs, env_kwargs) -> int:
     for speed in speeds:
         kw = dict(env_kwargs, reference_mode="timed", reference_speed=speed)
         by_speed[speed] = evaluate(policy, specs, episodes=args.episodes, seed=args.seed,
-                                   reset_noise=args.reset_noise, env_kwargs=kw)
+                                   reset_noise=args.reset_noise, env_kwargs=kw,
+                                   allow_vehicle_mismatch=args.allow_vehicle_mismatch)
     table = agility_markdown(by_speed, f"Agility: {description}, timed reference")
     if args.json:
         rows = {f"{s:g}": [r.to_row() for r in rs] for s, rs in by_speed.items()}
         meta = {"policy": description, "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
-                **benchmark_meta([r for rs in by_speed.values() for r in rs])}
+                **benchmark_meta([r for rs in by_speed.values() for r in rs]), **vehicles}
         write_json_file(args.json, {"meta": meta, "policy": description, "reference_mode": "timed", "speeds": speeds,
                                     "reference_accel": make_config(**env_kwargs).task.reference_accel,
                                     "env_kwargs": env_kwargs, "results_by_speed": rows})

@@ -7,7 +7,7 @@ from typing import Any, Iterator, Mapping, NamedTuple
 import numpy as np
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import EpisodeResult, TrajectoryResult, polyline_distance
-from quad_envs.benchmark.policies import _check_action, load_policy_spec, policy_env_kwargs
+from quad_envs.benchmark.policies import _check_action, load_policy_spec, policy_env_kwargs, vehicle_mismatch
 from quad_envs.benchmark.provenance import config_dict
 from quad_envs.runtimes.pools import check_flyable, flyable_pool
 from quad_envs.task.config import make_config
@@ -123,7 +123,8 @@ def _run_episode(env, policy, spec: str, seed: int, name: str, validate: bool) -
 
 
 def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, reset_noise: float = 0.0,
-             env_kwargs: Mapping[str, Any] | None = None, trust_checkpoint: bool = False) -> list[TrajectoryResult]:
+             env_kwargs: Mapping[str, Any] | None = None, trust_checkpoint: bool = False,
+             allow_vehicle_mismatch: bool = False) -> list[TrajectoryResult]:
     """Fly ``policy`` on each trajectory for ``episodes`` episodes on the CPU env.
 
     Args:
@@ -141,6 +142,9 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
         env_kwargs: more keywords for :class:`quad_envs.runtimes.cpu_env.QuadTrackEnv` (e.g. ``max_steps``,
             ``config``); not ``trajectory``, ``trajectories`` or ``reset_noise``.
         trust_checkpoint: allow a ``.zip`` SB3 checkpoint (unpickled: only for trusted files).
+        allow_vehicle_mismatch: fly a policy file on another vehicle than the one its ``meta``
+            records (``env_kwargs["vehicle"]``, default crazyflie); refused with a ValueError
+            otherwise (see :func:`quad_envs.benchmark.policies.vehicle_mismatch`).
 
     Returns one :class:`TrajectoryResult` per trajectory, in order; ``.to_row()`` gives its
     JSON row, :func:`to_json` / :func:`to_markdown` / :func:`plot_results` the reports.
@@ -170,6 +174,9 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
     if not (isinstance(policy, str) and policy == "baseline"):  # the baseline is built from the env's config
         act, _ = load_policy_spec(policy, None, trust_checkpoint)
         env_kwargs = {**policy_env_kwargs(act), **env_kwargs}
+        problem = vehicle_mismatch(act, make_config(env_kwargs.get("config"), vehicle=env_kwargs.get("vehicle")).vehicle)
+        if problem and not allow_vehicle_mismatch:
+            raise ValueError(problem)
     results: list[TrajectoryResult] = []
     used: dict[str, int] = {}
     for spec, traj in zip(specs, loaded):

@@ -125,6 +125,37 @@ def policy_env_kwargs(policy) -> dict[str, Any]:
     return {k: env[k] for k in POLICY_ENV_KEYS if env.get(k) is not None}
 
 
+def policy_vehicle(policy) -> dict[str, str | None] | None:
+    """``{"name", "sha256"}`` of the vehicle a loaded policy was trained on, from its
+    ``meta["env"]`` (``vehicle``, ``vehicle_sha256``); a policy file that records none was trained
+    before vehicles existed, on the Crazyflie. None for a policy without ``meta`` (a callable,
+    the baseline: built for whatever vehicle it flies)."""
+    from quad_envs.task.model import DEFAULT_VEHICLE
+
+    meta = getattr(policy, "meta", None)
+    if not isinstance(meta, Mapping):
+        return None
+    env = meta.get("env") if isinstance(meta.get("env"), Mapping) else {}
+    return {"name": env.get("vehicle") or DEFAULT_VEHICLE, "sha256": env.get("vehicle_sha256")}
+
+
+def vehicle_mismatch(policy, vehicle: str) -> str | None:
+    """Why ``policy`` should not fly ``vehicle`` (another vehicle than it was trained on), or None.
+    Equal MJCF digests count as the same vehicle whatever their names; without a recorded digest
+    the names are compared."""
+    from quad_envs.task.model import vehicle_record
+
+    trained = policy_vehicle(policy)
+    if trained is None:
+        return None
+    flown = vehicle_record(vehicle)
+    same = trained["sha256"] == flown["sha256"] if trained["sha256"] else trained["name"] == flown["name"]
+    if same:
+        return None
+    return (f"the policy was trained on vehicle {trained['name']!r}, not {flown['name']!r}; "
+            "pass --allow-vehicle-mismatch to fly it anyway (the result then records both)")
+
+
 def _check_action(action, name: str) -> np.ndarray:
     arr = np.asarray(action, dtype=np.float64)
     if arr.shape != (ACTION_SIZE,):

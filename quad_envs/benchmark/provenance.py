@@ -56,13 +56,14 @@ def config_dict(config) -> dict[str, Any]:
     return json_safe(config)
 
 
-NEUTRAL_ADDITIONS = {"domain_randomization": None, "task.reference_mode": "waypoints", "task.reference_speed": 1.0,
+NEUTRAL_ADDITIONS = {"domain_randomization": None, "vehicle": "crazyflie", "task.reference_mode": "waypoints", "task.reference_speed": 1.0,
                      "task.reference_accel": 5.0, "task.observe_reference_mode": False}
 """Config fields added after v0 whose default leaves the v0 task as it was (off, or used only when
 switched on): left out of the fingerprint while they hold that value; any other default changes it.
 ``reference_accel`` acts only in the timed mode, an opt-in variant; adding it (2026-12-15) changed
 that mode's schedule, so timed results record it (``reference_accel`` in their JSON) and the
-leaderboard's were re-measured."""
+leaderboard's were re-measured. ``vehicle`` (2026-12-17) selects the MJCF; its default is the v0
+model, whose digest the fingerprint holds as ``model_sha256``."""
 
 
 def task_fingerprint() -> dict[str, str]:
@@ -112,11 +113,31 @@ def benchmark_meta(results) -> dict[str, Any]:
         "env_options": options[0] if options else {},
         "env_config": configs[0] if configs else None,
         "seeds": sorted({e.seed for r in results for e in r.episodes}),
+        "vehicle": vehicle_of_config(configs[0] if configs else None),
     }
     if any(o != options[0] for o in options) or any(c != configs[0] for c in configs):
         meta["env_options_by_trajectory"] = {r.name: o for r, o in zip(results, options)}
         meta["env_config_by_trajectory"] = {r.name: c for r, c in zip(results, configs)}
     return json_safe(meta)
+
+
+def vehicle_of_config(config: Mapping[str, Any] | None) -> dict[str, str]:
+    """``{"name", "sha256"}`` of the vehicle a result's env config flew (the default if it names none)."""
+    from quad_envs.task.model import DEFAULT_VEHICLE, vehicle_record
+
+    name = (config or {}).get("vehicle") or DEFAULT_VEHICLE
+    return vehicle_record(name)
+
+
+def result_vehicle(data: Mapping[str, Any]) -> str:
+    """The vehicle a loaded result JSON was flown on: ``meta.vehicle.name``, else ``crazyflie``
+    (results written before vehicles existed were all flown on it)."""
+    from quad_envs.task.model import DEFAULT_VEHICLE
+
+    meta = data.get("meta") if isinstance(data, Mapping) else None
+    vehicle = meta.get("vehicle") if isinstance(meta, Mapping) else None
+    name = vehicle.get("name") if isinstance(vehicle, Mapping) else None
+    return str(name) if name else DEFAULT_VEHICLE
 
 
 def result_version(data: Mapping[str, Any]) -> str:

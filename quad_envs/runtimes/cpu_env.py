@@ -82,7 +82,7 @@ class QuadTrackEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
-        self.model = load_model(self.config.timing.sim_dt)
+        self.model = load_model(self.config.timing.sim_dt, self.config.vehicle)
         self.data = mujoco.MjData(self.model)
         self.vehicle = VehicleParams.from_model(self.model)
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps

@@ -92,7 +92,7 @@ class MjxQuadTrack:
             raise ValueError(f"physics must be 'mjx' or 'rigid_body', got {physics!r}")
         self.physics_kind = physics
         self.config = make_config(config, **overrides)
-        self.model = load_model(self.config.timing.sim_dt)
+        self.model = load_model(self.config.timing.sim_dt, self.config.vehicle)
         self.vehicle = VehicleParams.from_model(self.model)
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.mjx_model = mjx.put_model(self.model)

@@ -190,10 +190,18 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     domain_randomization: object = None
     """None, "train", "eval" or a :class:`quad_envs.task.randomization.DRConfig`."""
+    vehicle: str = "crazyflie"
+    """The quadrotor flown: a built-in name ("crazyflie", "hummingbird", "racer"; see
+    :data:`quad_envs.task.model.VEHICLES`) or the path of a user's MJCF in the convention of
+    docs/env.md ("Vehicles"). Its constants are read from the model; the file is checked when
+    an env loads it."""
 
     def __post_init__(self):
         from quad_envs.task.randomization import resolve_dr
         from quad_envs.task.timed import speed_range
+
+        if not isinstance(self.vehicle, str) or not self.vehicle:
+            raise ValueError(f"vehicle must be a built-in name or the path of an MJCF file, got {self.vehicle!r}")
 
         if self.task.reference_mode not in REFERENCE_MODES:
             raise ValueError(f"reference_mode must be one of {REFERENCE_MODES}, got {self.task.reference_mode!r}")
@@ -250,6 +258,7 @@ def make_config(
     reference_speed=None,
     reference_accel: float | None = None,
     observe_reference_mode: bool | None = None,
+    vehicle=None,
 ) -> EnvConfig:
     """An EnvConfig from a base config and the env constructors' keyword shortcuts.
 
@@ -292,6 +301,8 @@ def make_config(
         task_changes["reference_accel"] = reference_accel
     if observe_reference_mode is not None:
         task_changes["observe_reference_mode"] = bool(observe_reference_mode)
+    if vehicle is not None:
+        cfg = dataclasses.replace(cfg, vehicle=str(vehicle))  # a pathlib.Path becomes its text
     if domain_randomization is not False:  # None switches it off
         cfg = dataclasses.replace(cfg, domain_randomization=domain_randomization)
     if task_changes:
