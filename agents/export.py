@@ -1,6 +1,14 @@
-"""Export an SB3 PPO checkpoint to a weights-only policy file (quad_envs.benchmark.policy_file).
+"""Export an SB3 PPO checkpoint to a weights-only policy file (quad_envs.benchmark.policy_file),
+or a policy to an ONNX model for deployment outside Python.
 
     quadtrack-train export RUN_DIR [--out policy.npz]
+    quadtrack-train export RUN_DIR_OR_POLICY.npz --format onnx [--out policy.onnx]
+
+The ONNX model (``pip install 'quadtrack[onnx]'``) takes ``obs`` (float32, [batch, obs_size]) and
+gives ``action`` (float32, [batch, 4]): the observation normalisation is inside it (computed in
+float64, as the policy file does), then the MLP (float32, the weights' precision) and the clip to
+[-1, 1]. Its ``metadata_props`` hold the policy file's ``meta`` as JSON under ``quadtrack_meta``
+(the vehicle, the observation layout).
 
 The checkpoint and its ``vecnormalize.pkl`` are unpickled, so they are loaded only when their
 SHA-256 is the one recorded in the run folder's ``checkpoint.json`` when the trainer wrote them
@@ -22,6 +30,7 @@ from quad_envs.agents.options import PROG, TrainOptions
 from quad_envs.agents.run_folder import (CHECKPOINT, POLICY, RUN_INFO, RunFolderError, read_json, read_verified,
                                          trusted_model_files)
 from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON
+from quad_envs.task.model import DEFAULT_VEHICLE, vehicle_record
 
 
 def policy_from_model(model, obs_rms=None, clip_obs: float = OBS_CLIP, epsilon: float = OBS_EPSILON,
@@ -83,6 +92,8 @@ def export_meta(model, opts: TrainOptions | None, run_id: str | None, checkpoint
         "reset_noise": opts.reset_noise if opts else None,
         "domain_randomization": opts.domain_randomization if opts else None,
         "backend": opts.backend if opts else None,
+        "vehicle": opts.vehicle if opts else DEFAULT_VEHICLE,
+        "vehicle_sha256": vehicle_record(opts.vehicle if opts else DEFAULT_VEHICLE)["sha256"],
     }
     source = {
         "algorithm": f"PPO (stable-baselines3 {stable_baselines3.__version__})",
@@ -96,11 +107,73 @@ def export_meta(model, opts: TrainOptions | None, run_id: str | None, checkpoint
     return {"env": env, "source": source}
 
 
-def export_checkpoint(checkpoint: Path, out: Path | None = None, vecnormalize: Path | None = None,
-                      trust_checkpoint: bool = False) -> Path:
-    """Write the weights-only policy of an SB3 checkpoint (a run folder or its checkpoint file);
-    returns the file written. RunFolderError if the files are not the ones the trainer recorded
-    and ``trust_checkpoint`` is off; nothing is unpickled then."""
+ONNX_OPSET = 17
+ONNX_META_KEY = "quadtrack_meta"
+_ONNX_ACTIVATIONS = {"elu": ("Elu", {"alpha": 1.0}), "tanh": ("Tanh", {}), "relu": ("Relu", {})}
+
+
+def onnx_model(policy):
+    """The :class:`quad_envs.benchmark.policy_file.MLPPolicy` as an ``onnx.ModelProto`` (built with
+    onnx.helper; no torch): obs -> normalisation -> MLP -> clip(-1, 1)."""
+    import json
+
+    import numpy as np
+    from onnx import TensorProto, checker, helper, numpy_helper
+
+    nodes, inits = [], []
+
+    def const(name, value, dtype):
+        inits.append(numpy_helper.from_array(np.asarray(value, dtype), name))
+        return name
+
+    nodes.append(helper.make_node("Cast", ["obs"], ["obs64"], to=TensorProto.DOUBLE))
+    h = "obs64"
+    if policy.obs_mean is not None:
+        std = np.sqrt(policy.obs_var + policy.obs_epsilon)
+        nodes += [helper.make_node("Sub", [h, const("obs_mean", policy.obs_mean, np.float64)], ["centred"]),
+                  helper.make_node("Div", ["centred", const("obs_std", std, np.float64)], ["scaled"]),
+                  helper.make_node("Clip", ["scaled", const("lo", -policy.obs_clip, np.float64),
+                                            const("hi", policy.obs_clip, np.float64)], ["normalised"])]
+        h = "normalised"
+    nodes.append(helper.make_node("Cast", [h], ["x0"], to=TensorProto.FLOAT))
+    h = "x0"
+    op, attrs = _ONNX_ACTIVATIONS[policy.activation]
+    last = len(policy.weights) - 1
+    for i, (w, b) in enumerate(zip(policy.weights, policy.biases)):
+        out = f"z{i}"
+        nodes.append(helper.make_node("Gemm", [h, const(f"w{i}", w, np.float32), const(f"b{i}", b, np.float32)],
+                                      [out], transB=1))
+        if i < last:
+            nodes.append(helper.make_node(op, [out], [f"h{i}"], **attrs))
+            h = f"h{i}"
+        else:
+            h = out
+    nodes.append(helper.make_node("Clip", [h, const("a_lo", -1.0, np.float32), const("a_hi", 1.0, np.float32)],
+                                  ["action"]))
+    graph = helper.make_graph(
+        nodes, "quadtrack_policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", policy.obs_size])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", policy.action_size])], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)],
+                              producer_name="quadtrack")
+    model.ir_version = 8  # opset 17's minimum: the widest range of runtimes loads it
+    helper.set_model_props(model, {ONNX_META_KEY: json.dumps(policy.meta, sort_keys=True)})
+    checker.check_model(model)
+    return model
+
+
+def write_onnx(policy, out: Path) -> Path:
+    """Write :func:`onnx_model` of ``policy`` atomically to ``out`` (.onnx)."""
+    from quad_envs._files import atomic_write
+
+    data = onnx_model(policy).SerializeToString()
+    return atomic_write(out, lambda f: f.write(data))
+
+
+def policy_of_checkpoint(checkpoint: Path, vecnormalize: Path | None = None, trust_checkpoint: bool = False):
+    """The :class:`quad_envs.benchmark.policy_file.MLPPolicy` of an SB3 checkpoint (a run folder or
+    its checkpoint file). RunFolderError if the files are not the ones the trainer recorded and
+    ``trust_checkpoint`` is off; nothing is unpickled then."""
     from stable_baselines3 import PPO
 
     checkpoint = Path(checkpoint)
@@ -123,7 +196,16 @@ def export_checkpoint(checkpoint: Path, out: Path | None = None, vecnormalize: P
         except (RunFolderError, TypeError):
             opts = None
     meta = export_meta(model, opts, folder.resolve().name, str(zip_path))
-    policy = policy_from_model(model, *normalisation_of(vecnorm), meta=meta)
+    return policy_from_model(model, *normalisation_of(vecnorm), meta=meta)
+
+
+def export_checkpoint(checkpoint: Path, out: Path | None = None, vecnormalize: Path | None = None,
+                      trust_checkpoint: bool = False) -> Path:
+    """Write the weights-only policy of an SB3 checkpoint (see :func:`policy_of_checkpoint`);
+    returns the file written (default: policy.npz beside the checkpoint)."""
+    checkpoint = Path(checkpoint)
+    folder = (checkpoint if checkpoint.is_dir() else checkpoint.parent)
+    policy = policy_of_checkpoint(checkpoint, vecnormalize, trust_checkpoint)
     return policy.save(out if out is not None else folder / POLICY)
 
 
@@ -135,8 +217,13 @@ def build_export_parser() -> argparse.ArgumentParser:
         "recorded in the run folder's checkpoint.json are unpickled, unless --trust-checkpoint.",
     )
     p.add_argument("checkpoint", type=Path, metavar="CHECKPOINT",
-                   help="a run folder or its checkpoint.zip (or checkpoint.prev.zip)")
-    p.add_argument("--out", type=Path, default=None, help="policy file to write, .npz (default: policy.npz beside the checkpoint)")
+                   help="a run folder or its checkpoint.zip (or checkpoint.prev.zip); with --format onnx also a "
+                        ".npz policy file (a JAX run's policy.npz, a shipped policy)")
+    p.add_argument("--format", choices=("npz", "onnx"), default="npz",
+                   help="npz: the weights-only policy file; onnx: an ONNX model with the observation normalisation "
+                        "inside (needs pip install 'quadtrack[onnx]') (default: npz)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="file to write, .npz or .onnx (default: policy.npz / policy.onnx beside the checkpoint)")
     p.add_argument("--vecnormalize", type=Path, default=None,
                    help="VecNormalize statistics (default: vecnormalize.pkl beside the checkpoint)")
     p.add_argument("--trust-checkpoint", action="store_true",
@@ -145,9 +232,41 @@ def build_export_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _run_onnx_export(args, parser) -> int:
+    from quad_envs.benchmark.policy_file import PolicyFileError, load_policy
+
+    try:
+        import onnx  # noqa: F401
+    except ImportError:
+        parser.error("--format onnx needs the onnx package: pip install 'quadtrack[onnx]'")
+    if args.out is not None and args.out.suffix != ".onnx":
+        parser.error(f"--out must end in .onnx with --format onnx, got {args.out}")
+    source = args.checkpoint
+    folder = source if source.is_dir() else source.parent
+    try:
+        if source.suffix == ".npz" or (source.is_dir() and not (source / CHECKPOINT).is_file()
+                                       and (source / POLICY).is_file()):
+            path = source / POLICY if source.is_dir() else source
+            if not path.is_file():
+                parser.error(f"policy file not found: {path}")
+            policy = load_policy(path)
+        else:
+            zip_path = source / CHECKPOINT if source.is_dir() else source
+            if not zip_path.is_file():
+                parser.error(f"checkpoint not found: {zip_path} (nor a {POLICY} beside it)")
+            policy = policy_of_checkpoint(zip_path, args.vecnormalize, args.trust_checkpoint)
+    except (RunFolderError, PolicyFileError) as exc:
+        parser.error(" ".join(str(exc).split()))
+    out = write_onnx(policy, args.out if args.out is not None else folder / "policy.onnx")
+    print(f"[{PROG}] wrote {out} ({out.stat().st_size / 1024:.0f} KiB)")
+    return 0
+
+
 def run_export(argv: Sequence[str]) -> int:
     parser = build_export_parser()
     args = parser.parse_args(argv)
+    if args.format == "onnx":
+        return _run_onnx_export(args, parser)
     zip_path = args.checkpoint / CHECKPOINT if args.checkpoint.is_dir() else args.checkpoint
     if not zip_path.is_file():
         parser.error(f"checkpoint not found: {zip_path}")
@@ -167,4 +286,4 @@ def run_export(argv: Sequence[str]) -> int:
 
 
 __all__ = ["build_export_parser", "export_checkpoint", "export_meta", "n_targets_of", "normalisation_of",
-           "policy_from_model", "run_export"]
+           "onnx_model", "policy_from_model", "policy_of_checkpoint", "run_export", "write_onnx"]

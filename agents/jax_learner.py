@@ -29,13 +29,14 @@ from quad_envs._files import atomic_write, sha256_file, write_json
 from quad_envs.agents.ppo_jax import PPO, PPOSettings, Runner, to_policy
 from quad_envs.agents.options import DEFAULT_TIMED_SPEEDS
 from quad_envs.agents.run_folder import CHECKPOINT_INFO, POLICY, RUN_INFO, versions
+from quad_envs.task.model import vehicle_record
 
 CHECKPOINT = "jax_checkpoint.npz"
 PROGRESS = "progress.csv"
 ENV_KEYS = ("action_mode", "reward_variant", "reset_noise", "random_start", "random_start_speed", "stall_steps",
             "capture_radius",
             "observe_previous_target", "end_on_completion",
-            "n_targets", "max_steps", "domain_randomization")
+            "n_targets", "max_steps", "domain_randomization", "vehicle")
 """Options passed to the env when present (None keeps the env default)."""
 
 
@@ -298,6 +299,8 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None) -
     meta["env"]["action_mode"] = env.config.action_mode
     meta["env"]["observe_previous_target"] = env.config.task.observe_previous_target
     meta["env"]["observe_reference_mode"] = env.config.task.observe_reference_mode
+    meta["env"]["vehicle"] = env.config.vehicle
+    meta["env"]["vehicle_sha256"] = vehicle_record(env.config.vehicle)["sha256"]
     meta["env"]["timed_fraction"] = float(_get(options, "timed_fraction", 0.0))
     meta["env"]["timed_speeds"] = list(_get(options, "timed_speeds", DEFAULT_TIMED_SPEEDS))
     to_policy(runner.params, runner.obs_stats, s, meta).save(out / POLICY)

@@ -67,6 +67,17 @@ def dr_ranges(text: str) -> str | None:
     return text
 
 
+def vehicle_spec(text: str) -> str:
+    """--vehicle: a built-in vehicle name or the path of an MJCF that passes the convention check."""
+    from quad_envs.task.model import load_model
+
+    try:
+        load_model(vehicle=text)
+    except ValueError as exc:  # VehicleModelError: one line naming the file and the fault
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def unit_float(text: str) -> float:
     value = positive_float(text)
     if value > 1:
@@ -170,6 +181,11 @@ class TrainOptions:
     """trajectory pool drawn from at each reset: a name, a tag (train, common, held_out, all, a family),
     comma-separated names, procedural (a new random path at every reset) or a mix joined by + such as
     train+procedural (half the resets procedural) (train: one universal policy)"""
+    vehicle: str = _opt("crazyflie", "environment", type=vehicle_spec, metavar="NAME|MJCF")
+    """the quadrotor trained on: crazyflie (the Crazyflie 2.x of the reference), hummingbird (AscTec Hummingbird,
+    RotorS / OmniDrones parameters), racer (Agilicious-class racer, thrust-to-weight 4.6), or the path of your own
+    MJCF in the convention of docs/env.md; the policy file records it and quadtrack-bench flies it only on that
+    vehicle"""
     reward_variant: str = _opt("report", "environment", choices=("report", "reference_code", "shaped"))
     """reward of the report (eqs. 3-7), of the reference code, or QuadTrack's shaped one"""
     action_mode: str = _opt("ctbr", "environment", choices=("ctbr", "rotor_thrust", "body_torque"))

@@ -28,6 +28,7 @@ def env_options(opts: TrainOptions) -> dict:
                 stall_steps=opts.stall_steps, capture_radius=opts.capture_radius,
                 observe_previous_target=bool(opts.observe_previous_target),
                 end_on_completion=bool(opts.end_on_completion), domain_randomization=opts.domain_randomization,
+                vehicle=opts.vehicle,
                 **({"reward_scales": dict(opts.reward_scales)} if opts.reward_scales else {}))
 
 

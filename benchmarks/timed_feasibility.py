@@ -3,10 +3,12 @@ takes at each commanded speed against the most the MJCF's rotors give.
 
     python benchmarks/timed_feasibility.py                       # common 14 at 2 and 4 m/s
     python benchmarks/timed_feasibility.py --speeds 1,2,3,4 --json out.json
+    python benchmarks/timed_feasibility.py --vehicle racer --speeds 1,2,3,4,5,6
 
 Flying a curve of curvature kappa at speed v takes v^2 kappa sideways; at constant height the
-rotors give at most sqrt((4 f_max / m)^2 - g^2) (19.1 m/s^2 for the shipped model, thrust to
-weight 2.18), less whatever attitude control needs. The curvature is the dataset's
+rotors give at most sqrt((4 f_max / m)^2 - g^2) (``VehicleParams.max_sideways_accel``: 19.1 m/s^2
+for the Crazyflie, thrust to weight 2.18; 32.1 for the hummingbird, 3.42; 44.2 for the racer,
+4.61), less whatever attitude control needs. The curvature is the dataset's
 ``curvature_profile`` (resampled every 0.1 m, smoothed over 0.1 m). Where a path takes more,
 no controller stays on it: it flies a wider arc, off the scheduled point.
 """
@@ -22,13 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from quad_envs import trajectories
-from quad_envs.task.model import VehicleParams, load_model
+from quad_envs.task.model import DEFAULT_VEHICLE, VehicleParams, load_model
 
 
 def max_sideways_accel(vehicle: VehicleParams) -> float:
     """Largest horizontal acceleration at constant height, all rotors at their limit (m/s^2)."""
-    a_thrust = vehicle.max_total_thrust / vehicle.mass
-    return math.sqrt(max(a_thrust**2 - vehicle.gravity**2, 0.0))
+    return vehicle.max_sideways_accel
 
 
 def feasibility(name: str, speeds, a_max: float) -> dict:
@@ -48,6 +49,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--trajectories", default="common", help="a tag or comma-separated names (default: common)")
     p.add_argument("--speeds", default="2,4", help="comma-separated speeds, m/s (default: 2,4)")
+    p.add_argument("--vehicle", default=DEFAULT_VEHICLE, metavar="NAME|MJCF",
+                   help="crazyflie, hummingbird, racer or the path of an MJCF (default: crazyflie)")
     p.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = p.parse_args(argv)
     try:
@@ -60,10 +63,13 @@ def main(argv=None) -> int:
         names = trajectories.resolve_trajectories(args.trajectories.split(","))
     except (KeyError, ValueError, FileNotFoundError) as exc:
         p.error(f"--trajectories {args.trajectories!r}: {exc}")
-    vehicle = VehicleParams.from_model(load_model())
+    try:
+        vehicle = VehicleParams.from_model(load_model(vehicle=args.vehicle))
+    except ValueError as exc:
+        p.error(f"--vehicle: {exc}")
     a_max = max_sideways_accel(vehicle)
     rows = [feasibility(n, speeds, a_max) for n in names]
-    print(f"most sideways acceleration at constant height: {a_max:.1f} m/s^2 "
+    print(f"vehicle {args.vehicle}: most sideways acceleration at constant height: {a_max:.1f} m/s^2 "
           f"(thrust to weight {vehicle.max_total_thrust / vehicle.hover_thrust:.2f})\n")
     head = " | ".join(f"{v:g} m/s: most needed, share over" for v in speeds)
     print(f"| trajectory | length m | {head} |")
@@ -77,7 +83,8 @@ def main(argv=None) -> int:
         print(f"\n{v:g} m/s: {len(ok)}/{len(rows)} within the limit everywhere: {', '.join(ok)}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"max_sideways_accel": a_max, "speeds": speeds, "rows": rows}, indent=2) + "\n")
+        args.json.write_text(json.dumps({"vehicle": args.vehicle, "thrust_to_weight": vehicle.thrust_to_weight,
+                                         "max_sideways_accel": a_max, "speeds": speeds, "rows": rows}, indent=2) + "\n")
     return 0
 
 

@@ -17,8 +17,9 @@ from typing import Any, Mapping, Sequence
 
 from quad_envs import dataset as trajectory_data
 from quad_envs._files import atomic_write_text
-from quad_envs.benchmark.provenance import result_version
+from quad_envs.benchmark.provenance import result_vehicle, result_version
 from quad_envs.benchmark.results import PROG
+from quad_envs.task.model import DEFAULT_VEHICLE
 
 ENTRY_FILE = "entry.json"
 RESULT_SETS = ("common", "held_out", "dr", "timed")
@@ -102,12 +103,13 @@ def compare_markdown(paths: Sequence[str], allow_mixed: bool = False) -> str:
     """One row per result file: policy, version, set, mean error, Table II wins, completion, speed."""
     loaded = [(str(p), load_result(p)) for p in paths]
     versions = check_versions(loaded, allow_mixed)
-    lines = ["| result | policy | benchmark | trajectories (set digest) | mean error (cm) | beats Table II "
-             "| completion | mean speed (m/s) |", "| --- | --- | --- | --- | ---: | ---: | ---: | ---: |"]
+    lines = ["| result | policy | vehicle | benchmark | trajectories (set digest) | mean error (cm) | beats Table II "
+             "| completion | mean speed (m/s) |", "| --- | --- | --- | --- | --- | ---: | ---: | ---: | ---: |"]
     for label, data in loaded:
         meta, s = data["meta"], data["summary"]
         digest = (meta.get("trajectory_set") or {}).get("sha256")
-        lines.append(f"| {label} | {meta.get('policy', '?')} | {result_version(data)} | {s.get('n_trajectories')} "
+        lines.append(f"| {label} | {meta.get('policy', '?')} | {result_vehicle(data)} | {result_version(data)} | "
+                     f"{s.get('n_trajectories')} "
                      f"({digest[:12] if digest else 'no digest'}) | {_fmt(s.get('mean_cm'))} | "
                      f"{s.get('beats_table_ii') or NOT_MEASURED} | {_pct(s.get('completion_rate'))} | "
                      f"{_fmt(_mean_speed(data))} |")
@@ -116,6 +118,8 @@ def compare_markdown(paths: Sequence[str], allow_mixed: bool = False) -> str:
     digests = {(d["meta"].get("trajectory_set") or {}).get("sha256") for _, d in loaded}
     if len(digests) > 1:
         lines += ["", "The rows were measured on different trajectory sets (digests differ)."]
+    if len({result_vehicle(d) for _, d in loaded}) > 1:
+        lines += ["", "The rows were flown on different vehicles."]
     return "\n".join(lines) + "\n"
 
 
@@ -147,6 +151,10 @@ def load_entries(folder) -> list[dict[str, Any]]:
             flown = [r["name"] for r in common["rows"]]
             if sorted(flown) != sorted(trajectory_data.names("common")):
                 raise ValueError(f"{file}: results.common must cover the 14 common trajectories, got {flown}")
+        vehicles = {result_vehicle(d) for d in entry["loaded"].values()}
+        if len(vehicles) > 1:
+            raise ValueError(f"{file}: its result files were flown on different vehicles {sorted(vehicles)}")
+        entry["vehicle"] = vehicles.pop() if vehicles else entry.get("vehicle", DEFAULT_VEHICLE)
         entry["folder"] = file.parent.name
         entries.append(entry)
     return entries
@@ -168,7 +176,9 @@ def _budget(entry: Mapping) -> tuple[str, str]:
 def _sort_key(entry):
     s = entry["loaded"].get("common", {}).get("summary", {})
     placeholder = entry.get("status") == "placeholder"
-    return (placeholder, -(s.get("completion_rate") or 0.0), s.get("mean_cm") or float("inf"), entry["name"])
+    vehicle = entry["vehicle"]
+    return (vehicle != DEFAULT_VEHICLE, vehicle, placeholder, -(s.get("completion_rate") or 0.0),
+            s.get("mean_cm") or float("inf"), entry["name"])
 
 
 def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> str:
@@ -183,15 +193,18 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
         "do not edit by hand. -->",
         "",
         "Common 14 = the trajectories of the report's Table II (1 episode each, seed 0, default env). Rows are "
-        "ordered by completion on them, then mean tracking error. `n/m` = not measured. How each entry was "
+        "grouped by vehicle (the default crazyflie first; `quadtrack-bench --vehicle`, docs/env.md) and ranked "
+        "within it by completion on them, then mean tracking error. `n/m` = not measured. How each entry was "
         "made (commands, budget, hardware, wall-clock) is in its `entry.json`; how to add one: docs/benchmark.md.",
         "",
-        "| # | entry | mean error, common 14 (cm) | beats Table II | completion | mean speed (m/s) "
+        "| # | entry | vehicle | mean error, common 14 (cm) | beats Table II | completion | mean speed (m/s) "
         "| held-out completion | DR-eval completion | timed mode (completion, error cm) | training env steps "
         "| training wall-clock | hardware | benchmark |",
-        "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |",
+        "| ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |",
     ]
-    for rank, e in enumerate(entries, 1):
+    ranks: dict[str, int] = {}
+    for e in entries:
+        rank = ranks[e["vehicle"]] = ranks.get(e["vehicle"], 0) + 1
         common, held, dr, timed = (e["loaded"].get(k) for k in RESULT_SETS)
         cs = (common or {}).get("summary", {})
         steps, seconds = _budget(e)
@@ -199,7 +212,7 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
         version = ", ".join(sorted({result_version(d) for d in e["loaded"].values()})) or NOT_MEASURED
         name = e["name"] + (" *(place held: to be added)*" if e.get("status") == "placeholder" else "")
         lines.append(
-            f"| {rank} | {name} | {_fmt(cs.get('mean_cm'))} | {cs.get('beats_table_ii') or NOT_MEASURED} | "
+            f"| {rank} | {name} | {e['vehicle']} | {_fmt(cs.get('mean_cm'))} | {cs.get('beats_table_ii') or NOT_MEASURED} | "
             f"{_pct(cs.get('completion_rate'))} | {_fmt(_mean_speed(common) if common else None)} | "
             f"{_of(held)} | "
             f"{_pct((dr or {}).get('summary', {}).get('completion_rate'))} | {timed_cell} | {steps} | {seconds} | "

@@ -90,9 +90,11 @@ class ControllerConfig:
     about 57 deg/s; 10 rad/s roll/pitch (Crazyflie firmware allows ~12.5) lets the drone
     bank into 2-3 m/s turns within 0.1-0.2 s, yaw needs less."""
     body_torque_limit: float = 0.005
-    """``body_torque`` mode: torque in N m for an action of +-1 (reference code)."""
+    """``body_torque`` mode: torque in N m for an action of +-1 (reference code), on the default
+    vehicle; other vehicles scale it by their mean inertia over the Crazyflie's."""
     body_thrust_limit: float = 2.0
-    """``body_torque`` mode: collective thrust in N for an action of +1 (reference code)."""
+    """``body_torque`` mode: collective thrust in N for an action of +1 (reference code), on the
+    default vehicle; other vehicles scale it by their mass over the Crazyflie's."""
 
 
 @dataclass(frozen=True)

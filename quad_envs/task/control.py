@@ -206,6 +206,19 @@ class CTBRController:
         return np.array([0.0, 0.0, 0.0, a_thrust])
 
 
+def body_wrench_limits(config: EnvConfig, vehicle: VehicleParams) -> tuple[float, float]:
+    """The ``body_torque`` mode's (torque N m, thrust N) at an action of 1: the config's limits,
+    given for the default vehicle (the reference code's Crazyflie), times the vehicle's mean
+    principal inertia and mass over the default's (exactly the config's on the default)."""
+    from quad_envs.task.model import default_vehicle
+
+    ref = default_vehicle()
+    tau, thrust = float(config.controller.body_torque_limit), float(config.controller.body_thrust_limit)
+    j_ratio = float(np.mean(vehicle.inertia)) / float(np.mean(ref.inertia))
+    m_ratio = float(vehicle.mass) / float(ref.mass)
+    return (tau if j_ratio == 1.0 else tau * j_ratio), (thrust if m_ratio == 1.0 else thrust * m_ratio)
+
+
 class Actuation(NamedTuple):
     """An action mode on components, in two stages (see :func:`make_actuation_parts`)."""
 
@@ -248,8 +261,8 @@ def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Actuation
             return ctrl, [*drag_force_parts(state.vel, k_drag), zero, zero, zero]
 
     else:  # body_torque: the reference code's direct body wrench, bypassing the rotors
-        tau_lim = float(config.controller.body_torque_limit)
-        half_thrust_lim = 0.5 * float(config.controller.body_thrust_limit)
+        tau_lim, thrust_lim = body_wrench_limits(config, vehicle)
+        half_thrust_lim = 0.5 * thrust_lim
 
         def decode(action):
             return action[0] * tau_lim, action[1] * tau_lim, action[2] * tau_lim, (action[3] + 1.0) * half_thrust_lim

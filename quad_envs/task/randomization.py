@@ -11,6 +11,10 @@ that evaluation measures robustness beyond training) or a :class:`DRConfig`. Per
 - observation noise (Gaussian, std per part: position, velocity, attitude, body rates);
 - a constant external force (wind) and a push of ``push_steps`` policy steps at a random step.
 
+Scales, motor lag, delay and noise mean the same on every vehicle. The forces (``wind_force``,
+``push_force``) are given for the default vehicle (the Crazyflie's 0.028 kg) and applied times
+``vehicle.mass / default mass``: the same acceleration on any vehicle (:func:`force_scale`).
+
 The physics is one pure function, :func:`make_randomized_actuation_parts` (written on
 components, :mod:`quad_envs.task.xp`), called by the CPU env on Python floats and by the MJX
 env on JAX arrays (through the array form :func:`make_randomized_actuation`): rotor thrusts pass through the motor lag to the actuators, and one
@@ -186,12 +190,21 @@ def delayed_action(action, dr: DRState, *, xp):
     return applied, dr._replace(queue=history[:-1])
 
 
+def force_scale(vehicle) -> float:
+    """What the DR forces (given for the default vehicle) are multiplied by on ``vehicle``:
+    its mass over the default vehicle's (exactly 1.0 on the default)."""
+    from quad_envs.task.model import default_vehicle
+
+    return float(vehicle.mass) / float(default_vehicle().mass)
+
+
 def make_randomized_actuation_parts(actuation: Actuation, cfg: DRConfig, k_drag: float, vehicle,
                                    sim_dt: float) -> Callable:
     """Wrap ``actuation.apply`` (from :func:`quad_envs.task.control.make_actuation_parts`) on
     components: ``(command, state, dr, step, *, xp) -> ((ctrl, xfrc), new DRState)``, ``step``
     the policy step; ``dr.params`` and ``dr.motor`` hold numbers or arrays."""
     apply = actuation.apply
+    k_force = force_scale(vehicle)
     torque_rows = [[float(x) for x in row] for row in vehicle.mixer[:3]]
     push_steps = int(cfg.push_steps)
     new = tuple.__new__
@@ -215,8 +228,10 @@ def make_randomized_actuation_parts(actuation: Actuation, cfg: DRConfig, k_drag:
         drag = drag_force_parts(state.vel, k_drag)
         ds, ts, ms, js = p.drag_scale - 1.0, p.thrust_scale, p.mass_scale, p.inertia_scale
         # xfrc holds the nominal drag (and the body_torque mode's wrench), world frame.
-        force = [(ts * f_rotor[i] + (xfrc[i] + ds * drag[i] + (wind[i] + push_on * push[i]))) / ms - f_rotor[i]
-                 for i in range(3)]
+        external = [wind[i] + push_on * push[i] for i in range(3)]
+        if k_force != 1.0:
+            external = [k_force * e for e in external]
+        force = [(ts * f_rotor[i] + (xfrc[i] + ds * drag[i] + external[i])) / ms - f_rotor[i] for i in range(3)]
         torque = [(ts * tau_rotor[i] + xfrc[3 + i]) / js - tau_rotor[i] for i in range(3)]
         return (motor, force + torque), new(DRState, (p, xp.stack(motor, axis=-1), dr.queue))
 
