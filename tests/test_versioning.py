@@ -110,7 +110,7 @@ def test_compare_refuses_mixed_versions_unless_asked(result_json, tmp_path, caps
     old.write_text(json.dumps(unversioned))
 
     assert bench.main(["compare", str(result_json), str(result_json)]) == 0
-    assert "| hover | v0 | 1 (" in capsys.readouterr().out
+    assert "| hover | crazyflie | v0 | 1 (" in capsys.readouterr().out  # results before vehicles: crazyflie
     for bad in (v1, old):
         assert bench.main(["compare", str(result_json), str(bad)]) == 2
         err = capsys.readouterr().err
@@ -118,7 +118,7 @@ def test_compare_refuses_mixed_versions_unless_asked(result_json, tmp_path, caps
     assert "unversioned" in err
     assert bench.main(["compare", str(result_json), str(v1), "--allow-mixed-versions"]) == 0
     out = capsys.readouterr().out
-    assert "| hover | v1 |" in out and "Mixed benchmark versions (v0, v1)" in out
+    assert "| hover | crazyflie | v1 |" in out and "Mixed benchmark versions (v0, v1)" in out
 
 
 def test_compare_bad_file_is_one_line(tmp_path, capsys):
