@@ -10,6 +10,10 @@ description stored as bytes under ``meta``. Format ``quadtrack-policy-v1``::
 
 Acting: x = clip((obs - mean) / sqrt(var + eps), -clip, clip); h = act(W h + b) ...;
 action = clip(W_last h + b_last, -1, 1). No SB3, torch or unpickling needed.
+
+``env.vehicle`` and ``env.vehicle_sha256`` name the vehicle trained on and the digest of its
+MJCF (a file without them is a Crazyflie policy); ``quadtrack-bench`` flies it on no other
+vehicle unless ``--allow-vehicle-mismatch``.
 """
 
 from __future__ import annotations
@@ -199,6 +203,8 @@ _ENV_SCHEMA = {
     "n_targets": (lambda v: v is None or _positive_int(v), "null or an integer >= 1"),
     "observe_previous_target": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
     "observe_reference_mode": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
+    "vehicle": (lambda v: v is None or (isinstance(v, str) and bool(v)), "null or a vehicle name / MJCF path"),
+    "vehicle_sha256": (lambda v: v is None or (isinstance(v, str) and len(v) == 64), "null or a SHA-256 hex digest"),
 }
 
 

@@ -48,7 +48,7 @@ def check_action(action) -> np.ndarray:
 
 
 class QuadTrackEnv(gym.Env):
-    """Follow a 3D waypoint trajectory with a Crazyflie-class quadrotor.
+    """Follow a 3D waypoint trajectory with a quadrotor (the Crazyflie by default).
 
     Args:
         trajectory: fix one trajectory (dataset name or CSV path) for every episode.
@@ -61,7 +61,8 @@ class QuadTrackEnv(gym.Env):
             "shaped"), ``max_steps``, ``n_targets``, ``reset_noise``,
             ``observe_previous_target``, ``end_on_completion``, ``domain_randomization`` (None,
             "train", "eval", a DRConfig), ``reference_mode`` ("waypoints", "timed"),
-            ``reference_speed`` (m/s or a (lo, hi) range).
+            ``reference_speed`` (m/s or a (lo, hi) range), ``vehicle`` ("crazyflie",
+            "hummingbird", "racer" or the path of an MJCF; docs/env.md, "Vehicles").
         render_mode: None, "rgb_array" (off-screen) or "human" (MuJoCo viewer).
     """
 
