@@ -14,6 +14,10 @@ env = gym.make("QuadTrack-v0", trajectory="circle")
 obs, info = env.reset(seed=0)
 assert obs.shape == (19,), obs.shape
 assert len(trajectories.names()) >= 36
+# every built-in vehicle ships beside the default one and loads
+assert {model.model_path(v).parent for v in model.VEHICLES} == {model.model_path().parent}
+for v in model.VEHICLES:
+    model.VehicleParams.from_model(model.load_model(vehicle=v))
 print(quad_envs.__file__)
 print(model.model_path())
 """

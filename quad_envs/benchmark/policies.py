@@ -152,8 +152,9 @@ def vehicle_mismatch(policy, vehicle: str) -> str | None:
     same = trained["sha256"] == flown["sha256"] if trained["sha256"] else trained["name"] == flown["name"]
     if same:
         return None
-    return (f"the policy was trained on vehicle {trained['name']!r}, not {flown['name']!r}; "
-            "pass --allow-vehicle-mismatch to fly it anyway (the result then records both)")
+    return (f"the policy was trained on vehicle {trained['name']!r}, not {flown['name']!r}; fly it on its own with "
+            f"--vehicle {trained['name']}, or pass --allow-vehicle-mismatch to fly it anyway (the result then "
+            "records both)")
 
 
 def _check_action(action, name: str) -> np.ndarray:
