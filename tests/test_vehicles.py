@@ -339,3 +339,23 @@ def test_the_minimal_example_of_docs_env_md_is_a_valid_vehicle(tmp_path):
     for _ in range(20):
         *_, terminated, _, _ = env.step(hover)
     assert not terminated and abs(env.state().pos[2] - 1.0) < 1e-3
+
+
+def test_timed_feasibility_gives_each_vehicle_its_own_frontier(tmp_path):
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "timed_feasibility.py"
+    flyable = {}
+    for vehicle in BUILT_IN:
+        out = tmp_path / f"{vehicle}.json"
+        subprocess.run([sys.executable, str(script), "--vehicle", vehicle, "--speeds", "4,6", "--json", str(out)],
+                       check=True, capture_output=True)
+        report = json.loads(out.read_text())
+        assert report["vehicle"] == vehicle and report["max_sideways_accel"] == pytest.approx(
+            params(vehicle).max_sideways_accel)
+        flyable[vehicle] = [sum(r[s]["share_over_limit"] == 0.0 for r in report["rows"]) for s in ("4", "6")]
+    assert flyable["crazyflie"] == [5, 3]  # docs/env.md's frontier table
+    assert flyable["racer"] == [8, 5] and flyable["hummingbird"][0] == 6
+    bad = subprocess.run([sys.executable, str(script), "--vehicle", "f16"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "unknown vehicle 'f16'" in bad.stderr
