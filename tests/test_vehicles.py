@@ -68,6 +68,14 @@ def test_a_vehicle_name_reaches_every_env_class_and_the_vector_envs():
                        vehicle="racer")
     assert vec.unwrapped.batch.env.vehicle.mass == params("racer").mass
     vec.close()
+    from quad_envs.runtimes.mjx_batch import MjxBatch
+
+    batch = MjxBatch(2, trajectories=["circle"], vehicle="hummingbird")
+    assert batch.config.vehicle == "hummingbird" and batch.env.vehicle.f_max == params("hummingbird").f_max
+    pytest.importorskip("stable_baselines3")  # last: the checks above ran
+    from quad_envs.runtimes.sb3_vec_env import make_sb3_vec_env
+
+    assert make_sb3_vec_env(2, trajectories=["circle"], vehicle="racer").batch.env.vehicle.mass == 0.752
 
 
 # ---------------------------------------------------------------------------- a user's MJCF
