@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_envs import trajectories
+from quad_envs.benchmark.variants import sideways_demand
 from quad_envs.task.model import DEFAULT_VEHICLE, VehicleParams, load_model
 
 
@@ -35,13 +36,12 @@ def max_sideways_accel(vehicle: VehicleParams) -> float:
 def feasibility(name: str, speeds, a_max: float) -> dict:
     """Per speed: the largest sideways acceleration the path takes and the share of its length
     that takes more than ``a_max``."""
-    s, kappa = trajectories.curvature_profile(trajectories.load(name).points)
-    weights = np.gradient(s) if len(s) > 1 else np.ones_like(s)
-    row = {"name": name, "length_m": float(trajectories.load(name).length), "max_curvature": float(kappa.max())}
+    traj = trajectories.load(name)
+    _, kappa = trajectories.curvature_profile(traj.points)
+    row = {"name": name, "length_m": float(traj.length), "max_curvature": float(kappa.max())}
     for v in speeds:
-        a = v * v * kappa
-        row[f"{v:g}"] = {"max_accel": float(a.max()),
-                         "share_over_limit": float(weights[a > a_max].sum() / weights.sum())}
+        most, share = sideways_demand(traj.points, v, a_max)
+        row[f"{v:g}"] = {"max_accel": most, "share_over_limit": share}
     return row
 
 

@@ -367,3 +367,17 @@ def test_timed_feasibility_gives_each_vehicle_its_own_frontier(tmp_path):
     assert flyable["racer"] == [8, 5] and flyable["hummingbird"][0] == 6
     bad = subprocess.run([sys.executable, str(script), "--vehicle", "f16"], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown vehicle 'f16'" in bad.stderr
+
+
+def test_the_agility_table_marks_what_is_beyond_each_vehicles_limit(capsys):
+    from quad_envs import bench
+
+    tables = {}
+    for vehicle in ("crazyflie", "racer"):
+        assert bench.main(["--trajectories", "line_x,sin", "--reference-mode", "timed", "--speeds", "2",
+                           "--max-steps", "30", "--vehicle", vehicle]) == 0
+        tables[vehicle] = capsys.readouterr().out
+    sin = {v: next(line for line in t.splitlines() if line.startswith("| sin |")) for v, t in tables.items()}
+    assert sin["crazyflie"].endswith(" * |") and not sin["racer"].endswith(" * |")  # sin 8t at 2 m/s: 14 % over
+    assert "| within the limit | 1/2 |" in tables["crazyflie"] and "| within the limit | 2/2 |" in tables["racer"]
+    assert "19.1 m/s^2" in tables["crazyflie"] and "44.2 m/s^2" in tables["racer"]

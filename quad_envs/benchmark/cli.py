@@ -182,7 +182,10 @@ def _agility(args, policy, description, specs, env_kwargs, vehicles) -> int:
         by_speed[speed] = evaluate(policy, specs, episodes=args.episodes, seed=args.seed,
                                    reset_noise=args.reset_noise, env_kwargs=kw,
                                    allow_vehicle_mismatch=args.allow_vehicle_mismatch)
-    table = agility_markdown(by_speed, f"Agility: {description}, timed reference")
+    from quad_envs.task.model import VehicleParams, load_model
+
+    limit = VehicleParams.from_model(load_model(vehicle=args.vehicle)).max_sideways_accel
+    table = agility_markdown(by_speed, f"Agility: {description}, timed reference", sideways_limit=limit)
     if args.json:
         rows = {f"{s:g}": [r.to_row() for r in rs] for s, rs in by_speed.items()}
         meta = {"policy": description, "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
