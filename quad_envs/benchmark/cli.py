@@ -7,7 +7,7 @@ import warnings
 from typing import Sequence
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import PROG
-from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs, policy_vehicle, vehicle_mismatch
+from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs, policy_vehicle
 from quad_envs.benchmark.evaluate import evaluate
 from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
@@ -139,9 +139,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             load_model(vehicle=args.vehicle)  # a bad name or file fails here, in one line
             env_kwargs["vehicle"] = args.vehicle
         policy, description = load_policy_spec(args.policy, make_config(**env_kwargs), args.trust_checkpoint)
-        mismatch = vehicle_mismatch(policy, args.vehicle)
-        if mismatch and not args.allow_vehicle_mismatch:
-            raise ValueError(mismatch)
         vehicles = {} if policy_vehicle(policy) is None else {"policy_vehicle": policy_vehicle(policy)}
         if args.vehicle != "crazyflie":
             description = f"{description} on {args.vehicle}"
