@@ -41,7 +41,7 @@ _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, m
 
 
 class QuadTrackEnv(gym.Env):
-    """Follow a 3D waypoint trajectory with a Crazyflie-class quadrotor.
+    """Follow a 3D waypoint trajectory with a quadrotor (the Crazyflie by default).
 
     Args:
         trajectory: fix one trajectory (dataset name or CSV path) for every episode.
@@ -54,7 +54,8 @@ class QuadTrackEnv(gym.Env):
             "shaped"), ``max_steps``, ``n_targets``, ``reset_noise``,
             ``observe_previous_target``, ``end_on_completion``, ``domain_randomization`` (None,
             "train", "eval", a DRConfig), ``reference_mode`` ("waypoints", "timed"),
-            ``reference_speed`` (m/s or a (lo, hi) range).
+            ``reference_speed`` (m/s or a (lo, hi) range), ``vehicle`` ("crazyflie",
+            "hummingbird", "racer" or the path of an MJCF; docs/env.md, "Vehicles").
         render_mode: None, "rgb_array" (off-screen) or "human" (MuJoCo viewer).
     """
 
@@ -75,7 +76,7 @@ class QuadTrackEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
-        self.model = load_model(self.config.timing.sim_dt)
+        self.model = load_model(self.config.timing.sim_dt, self.config.vehicle)
         self.data = mujoco.MjData(self.model)
         self.vehicle = VehicleParams.from_model(self.model)
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps

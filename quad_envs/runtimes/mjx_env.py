@@ -139,7 +139,7 @@ class MjxQuadTrack:
         self.physics_kind = physics
         self.mjx_impl = mjx_impl
         self.config = make_config(config, **overrides)
-        self.model = load_model(self.config.timing.sim_dt)
+        self.model = load_model(self.config.timing.sim_dt, self.config.vehicle)
         self.vehicle = VehicleParams.from_model(self.model)
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.mjx_model, self._data0 = put_physics_model(self.model, mjx_impl, mjx_jacobian)
