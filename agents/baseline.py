@@ -308,32 +308,47 @@ class BaselineController:
         prev, prevprev = self._passed_targets(rel, vel)
         e_perp, v_ref, a_ff = self.reference(rel, vel, prev, prevprev)
         acc = K_POS * e_perp + K_VEL * (v_ref - vel) + a_ff
-        n = float(np.linalg.norm(acc))
-        if n > MAX_ACCEL:
-            acc *= MAX_ACCEL / n
-        acc = acc + np.array([0.0, 0.0, self.gravity])
-        # Tilt limit: keep the vertical component (at least 0.2 g), shrink the horizontal one.
-        acc[2] = max(acc[2], 0.2 * self.gravity)
-        horiz = float(np.hypot(acc[0], acc[1]))
-        max_h = acc[2] * np.tan(MAX_TILT)
-        if horiz > max_h:
-            acc[:2] *= max_h / horiz
+        return ctbr_action(acc, quat, ang_vel, self)
 
-        # Desired attitude: body z along acc, yaw 0.
-        z_d = acc / np.linalg.norm(acc)
-        y_d, _ = _unit(np.cross(z_d, np.array([1.0, 0.0, 0.0])))
-        x_d = np.cross(y_d, z_d)
-        r_des = np.stack([x_d, y_d, z_d], axis=1)
-        rot = quat_to_rotmat(quat, xp=np)
-        err_mat = r_des.T @ rot - rot.T @ r_des
-        e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
-        alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * e_rot - K_RATE_DAMP * ang_vel
-        rate_des = ang_vel + alpha / self.rate_kp
 
-        thrust = self.mass * float(acc @ rot[:, 2])
-        a_thrust = thrust / (4.0 * self.f_max) * 2.0 - 1.0
-        action = np.concatenate([rate_des / self.max_body_rate, [a_thrust]])
-        return np.clip(action, -1.0, 1.0).astype(np.float32)
+def ctbr_action(acc, quat, ang_vel, vehicle, max_accel: float = MAX_ACCEL, max_tilt: float = MAX_TILT,
+                rate_ff=None) -> np.ndarray:
+    """Steps 3-5 of the cascade: a desired acceleration (m/s^2, world, gravity not included),
+    the observed unit quaternion and body rates -> the CTBR action in [-1, 1]^4.
+
+    ``acc`` is norm-limited to ``max_accel``, gravity added and the tilt limited to
+    ``max_tilt``; ``vehicle`` gives ``mass``, ``gravity``, ``f_max``, ``rate_kp`` and
+    ``max_body_rate`` (a :class:`BaselineController`); ``rate_ff`` (rad/s, body frame) is a
+    feed-forward body rate the rate damping tracks instead of 0.
+    """
+    acc = np.array(acc, dtype=float)
+    n = float(np.linalg.norm(acc))
+    if n > max_accel:
+        acc *= max_accel / n
+    acc = acc + np.array([0.0, 0.0, vehicle.gravity])
+    # Tilt limit: keep the vertical component (at least 0.2 g), shrink the horizontal one.
+    acc[2] = max(acc[2], 0.2 * vehicle.gravity)
+    horiz = float(np.hypot(acc[0], acc[1]))
+    max_h = acc[2] * np.tan(max_tilt)
+    if horiz > max_h:
+        acc[:2] *= max_h / horiz
+
+    # Desired attitude: body z along acc, yaw 0.
+    z_d = acc / np.linalg.norm(acc)
+    y_d, _ = _unit(np.cross(z_d, np.array([1.0, 0.0, 0.0])))
+    x_d = np.cross(y_d, z_d)
+    r_des = np.stack([x_d, y_d, z_d], axis=1)
+    rot = quat_to_rotmat(quat, xp=np)
+    err_mat = r_des.T @ rot - rot.T @ r_des
+    e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
+    rate_err = ang_vel if rate_ff is None else ang_vel - rate_ff
+    alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * e_rot - K_RATE_DAMP * rate_err
+    rate_des = ang_vel + alpha / vehicle.rate_kp
+
+    thrust = vehicle.mass * float(acc @ rot[:, 2])
+    a_thrust = thrust / (4.0 * vehicle.f_max) * 2.0 - 1.0
+    action = np.concatenate([rate_des / vehicle.max_body_rate, [a_thrust]])
+    return np.clip(action, -1.0, 1.0).astype(np.float32)
 
 
 def named_policy(env_config: EnvConfig | None = None) -> BaselineController:
