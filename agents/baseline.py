@@ -312,14 +312,17 @@ class BaselineController:
 
 
 def ctbr_action(acc, quat, ang_vel, vehicle, max_accel: float = MAX_ACCEL, max_tilt: float = MAX_TILT,
-                rate_ff=None) -> np.ndarray:
+                max_att_decel: float | None = None) -> np.ndarray:
     """Steps 3-5 of the cascade: a desired acceleration (m/s^2, world, gravity not included),
     the observed unit quaternion and body rates -> the CTBR action in [-1, 1]^4.
 
     ``acc`` is norm-limited to ``max_accel``, gravity added and the tilt limited to
     ``max_tilt``; ``vehicle`` gives ``mass``, ``gravity``, ``f_max``, ``rate_kp`` and
-    ``max_body_rate`` (a :class:`BaselineController`); ``rate_ff`` (rad/s, body frame) is a
-    feed-forward body rate the rate damping tracks instead of 0.
+    ``max_body_rate`` (a :class:`BaselineController`). With ``max_att_decel`` (rad/s^2) the
+    attitude law ``alpha = -K_ATT e_R - K_RATE_DAMP omega`` becomes its cascade form
+    ``alpha = K_RATE_DAMP (omega_d - omega)``, ``omega_d = -K_ATT / K_RATE_DAMP e_R``, with
+    ``|omega_d| <= sqrt(2 max_att_decel |e_R|)``: a large rotation is not entered faster than
+    the drone can stop it (the env's rate loop gives ~50 rad/s^2 from rest at action +-1).
     """
     acc = np.array(acc, dtype=float)
     n = float(np.linalg.norm(acc))
@@ -341,8 +344,12 @@ def ctbr_action(acc, quat, ang_vel, vehicle, max_accel: float = MAX_ACCEL, max_t
     rot = quat_to_rotmat(quat, xp=np)
     err_mat = r_des.T @ rot - rot.T @ r_des
     e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
-    rate_err = ang_vel if rate_ff is None else ang_vel - rate_ff
-    alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * e_rot - K_RATE_DAMP * rate_err
+    if max_att_decel is None:
+        alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * e_rot - K_RATE_DAMP * ang_vel
+    else:  # the same law as a cascade, its desired rate capped so it can still stop in time
+        rate_des = -np.array([K_ATT, K_ATT, K_ATT_YAW]) / K_RATE_DAMP * e_rot
+        cap = np.sqrt(2.0 * max_att_decel * np.abs(e_rot))
+        alpha = K_RATE_DAMP * (np.clip(rate_des, -cap, cap) - ang_vel)
     rate_des = ang_vel + alpha / vehicle.rate_kp
 
     thrust = vehicle.mass * float(acc @ rot[:, 2])
