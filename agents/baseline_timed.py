@@ -31,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_envs.agents.baseline import BaselineController, ctbr_action
+from quad_envs.agents.baseline import K_ATT, K_RATE_DAMP, BaselineController, ctbr_action
 from quad_envs.task.config import EnvConfig
+from quad_envs.task.control import quat_to_rotmat
 from quad_envs.task.observation import ObsLayout
 from quad_envs.task.timed import SCHEDULE_DT
 
@@ -53,6 +54,8 @@ MAX_ACCEL = 20.0
 """Largest commanded acceleration before gravity is added (m/s^2)."""
 MAX_ATT_DECEL = 50.0
 """Angular deceleration (rad/s^2) the attitude loop plans for (``ctbr_action``)."""
+RATE_FEED_FORWARD = 0.0
+"""Weight of the desired attitude's own rate (from the desired acceleration's rate of change)."""
 MAX_TILT = np.radians(60.0)
 """Largest tilt of the commanded thrust from vertical (rad)."""
 END_TOL = 1e-6
@@ -72,6 +75,9 @@ class TimedGains:
     max_accel: float = MAX_ACCEL
     max_tilt: float = MAX_TILT
     max_att_decel: float | None = MAX_ATT_DECEL
+    rate_feed_forward: float = RATE_FEED_FORWARD
+    k_att: float = K_ATT
+    k_rate_damp: float = K_RATE_DAMP
 
 
 def schedule_state(targets, dt: float = SCHEDULE_DT, at: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -127,9 +133,11 @@ class TimedBaselineController:
                    max_body_rate=base.max_body_rate, drag_coefficient=float(config.task.drag_coefficient),
                    layout=base.layout, gains=gains or TimedGains())
 
-    def acceleration(self, targets, vel) -> np.ndarray:
-        """Desired acceleration (m/s^2, world, gravity not included) from the observed schedule
-        points (relative to the drone) and the drone's velocity."""
+    def acceleration(self, targets, vel, quat=None) -> tuple[np.ndarray, np.ndarray | None]:
+        """(desired acceleration (m/s^2, world, gravity not included), its rate of change
+        (m/s^3) or None) from the observed schedule points (relative to the drone), the drone's
+        velocity and unit quaternion (for the rate: the drone's present acceleration is taken as
+        its thrust axis times the commanded thrust)."""
         g = self.gains
         vel = np.asarray(vel, dtype=float)
         e_pos, v_ref, a_ref, at_end = schedule_state(targets, self.schedule_dt, g.lead)
@@ -138,7 +146,13 @@ class TimedBaselineController:
         k_pos = np.array([g.k_pos, g.k_pos, g.k_pos_z])
         k_vel = np.array([g.k_vel, g.k_vel, g.k_vel_z])
         drag = self.drag_coefficient * vel * np.abs(vel) / self.mass
-        return g.feed_forward * a_ref + k_pos * e_pos + k_vel * (v_ref - vel) + drag
+        acc = g.feed_forward * a_ref + k_pos * e_pos + k_vel * (v_ref - vel) + drag
+        if not g.rate_feed_forward or quat is None:
+            return acc, None
+        gravity = np.array([0.0, 0.0, self.gravity])
+        z_b = quat_to_rotmat(np.asarray(quat, dtype=float), xp=np)[:, 2]
+        a_now = float((acc + gravity) @ z_b) * z_b - gravity
+        return acc, g.rate_feed_forward * (k_pos * (v_ref - vel) + k_vel * (a_ref - a_now))
 
     def __call__(self, obs) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64).reshape(-1)
@@ -149,9 +163,10 @@ class TimedBaselineController:
                              "'baseline' flies waypoints")
         parts = self.layout.decode(obs)
         quat = parts.quat / max(np.linalg.norm(parts.quat), 1e-9)
-        acc = self.acceleration(parts.targets, parts.vel)
+        acc, acc_rate = self.acceleration(parts.targets, parts.vel, quat)
         g = self.gains
-        return ctbr_action(acc, quat, parts.ang_vel, self, g.max_accel, g.max_tilt, g.max_att_decel)
+        return ctbr_action(acc, quat, parts.ang_vel, self, g.max_accel, g.max_tilt, g.max_att_decel, acc_rate,
+                           g.k_att, g.k_rate_damp)
 
 
 def named_policy(env_config: EnvConfig | None = None) -> TimedBaselineController:
