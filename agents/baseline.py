@@ -104,6 +104,8 @@ CORNER_CUT = 0.03
 MEMORY_TOL = 0.01
 """Largest mismatch (m) between the observed and the expected displacement of the targets
 over one step for the memory to be kept; above it the memory resets."""
+MIN_BODY_Z = 0.3
+"""``hold_height``: the body z's vertical component the thrust is divided by is at least this."""
 MIN_SEGMENT = 1e-6
 """Segments shorter than this (m) carry no direction."""
 
@@ -312,22 +314,19 @@ class BaselineController:
 
 
 def ctbr_action(acc, quat, ang_vel, vehicle, max_accel: float = MAX_ACCEL, max_tilt: float = MAX_TILT,
-                max_att_decel: float | None = None, acc_rate=None, k_att: float = K_ATT,
-                k_rate_damp: float = K_RATE_DAMP) -> np.ndarray:
+                max_att_decel: float | None = None, hold_height: bool = False) -> np.ndarray:
     """Steps 3-5 of the cascade: a desired acceleration (m/s^2, world, gravity not included),
     the observed unit quaternion and body rates -> the CTBR action in [-1, 1]^4.
 
     ``acc`` is norm-limited to ``max_accel``, gravity added and the tilt limited to
     ``max_tilt``; ``vehicle`` gives ``mass``, ``gravity``, ``f_max``, ``rate_kp`` and
-    ``max_body_rate`` (a :class:`BaselineController`); ``k_att`` and ``k_rate_damp`` replace
-    ``K_ATT`` (roll/pitch) and ``K_RATE_DAMP``. With ``max_att_decel`` (rad/s^2) the
+    ``max_body_rate`` (a :class:`BaselineController`). With ``max_att_decel`` (rad/s^2) the
     attitude law ``alpha = -K_ATT e_R - K_RATE_DAMP omega`` becomes its cascade form
     ``alpha = K_RATE_DAMP (omega_d - omega)``, ``omega_d = -K_ATT / K_RATE_DAMP e_R``, with
     ``|omega_d| <= sqrt(2 max_att_decel |e_R|)``: a large rotation is not entered faster than
     the drone can stop it (the env's rate loop gives ~50 rad/s^2 from rest at action +-1).
-    ``acc_rate`` (m/s^3, world), the rate of change of ``acc``, adds the rate at which the
-    desired thrust direction turns, ``z_d x dz_d/dt``, to the desired body rate (Lee et al.'s
-    ``Omega_d``; with ``max_att_decel`` only).
+    The thrust is ``m acc . z_body``, or with ``hold_height`` ``m acc_z / z_body,z``: while the
+    attitude lags its command the vertical acceleration is still the one asked for.
     """
     acc = np.array(acc, dtype=float)
     n = float(np.linalg.norm(acc))
@@ -350,18 +349,17 @@ def ctbr_action(acc, quat, ang_vel, vehicle, max_accel: float = MAX_ACCEL, max_t
     err_mat = r_des.T @ rot - rot.T @ r_des
     e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
     if max_att_decel is None:
-        alpha = -np.array([k_att, k_att, K_ATT_YAW]) * e_rot - k_rate_damp * ang_vel
+        alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * e_rot - K_RATE_DAMP * ang_vel
     else:  # the same law as a cascade, its desired rate capped so it can still stop in time
-        rate_des = -np.array([k_att, k_att, K_ATT_YAW]) / k_rate_damp * e_rot
+        rate_des = -np.array([K_ATT, K_ATT, K_ATT_YAW]) / K_RATE_DAMP * e_rot
         cap = np.sqrt(2.0 * max_att_decel * np.abs(e_rot))
-        rate_des = np.clip(rate_des, -cap, cap)
-        if acc_rate is not None:
-            dz = np.asarray(acc_rate, dtype=float) / np.linalg.norm(acc)
-            rate_des = rate_des + rot.T @ np.cross(z_d, dz - (dz @ z_d) * z_d)
-        alpha = k_rate_damp * (rate_des - ang_vel)
+        alpha = K_RATE_DAMP * (np.clip(rate_des, -cap, cap) - ang_vel)
     rate_des = ang_vel + alpha / vehicle.rate_kp
 
-    thrust = vehicle.mass * float(acc @ rot[:, 2])
+    if hold_height:  # the thrust's vertical part is what was asked for, however the drone is tilted
+        thrust = vehicle.mass * acc[2] / max(rot[2, 2], MIN_BODY_Z)
+    else:
+        thrust = vehicle.mass * float(acc @ rot[:, 2])
     a_thrust = thrust / (4.0 * vehicle.f_max) * 2.0 - 1.0
     action = np.concatenate([rate_des / vehicle.max_body_rate, [a_thrust]])
     return np.clip(action, -1.0, 1.0).astype(np.float32)

@@ -1,28 +1,37 @@
 """The classical controller of the timed reference: position tracking with feed-forward.
 
 The named policy ``baseline_timed`` (``quadtrack-bench --policy baseline_timed
---reference-mode timed``). ``baseline`` reads the targets as waypoints to reach; in the timed
-mode they are the schedule's next points, ``SCHEDULE_DT`` apart (:mod:`quad_envs.task.timed`),
-and the task is to be at the scheduled point now. This controller tracks that point as the
-geometric / differential-flatness tracking controllers do (Lee, Leok and McClamroch 2010;
-Mellinger and Kumar 2011):
+--reference-mode timed``) is this controller in the timed mode and ``baseline`` in the
+waypoint mode (:func:`named_policy` picks by the config's ``reference_mode``). ``baseline``
+reads the targets as waypoints to reach; in the timed mode they are the schedule's next
+points, ``SCHEDULE_DT`` (0.1 s) apart (:mod:`quad_envs.task.timed`), and the task is to be at
+the scheduled point now. This controller tracks that point with feed-forward, as the geometric
+/ differential-flatness tracking controllers do (Lee, Leok and McClamroch 2010; Mellinger and
+Kumar 2011):
 
-1. **Reference.** A quadratic in time through the observed points (at ``dt, 2 dt, 3 dt``;
-   least squares for more) gives, at the current time, the scheduled point relative to the
-   drone (the position error ``e_p``), the reference velocity ``v_r`` and acceleration ``a_r``
-   (:func:`schedule_state`). The velocity is taken ``LEAD`` s ahead: the acceleration the
-   drone is given arrives ~0.1 s later (the attitude must turn first).
-2. **Desired acceleration** ``a = a_r + K_POS e_p + K_VEL (v_r - v) + drag / m`` (the env's
-   quadratic air drag, ``TaskConfig.drag_coefficient``, at the drone's velocity).
-3. **Attitude and thrust** as ``baseline`` (:func:`quad_envs.agents.baseline.ctbr_action`):
-   thrust along ``a + g``, yaw held at 0, attitude error on SO(3) to a body-rate command,
-   thrust ``m (a + g) . z_body``. The tilt cap ``MAX_TILT`` leaves thrust for attitude control
-   at the sideways limit of the rotors.
+1. **Reference.** A quadratic in time through the observed points (:func:`schedule_state`)
+   gives the scheduled point now relative to the drone (the position error ``e_p``), the
+   reference velocity ``v_r`` and acceleration ``a_r``. When the last points repeat (the
+   schedule holds the path's end, where the episode ends) the drone flies on at its velocity.
+2. **Desired acceleration** ``a = a_r + K_POS e_p + K_VEL (v_r - v) + drag / m`` (vertical:
+   ``K_POS_Z``, ``K_VEL_Z``; drag: the env's ``TaskConfig.drag_coefficient`` at the drone's
+   velocity).
+3. **Attitude and thrust** by ``baseline``'s
+   :func:`quad_envs.agents.baseline.ctbr_action`: body z along ``a + g``, yaw held at 0,
+   attitude error on SO(3) to a body-rate command. Two of its options are on: the desired
+   rate is capped so the rotation can still be stopped at ``MAX_ATT_DECEL`` (the env's rate
+   loop, ``tau = J Kp (w_des - w)`` with Kp = 5 /s and 10 rad/s at action 1, gives about
+   50 rad/s^2 from rest: big attitude changes saturate it and overshoot without the cap), and
+   the thrust gives the asked-for vertical acceleration however the drone is tilted
+   (``hold_height``: while the attitude lags, the drone does not sink). Tilt at most
+   ``MAX_TILT``.
 
 It reads the vehicle as ``baseline`` does (:meth:`BaselineController.from_env_config`) and
-keeps no state: an action is a function of the observation alone. A config in the waypoint
-mode is refused (``baseline`` flies that), and so is an observation whose reference-mode entry
-(``observe_reference_mode``) says waypoints.
+keeps no state: an action is a function of the observation alone.
+:meth:`TimedBaselineController.from_env_config` refuses a config in the waypoint mode, and the
+controller an observation whose reference-mode entry (``observe_reference_mode``) says
+waypoints: there the targets are waypoints to reach, not a schedule. The start is what limits
+it at 2 m/s: the schedule leaves at 5 m/s^2 from rest while the attitude needs ~0.15 s to tilt.
 """
 
 from __future__ import annotations
@@ -31,9 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_envs.agents.baseline import K_ATT, K_RATE_DAMP, BaselineController, ctbr_action
+from quad_envs.agents.baseline import BaselineController, ctbr_action
 from quad_envs.task.config import EnvConfig
-from quad_envs.task.control import quat_to_rotmat
 from quad_envs.task.observation import ObsLayout
 from quad_envs.task.timed import SCHEDULE_DT
 
@@ -48,14 +56,10 @@ K_VEL_Z = 14.0
 """Vertical velocity gain (1/s)."""
 FEED_FORWARD = 1.0
 """Weight of the reference acceleration (0 turns the feed-forward off)."""
-LEAD = 0.0
-"""The reference velocity is taken this far ahead of now (s)."""
 MAX_ACCEL = 20.0
 """Largest commanded acceleration before gravity is added (m/s^2)."""
-MAX_ATT_DECEL = 50.0
+MAX_ATT_DECEL = 30.0
 """Angular deceleration (rad/s^2) the attitude loop plans for (``ctbr_action``)."""
-RATE_FEED_FORWARD = 0.0
-"""Weight of the desired attitude's own rate (from the desired acceleration's rate of change)."""
 MAX_TILT = np.radians(60.0)
 """Largest tilt of the commanded thrust from vertical (rad)."""
 END_TOL = 1e-6
@@ -71,27 +75,26 @@ class TimedGains:
     k_pos_z: float = K_POS_Z
     k_vel_z: float = K_VEL_Z
     feed_forward: float = FEED_FORWARD
-    lead: float = LEAD
     max_accel: float = MAX_ACCEL
     max_tilt: float = MAX_TILT
     max_att_decel: float | None = MAX_ATT_DECEL
-    rate_feed_forward: float = RATE_FEED_FORWARD
-    k_att: float = K_ATT
-    k_rate_damp: float = K_RATE_DAMP
+    hold_height: bool = True
 
 
-def schedule_state(targets, dt: float = SCHEDULE_DT, at: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-    """(scheduled point now relative to the drone (m), reference velocity at ``at`` s from now
-    (m/s), reference acceleration (m/s^2), whether the path's end is in view) from the observed
-    schedule points ``targets`` (k, 3), relative to the drone, at ``dt, 2 dt, ..., k dt`` from
-    now: the least-squares polynomial in time of degree min(k - 1, 2) through them (one point:
-    no velocity, two: no acceleration). Exact on a line and on the ramp from rest; on a curve
-    the acceleration is the mean over the points' span, which also smooths the polyline's
-    corners (a constant-turn model through the points is exact on a circle but follows the
-    corners: it flew worse).
+def schedule_state(targets, dt: float = SCHEDULE_DT) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """(scheduled point now relative to the drone (m), reference velocity now (m/s), reference
+    acceleration (m/s^2), whether the path's end is in view) from the observed schedule points
+    ``targets`` (k, 3), relative to the drone, at ``dt, 2 dt, ..., k dt`` from now: the
+    least-squares polynomial in time of degree min(k - 1, 2) through them, at time 0 (one
+    point: no velocity, two: no acceleration).
 
-    At the path's end the schedule holds its last point; the fit would read that as braking.
-    When the last observed points repeat (the end is in view), the caller should not trust
+    Exact on a line and on the ramp from rest. On a curve the acceleration is the mean over
+    the points' span (0.1-0.3 s ahead: a lead that covers the attitude's lag) and smooths the
+    polyline's corners. The fit also reads a turn partly as braking; a circle through the
+    points, exact on a circle, flew worse (it follows every corner of the polyline).
+
+    At the path's end the schedule holds its last point, which the fit would read as braking:
+    when the last observed points repeat, ``at_end`` is True and the caller should not trust
     the fit (:meth:`TimedBaselineController.acceleration` keeps the drone's velocity)."""
     p = np.asarray(targets, dtype=float).reshape(-1, 3)
     k = len(p)
@@ -101,7 +104,7 @@ def schedule_state(targets, dt: float = SCHEDULE_DT, at: float = 0.0) -> tuple[n
     basis = np.vander(times, degree + 1, increasing=True)  # 1, t, t^2
     coef = np.linalg.lstsq(basis, p, rcond=None)[0]
     c0, c1, c2 = np.vstack([coef, np.zeros((3 - len(coef), 3))])
-    return c0, c1 + 2.0 * c2 * at, 2.0 * c2, at_end
+    return c0, c1, 2.0 * c2, at_end
 
 
 @dataclass(frozen=True)
@@ -133,26 +136,18 @@ class TimedBaselineController:
                    max_body_rate=base.max_body_rate, drag_coefficient=float(config.task.drag_coefficient),
                    layout=base.layout, gains=gains or TimedGains())
 
-    def acceleration(self, targets, vel, quat=None) -> tuple[np.ndarray, np.ndarray | None]:
-        """(desired acceleration (m/s^2, world, gravity not included), its rate of change
-        (m/s^3) or None) from the observed schedule points (relative to the drone), the drone's
-        velocity and unit quaternion (for the rate: the drone's present acceleration is taken as
-        its thrust axis times the commanded thrust)."""
+    def acceleration(self, targets, vel) -> np.ndarray:
+        """Desired acceleration (m/s^2, world, gravity not included) from the observed schedule
+        points (relative to the drone) and the drone's velocity."""
         g = self.gains
         vel = np.asarray(vel, dtype=float)
-        e_pos, v_ref, a_ref, at_end = schedule_state(targets, self.schedule_dt, g.lead)
+        e_pos, v_ref, a_ref, at_end = schedule_state(targets, self.schedule_dt)
         if at_end:  # the episode ends when the schedule gets there: fly on, aim at the next point
             e_pos, v_ref, a_ref = np.asarray(targets[0], dtype=float) - vel * self.schedule_dt, vel, np.zeros(3)
         k_pos = np.array([g.k_pos, g.k_pos, g.k_pos_z])
         k_vel = np.array([g.k_vel, g.k_vel, g.k_vel_z])
         drag = self.drag_coefficient * vel * np.abs(vel) / self.mass
-        acc = g.feed_forward * a_ref + k_pos * e_pos + k_vel * (v_ref - vel) + drag
-        if not g.rate_feed_forward or quat is None:
-            return acc, None
-        gravity = np.array([0.0, 0.0, self.gravity])
-        z_b = quat_to_rotmat(np.asarray(quat, dtype=float), xp=np)[:, 2]
-        a_now = float((acc + gravity) @ z_b) * z_b - gravity
-        return acc, g.rate_feed_forward * (k_pos * (v_ref - vel) + k_vel * (a_ref - a_now))
+        return g.feed_forward * a_ref + k_pos * e_pos + k_vel * (v_ref - vel) + drag
 
     def __call__(self, obs) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64).reshape(-1)
@@ -163,12 +158,16 @@ class TimedBaselineController:
                              "'baseline' flies waypoints")
         parts = self.layout.decode(obs)
         quat = parts.quat / max(np.linalg.norm(parts.quat), 1e-9)
-        acc, acc_rate = self.acceleration(parts.targets, parts.vel, quat)
+        acc = self.acceleration(parts.targets, parts.vel)
         g = self.gains
-        return ctbr_action(acc, quat, parts.ang_vel, self, g.max_accel, g.max_tilt, g.max_att_decel, acc_rate,
-                           g.k_att, g.k_rate_damp)
+        return ctbr_action(acc, quat, parts.ang_vel, self, g.max_accel, g.max_tilt, g.max_att_decel, g.hold_height)
 
 
-def named_policy(env_config: EnvConfig | None = None) -> TimedBaselineController:
-    """The ``baseline_timed`` entry of the benchmark's named policies (``quadtrack.policies``)."""
-    return TimedBaselineController.from_env_config(env_config)
+def named_policy(env_config: EnvConfig | None = None):
+    """The ``baseline_timed`` entry of the benchmark's named policies (``quadtrack.policies``):
+    this controller for a config in the timed mode, ``baseline`` (:class:`BaselineController`,
+    the same results) for one in the waypoint mode."""
+    config = env_config or EnvConfig()
+    if config.task.reference_mode == "timed":
+        return TimedBaselineController.from_env_config(config)
+    return BaselineController.from_env_config(config)

@@ -167,3 +167,131 @@ def test_gains_are_documented_numbers():
     assert {"K_POS", "K_VEL", "K_ATT", "K_RATE_DAMP", "CRUISE_SPEED", "A_LAT"} <= set(names)
     for n in names:
         assert np.isfinite(getattr(B, n)), n
+
+
+# --------------------------------------------------------------------------- baseline_timed
+from quad_envs.agents import baseline_timed as BTM  # noqa: E402
+from quad_envs.agents.baseline_timed import TimedBaselineController, TimedGains, schedule_state  # noqa: E402
+from quad_envs.task.timed import SCHEDULE_DT  # noqa: E402
+
+TIMED = make_config(reference_mode="timed", reference_speed=1.0)
+
+
+def fly_timed(ctrl, name, speed):
+    """(completed, mean schedule error cm, mean path error cm) of one timed episode on the CPU env."""
+    from quad_envs.benchmark import evaluate
+
+    (r,) = evaluate(ctrl, [name], env_kwargs={"reference_mode": "timed", "reference_speed": speed})
+    return r.completed, r.mean_cm, float(np.mean(r.episodes[0].polyline_distance_cm))
+
+
+def test_schedule_state_reads_point_velocity_and_acceleration():
+    t = SCHEDULE_DT * np.arange(1, 4)[:, None]
+    offset = np.array([0.02, -0.01, 0.03])  # the scheduled point now, relative to the drone
+    # The ramp from rest at 5 m/s^2 along x, and a line at 2 m/s along (1, 1, 0) / sqrt 2: exact.
+    pos, vel, acc, at_end = schedule_state(offset + 2.5 * t**2 * np.array([1.0, 0, 0]))
+    np.testing.assert_allclose([pos, vel, acc], [offset, [0, 0, 0], [5, 0, 0]], atol=1e-9)
+    assert not at_end
+    u = np.array([1.0, 1.0, 0]) / np.sqrt(2)
+    pos, vel, acc, _ = schedule_state(offset + 2.0 * t * u)
+    np.testing.assert_allclose([pos, vel, acc], [offset, 2 * u, [0, 0, 0]], atol=1e-9)
+    # A circle of 1 m at 1 m/s: the acceleration points to the centre, v^2 / R within 3 %.
+    w = 1.0
+    circle = np.stack([np.sin(w * t[:, 0]), 1 - np.cos(w * t[:, 0]), 0 * t[:, 0]], axis=1)
+    _, vel, acc, _ = schedule_state(circle)
+    assert acc[1] == pytest.approx(1.0, rel=0.03) and abs(acc[0]) < 0.25
+    assert vel[0] == pytest.approx(1.0, rel=0.03)
+    # The schedule held at the path's end (the last points repeat) is told apart.
+    assert schedule_state([[0.1, 0, 0], [0.2, 0, 0], [0.2, 0, 0]])[3]
+
+
+def test_timed_controller_has_no_state():
+    ctrl = TimedBaselineController.from_env_config(TIMED)
+    obs = make_obs([[0.1, 0.0, 0.0], [0.2, 0.05, 0.0], [0.3, 0.1, 0.02]], vel=(0.9, 0.2, 0.0), config=TIMED)
+    first = ctrl(obs)
+    ctrl(make_obs(np.ones((3, 3)), config=TIMED))
+    np.testing.assert_array_equal(ctrl(obs), first)
+
+
+def test_timed_controller_hovers_on_a_schedule_at_rest():
+    ctrl = TimedBaselineController.from_env_config(TIMED)
+    action = ctrl(make_obs(np.zeros((3, 3)), config=TIMED))
+    np.testing.assert_allclose(action[:3], 0.0, atol=1e-6)
+    assert action[3] == pytest.approx(hover_thrust_action(), abs=1e-4)
+
+
+def test_timed_baseline_tracks_a_line_and_a_circle_at_1_mps():
+    """Goal of the timed baseline: within 3 cm of the scheduled point at 1 m/s."""
+    ctrl = TimedBaselineController.from_env_config(TIMED)
+    for name in ("line_x", "circle"):
+        completed, mean_cm, _ = fly_timed(ctrl, name, 1.0)
+        assert completed and mean_cm < 3.0, (name, mean_cm)
+
+
+def test_feed_forward_is_what_keeps_it_on_a_curve():
+    """The same controller without the reference's acceleration flies the circle wide."""
+    with_ff = fly_timed(TimedBaselineController.from_env_config(TIMED), "circle", 1.0)
+    without = fly_timed(TimedBaselineController.from_env_config(TIMED, gains=TimedGains(feed_forward=0.0)),
+                        "circle", 1.0)
+    assert with_ff[0] and without[0]
+    assert with_ff[1] < 0.5 * without[1] and with_ff[2] < 0.5 * without[2]
+
+
+def test_timed_baseline_beats_baseline_on_the_timed_task():
+    timed_ctrl = TimedBaselineController.from_env_config(make_config(reference_mode="timed", reference_speed=2.0))
+    _, timed_cm, _ = fly_timed(timed_ctrl, "circle", 2.0)
+    _, baseline_cm, _ = fly_timed(BaselineController.from_env_config(), "circle", 2.0)
+    assert timed_cm < 3.0 and timed_cm < 0.25 * baseline_cm
+
+
+def test_baseline_timed_policy_picks_its_controller_by_the_mode():
+    assert isinstance(BTM.named_policy(TIMED), TimedBaselineController)
+    assert isinstance(BTM.named_policy(EnvConfig()), BaselineController)  # waypoints: it is the baseline
+    assert isinstance(BTM.named_policy(None), BaselineController)
+    with pytest.raises(ValueError, match="timed reference"):
+        TimedBaselineController.from_env_config(EnvConfig())
+    with pytest.raises(ValueError, match="CTBR"):
+        TimedBaselineController.from_env_config(make_config(reference_mode="timed", action_mode="rotor_thrust"))
+
+
+def test_timed_controller_refuses_a_waypoint_observation():
+    cfg = make_config(reference_mode="timed", observe_reference_mode=True)
+    ctrl = TimedBaselineController.from_env_config(cfg)
+    env = QuadTrackEnv(trajectory="line_x", config=cfg)
+    obs, _ = env.reset(seed=0)
+    assert ctrl(obs).shape == (4,)
+    waypoint_obs = obs.copy()
+    waypoint_obs[-1] = 0.0  # the mode entry of a waypoint-mode observation
+    with pytest.raises(ValueError, match="waypoint-mode observation"):
+        ctrl(waypoint_obs)
+    with pytest.raises(ValueError, match="size 20"):
+        ctrl(obs[:-1])
+
+
+def test_bench_flies_baseline_timed_in_both_modes(tmp_path):
+    """`quadtrack-bench --policy baseline_timed`: the timed controller with --reference-mode
+    timed, exactly `baseline` on waypoints."""
+    import json
+
+    from quad_envs.benchmark.cli import main
+
+    assert main(["--policy", "baseline_timed", "--trajectories", "line_x", "--reference-mode", "timed",
+                 "--speeds", "1", "--json", str(tmp_path / "t.json"), "--quiet"]) == 0
+    row = json.loads((tmp_path / "t.json").read_text())["results_by_speed"]["1"][0]
+    assert row["completed"] and row["mean_cm"] < 3.0
+    for policy in ("baseline", "baseline_timed"):
+        assert main(["--policy", policy, "--trajectories", "line_x", "--json", str(tmp_path / f"{policy}.json"),
+                     "--quiet"]) == 0
+    rows = [json.loads((tmp_path / f"{p}.json").read_text())["rows"][0] for p in ("baseline", "baseline_timed")]
+    assert rows[0]["mean_cm"] == rows[1]["mean_cm"] and rows[0]["steps"] == rows[1]["steps"]
+
+
+def test_capped_attitude_law_is_the_linear_one_for_small_errors():
+    ctrl = BaselineController.from_env_config()
+    quat = np.array([np.cos(0.02), np.sin(0.02), 0.0, 0.0])  # rolled 0.04 rad
+    small = B.ctbr_action(np.zeros(3), quat, np.zeros(3), ctrl)
+    np.testing.assert_allclose(B.ctbr_action(np.zeros(3), quat, np.zeros(3), ctrl, max_att_decel=30.0), small, atol=1e-6)
+    big = np.array([np.cos(0.3), np.sin(0.3), 0.0, 0.0])  # rolled 0.6 rad: the cap slows the return
+    linear = B.ctbr_action(np.zeros(3), big, np.zeros(3), ctrl)
+    capped = B.ctbr_action(np.zeros(3), big, np.zeros(3), ctrl, max_att_decel=30.0)
+    assert linear[0] <= capped[0] < 0.0

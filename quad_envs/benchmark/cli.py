@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--policy", default="baseline",
                    help="PATH to a weights-only .npz policy file, 'baseline' (classical controller), "
+                        "'baseline_timed' (the same, with a feed-forward tracking controller in the timed mode), "
                         "'pretrained' (the shipped PPO policy, trained from scratch), 'bc_clone' (the behaviour clone of the "
                         "baseline) or "
                         "another installed named policy (default: baseline); a .zip SB3 checkpoint needs "
@@ -127,7 +128,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         env_kwargs = {} if args.max_steps is None else {"max_steps": args.max_steps}
         if args.domain_randomization:
             env_kwargs["domain_randomization"] = args.domain_randomization
-        policy, description = load_policy_spec(args.policy, make_config(**env_kwargs), args.trust_checkpoint)
+        # A named policy is built for the reference mode it flies (baseline_timed picks its controller by it).
+        policy_config = make_config(**env_kwargs, reference_mode=args.reference_mode)
+        policy, description = load_policy_spec(args.policy, policy_config, args.trust_checkpoint)
         if args.reference_mode == "timed":
             return _agility(args, policy, description, specs, env_kwargs)
         results = evaluate(policy, specs, episodes=args.episodes, seed=args.seed, reset_noise=args.reset_noise,

@@ -12,6 +12,10 @@ from quad_envs.benchmark.provenance import config_dict
 from quad_envs.runtimes.pools import check_flyable, flyable_pool
 from quad_envs.task.config import make_config
 
+CONFIG_BUILT_POLICIES = ("baseline", "baseline_timed")
+"""Named policies built from the env's config (the classical controllers: vehicle, layout, mode)."""
+
+
 def _resolve_specs(trajectories, task) -> list[str]:
     """Entries to fly; a tag leaves out (with a warning) what the task cannot fly, see
     :func:`quad_envs.runtimes.pools.flyable_pool`."""
@@ -167,7 +171,7 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
     loaded = [check_flyable(trajectory_data.load(s), task) for s in specs]
 
     act = None
-    if not (isinstance(policy, str) and policy == "baseline"):  # the baseline is built from the env's config
+    if not (isinstance(policy, str) and policy in CONFIG_BUILT_POLICIES):
         act, _ = load_policy_spec(policy, None, trust_checkpoint)
         env_kwargs = {**policy_env_kwargs(act), **env_kwargs}
     results: list[TrajectoryResult] = []
