@@ -45,11 +45,12 @@ from quad_envs.task.config import EnvConfig
 from quad_envs.task.observation import ObsLayout
 from quad_envs.task.timed import SCHEDULE_DT
 
-K_POS = 20.0
+K_POS = 26.0
 """Horizontal position gain (1/s^2)."""
-K_VEL = 8.0
-"""Velocity gain (1/s). With K_POS: natural frequency 4.5 rad/s, damping 0.9; the attitude
-must turn before the drone accelerates sideways, which bounds these."""
+K_VEL = 8.5
+"""Horizontal velocity gain (1/s). With K_POS: natural frequency 5.1 rad/s, damping 0.83. The
+attitude must turn before the drone accelerates sideways, which bounds these: at 9 /s the
+loop rings on sin at 1 m/s, at 7 /s the error on the curves at 2 m/s doubles."""
 K_POS_Z = 60.0
 """Vertical position gain (1/s^2): the thrust acts at once, so the vertical loop is stiffer."""
 K_VEL_Z = 14.0
@@ -59,7 +60,8 @@ FEED_FORWARD = 1.0
 MAX_ACCEL = 20.0
 """Largest commanded acceleration before gravity is added (m/s^2)."""
 MAX_ATT_DECEL = 30.0
-"""Angular deceleration (rad/s^2) the attitude loop plans for (``ctbr_action``)."""
+"""Angular deceleration (rad/s^2) the attitude loop plans for (``ctbr_action``), below the
+~50 rad/s^2 the env's rate loop gives from rest."""
 MAX_TILT = np.radians(60.0)
 """Largest tilt of the commanded thrust from vertical (rad)."""
 END_TOL = 1e-6
