@@ -132,7 +132,8 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
 
     Args:
         policy: a callable obs (19,) -> action (4,), a path to a ``.npz`` policy file,
-            ``"baseline"`` or ``"pretrained"`` (a ``.zip`` SB3 checkpoint needs
+            ``"baseline"``, ``"baseline_timed"`` (both built from each env's config:
+            :data:`CONFIG_BUILT_POLICIES`), another named policy or ``"pretrained"`` (a ``.zip`` SB3 checkpoint needs
             ``trust_checkpoint=True``). A policy with a ``reset()`` method has it called at
             the start of every episode. A policy file (or a loaded policy with a ``meta``
             dict) whose ``meta["env"]`` records ``action_mode``, ``n_targets`` or
