@@ -24,7 +24,7 @@ Kumar 2011):
    50 rad/s^2 from rest: big attitude changes saturate it and overshoot without the cap), and
    the thrust gives the asked-for vertical acceleration however the drone is tilted
    (``hold_height``: while the attitude lags, the drone does not sink). Tilt at most
-   ``MAX_TILT``.
+   ``MAX_TILT``, and below the tilt at which full thrust only just holds the height.
 
 It reads the vehicle as ``baseline`` does (:meth:`BaselineController.from_env_config`) and
 keeps no state: an action is a function of the observation alone.
@@ -63,7 +63,9 @@ MAX_ATT_DECEL = 30.0
 """Angular deceleration (rad/s^2) the attitude loop plans for (``ctbr_action``), below the
 ~50 rad/s^2 the env's rate loop gives from rest."""
 MAX_TILT = np.radians(60.0)
-"""Largest tilt of the commanded thrust from vertical (rad)."""
+"""Largest tilt of the commanded thrust from vertical (rad); the controller also keeps below
+the tilt at which the rotors at full thrust only just hold the height
+(:attr:`TimedBaselineController.height_tilt_limit`, 62.7 deg for the shipped model)."""
 END_TOL = 1e-6
 """Consecutive observed points closer than this (m) are the schedule held at the path's end."""
 
@@ -138,6 +140,11 @@ class TimedBaselineController:
                    max_body_rate=base.max_body_rate, drag_coefficient=float(config.task.drag_coefficient),
                    layout=base.layout, gains=gains or TimedGains())
 
+    @property
+    def height_tilt_limit(self) -> float:
+        """The tilt (rad) at which all four rotors at their limit just carry the weight."""
+        return float(np.arccos(min(self.mass * self.gravity / (4.0 * self.f_max), 1.0)))
+
     def acceleration(self, targets, vel) -> np.ndarray:
         """Desired acceleration (m/s^2, world, gravity not included) from the observed schedule
         points (relative to the drone) and the drone's velocity."""
@@ -162,7 +169,8 @@ class TimedBaselineController:
         quat = parts.quat / max(np.linalg.norm(parts.quat), 1e-9)
         acc = self.acceleration(parts.targets, parts.vel)
         g = self.gains
-        return ctbr_action(acc, quat, parts.ang_vel, self, g.max_accel, g.max_tilt, g.max_att_decel, g.hold_height)
+        return ctbr_action(acc, quat, parts.ang_vel, self, g.max_accel, min(g.max_tilt, self.height_tilt_limit),
+                           g.max_att_decel, g.hold_height)
 
 
 def named_policy(env_config: EnvConfig | None = None):

@@ -1,5 +1,7 @@
 """The classical baseline controller: observation decoding, signs, hover, and flying."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -295,3 +297,25 @@ def test_capped_attitude_law_is_the_linear_one_for_small_errors():
     linear = B.ctbr_action(np.zeros(3), big, np.zeros(3), ctrl)
     capped = B.ctbr_action(np.zeros(3), big, np.zeros(3), ctrl, max_att_decel=30.0)
     assert linear[0] <= capped[0] < 0.0
+
+
+def test_tilt_is_capped_by_the_thrust_limit():
+    """The steepest tilt is where the rotors at full thrust only just carry the weight (from the
+    MJCF: thrust to weight 2.18 -> 62.7 deg), and the commanded tilt stays below it."""
+    ctrl = TimedBaselineController.from_env_config(TIMED)
+    assert np.cos(ctrl.height_tilt_limit) == pytest.approx(ctrl.mass * ctrl.gravity / (4 * ctrl.f_max))
+    assert np.degrees(ctrl.height_tilt_limit) == pytest.approx(62.7, abs=0.1)
+    weak = dataclasses.replace(ctrl, f_max=ctrl.mass * ctrl.gravity / 4 / np.cos(np.radians(30.0)))
+    assert np.degrees(weak.height_tilt_limit) == pytest.approx(30.0)
+    # A schedule racing away sideways: the commanded thrust axis leans 30 deg, not MAX_TILT's 60.
+    far = make_obs([[3.0, 0, 0], [6.0, 0, 0], [9.0, 0, 0]], config=TIMED)
+    env = QuadTrackEnv(trajectory="line_x", config=TIMED)
+    env.reset(seed=0)
+    tilts = []
+    for _ in range(60):
+        obs, *_ = env.step(weak(far))
+        z = quat_to_rotmat(np.asarray(env.state().quat), xp=np)[:, 2]
+        tilts.append(np.degrees(np.arccos(z[2])))
+        far = make_obs([[3.0, 0, 0], [6.0, 0, 0], [9.0, 0, 0]], quat=env.state().quat, vel=(0, 0, 0),
+                       ang_vel=env.state().ang_vel, config=TIMED)
+    assert 25.0 < max(tilts) < 36.0
