@@ -109,6 +109,8 @@ CORNER_CUT = 0.03
 MEMORY_TOL = 0.01
 """Largest mismatch (m) between the observed and the expected displacement of the targets
 over one step for the memory to be kept; above it the memory resets."""
+MIN_BODY_Z = 0.3
+"""``hold_height``: the body z's vertical component the thrust is divided by is at least this."""
 MIN_SEGMENT = 1e-6
 """Segments shorter than this (m) carry no direction."""
 
@@ -317,33 +319,60 @@ class BaselineController:
         prev, prevprev = self._passed_targets(rel, vel)
         e_perp, v_ref, a_ff = self.reference(rel, vel, prev, prevprev)
         acc = K_POS * e_perp + K_VEL * (v_ref - vel) + a_ff
-        n = float(np.linalg.norm(acc))
-        if n > MAX_ACCEL:
-            acc *= MAX_ACCEL / n
-        acc = acc + np.array([0.0, 0.0, self.gravity])
-        # Tilt limit: keep the vertical component (at least 0.2 g), shrink the horizontal one.
-        acc[2] = max(acc[2], 0.2 * self.gravity)
-        horiz = float(np.hypot(acc[0], acc[1]))
-        max_h = acc[2] * np.tan(MAX_TILT)
-        if horiz > max_h:
-            acc[:2] *= max_h / horiz
+        return ctbr_action(acc, quat, ang_vel, self)
 
-        # Desired attitude: body z along acc, yaw 0.
-        z_d = acc / np.linalg.norm(acc)
-        y_d, _ = _unit(np.cross(z_d, np.array([1.0, 0.0, 0.0])))
-        x_d = np.cross(y_d, z_d)
-        r_des = np.stack([x_d, y_d, z_d], axis=1)
-        rot = quat_to_rotmat(quat, xp=np)
-        err_mat = r_des.T @ rot - rot.T @ r_des
-        e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
-        k = self.attitude_scale
+
+def ctbr_action(acc, quat, ang_vel, vehicle, max_accel: float = MAX_ACCEL, max_tilt: float = MAX_TILT,
+                max_att_decel: float | None = None, hold_height: bool = False) -> np.ndarray:
+    """Steps 3-5 of the cascade: a desired acceleration (m/s^2, world, gravity not included),
+    the observed unit quaternion and body rates -> the CTBR action in [-1, 1]^4.
+
+    ``acc`` is norm-limited to ``max_accel``, gravity added and the tilt limited to
+    ``max_tilt``; ``vehicle`` gives ``mass``, ``gravity``, ``f_max``, ``rate_kp`` and
+    ``max_body_rate`` (a :class:`BaselineController`). With ``max_att_decel`` (rad/s^2) the
+    attitude law ``alpha = -K_ATT e_R - K_RATE_DAMP omega`` becomes its cascade form
+    ``alpha = K_RATE_DAMP (omega_d - omega)``, ``omega_d = -K_ATT / K_RATE_DAMP e_R``, with
+    ``|omega_d| <= sqrt(2 max_att_decel |e_R|)``: a large rotation is not entered faster than
+    the drone can stop it (the env's rate loop gives ~50 rad/s^2 from rest at action +-1).
+    The thrust is ``m acc . z_body``, or with ``hold_height`` ``m acc_z / z_body,z``: while the
+    attitude lags its command the vertical acceleration is still the one asked for.
+    """
+    acc = np.array(acc, dtype=float)
+    n = float(np.linalg.norm(acc))
+    if n > max_accel:
+        acc *= max_accel / n
+    acc = acc + np.array([0.0, 0.0, vehicle.gravity])
+    # Tilt limit: keep the vertical component (at least 0.2 g), shrink the horizontal one.
+    acc[2] = max(acc[2], 0.2 * vehicle.gravity)
+    horiz = float(np.hypot(acc[0], acc[1]))
+    max_h = acc[2] * np.tan(max_tilt)
+    if horiz > max_h:
+        acc[:2] *= max_h / horiz
+
+    # Desired attitude: body z along acc, yaw 0.
+    z_d = acc / np.linalg.norm(acc)
+    y_d, _ = _unit(np.cross(z_d, np.array([1.0, 0.0, 0.0])))
+    x_d = np.cross(y_d, z_d)
+    r_des = np.stack([x_d, y_d, z_d], axis=1)
+    rot = quat_to_rotmat(quat, xp=np)
+    err_mat = r_des.T @ rot - rot.T @ r_des
+    e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
+    k = getattr(vehicle, "attitude_scale", 1.0)  # < 1 only on a vehicle with little torque authority
+    if max_att_decel is None:
         alpha = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * (k * k) * e_rot - (K_RATE_DAMP * k) * ang_vel
-        rate_des = ang_vel + alpha / self.rate_kp
+    else:  # the same law as a cascade, its desired rate capped so it can still stop in time
+        rate_des = -np.array([K_ATT, K_ATT, K_ATT_YAW]) * k / K_RATE_DAMP * e_rot
+        cap = np.sqrt(2.0 * max_att_decel * np.abs(e_rot))
+        alpha = (K_RATE_DAMP * k) * (np.clip(rate_des, -cap, cap) - ang_vel)
+    rate_des = ang_vel + alpha / vehicle.rate_kp
 
-        thrust = self.mass * float(acc @ rot[:, 2])
-        a_thrust = thrust / (4.0 * self.f_max) * 2.0 - 1.0
-        action = np.concatenate([rate_des / self.max_body_rate, [a_thrust]])
-        return np.clip(action, -1.0, 1.0).astype(np.float32)
+    if hold_height:  # the thrust's vertical part is what was asked for, however the drone is tilted
+        thrust = vehicle.mass * acc[2] / max(rot[2, 2], MIN_BODY_Z)
+    else:
+        thrust = vehicle.mass * float(acc @ rot[:, 2])
+    a_thrust = thrust / (4.0 * vehicle.f_max) * 2.0 - 1.0
+    action = np.concatenate([rate_des / vehicle.max_body_rate, [a_thrust]])
+    return np.clip(action, -1.0, 1.0).astype(np.float32)
 
 
 def named_policy(env_config: EnvConfig | None = None) -> BaselineController:

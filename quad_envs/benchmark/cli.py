@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--policy", default="baseline",
                    help="PATH to a weights-only .npz policy file, 'baseline' (classical controller), "
+                        "'baseline_timed' (the same, with a feed-forward tracking controller in the timed mode), "
                         "'pretrained' (the shipped PPO policy, trained from scratch), 'bc_clone' (the behaviour clone of the "
                         "baseline) or "
                         "another installed named policy (default: baseline); a .zip SB3 checkpoint needs "
@@ -149,7 +150,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             load_model(vehicle=args.vehicle)  # a bad name or file fails here, in one line
             env_kwargs["vehicle"] = args.vehicle
-        policy, description = load_policy_spec(args.policy, make_config(**env_kwargs), args.trust_checkpoint)
+        # A named policy is built for the reference mode it flies (baseline_timed picks its controller by it).
+        policy_config = make_config(**env_kwargs, reference_mode=args.reference_mode)
+        policy, description = load_policy_spec(args.policy, policy_config, args.trust_checkpoint)
         vehicles = {} if policy_vehicle(policy) is None else {"policy_vehicle": policy_vehicle(policy)}
         if args.vehicle != "crazyflie":
             description = f"{description} on {args.vehicle}"

@@ -12,6 +12,10 @@ from quad_envs.benchmark.provenance import config_dict
 from quad_envs.runtimes.pools import check_flyable, flyable_pool
 from quad_envs.task.config import make_config
 
+CONFIG_BUILT_POLICIES = ("baseline", "baseline_timed")
+"""Named policies built from the env's config (the classical controllers: vehicle, layout, mode)."""
+
+
 def _resolve_specs(trajectories, task) -> list[str]:
     """Entries to fly; a tag leaves out (with a warning) what the task cannot fly, see
     :func:`quad_envs.runtimes.pools.flyable_pool`."""
@@ -129,7 +133,8 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
 
     Args:
         policy: a callable obs (19,) -> action (4,), a path to a ``.npz`` policy file,
-            ``"baseline"`` or ``"pretrained"`` (a ``.zip`` SB3 checkpoint needs
+            ``"baseline"``, ``"baseline_timed"`` (both built from each env's config:
+            :data:`CONFIG_BUILT_POLICIES`), another named policy or ``"pretrained"`` (a ``.zip`` SB3 checkpoint needs
             ``trust_checkpoint=True``). A policy with a ``reset()`` method has it called at
             the start of every episode. A policy file (or a loaded policy with a ``meta``
             dict) whose ``meta["env"]`` records ``action_mode``, ``n_targets`` or
@@ -171,7 +176,7 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
     loaded = [check_flyable(trajectory_data.load(s), task) for s in specs]
 
     act = None
-    if not (isinstance(policy, str) and policy == "baseline"):  # the baseline is built from the env's config
+    if not (isinstance(policy, str) and policy in CONFIG_BUILT_POLICIES):
         act, _ = load_policy_spec(policy, None, trust_checkpoint)
         env_kwargs = {**policy_env_kwargs(act), **env_kwargs}
         problem = vehicle_mismatch(act, make_config(env_kwargs.get("config"), vehicle=env_kwargs.get("vehicle")).vehicle)
