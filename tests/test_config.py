@@ -119,10 +119,18 @@ def test_unflyable_trajectories_are_refused_with_the_reason(tmp_path):
         env.reset(options={"trajectory": str(tiny)})
 
 
-def test_a_tag_pool_leaves_out_unflyable_dataset_entries_with_a_warning():
+def test_a_tag_pool_leaves_out_unflyable_dataset_entries_with_a_warning(monkeypatch):
+    """Every dataset trajectory is flyable (tests/test_trajectories.py); a stricter rule that
+    refuses one of them shows how a tag pool treats it."""
+    from quad_envs import trajectories
+    from quad_envs.runtimes import pools
+
+    cross = trajectories.load("cross").points
+    monkeypatch.setattr(pools, "unflyable_reason",
+                        lambda points, task: "a test rule" if np.array_equal(points, cross) else None)
     with pytest.warns(UserWarning, match="cross"):
         env = QuadTrackEnv(trajectories="all")
     assert "cross" in env.skipped_trajectories and "cross" not in env._pool
-    assert "cross_lifted" in env._pool
-    with pytest.raises(ValueError, match="'cross' cannot be flown"):
+    assert "roll" in env._pool and len(env._pool) == len(trajectories.names()) - 1
+    with pytest.raises(ValueError, match="'cross' cannot be flown: a test rule"):
         QuadTrackEnv(trajectory="cross")

@@ -149,10 +149,19 @@ def test_jax_learner_gets_the_options(monkeypatch, tmp_path):
 
 
 def test_mixed_procedural_spec_resolves_to_a_flyable_pool_for_both_learners(monkeypatch, tmp_path):
-    """"all+procedural": the recorded names keep the procedural token and leave out the unflyable
-    "cross" (named explicitly in a list, the envs would refuse it); DR reaches the env keywords."""
+    """"all+procedural": the recorded names keep the procedural token and leave out a trajectory
+    the task's rules refuse (here "cross", by a stricter test rule: named explicitly in a list,
+    the envs would refuse it); DR reaches the env keywords."""
+    import numpy as np
+
+    from quad_envs import trajectories
     from quad_envs.agents.jax_learner import ENV_KEYS
     from quad_envs.agents.sb3_learner import env_options
+    from quad_envs.runtimes import pools
+
+    cross = trajectories.load("cross").points
+    monkeypatch.setattr(pools, "unflyable_reason",
+                        lambda points, task: "a test rule" if np.array_equal(points, cross) else None)
 
     calls = []
     fake = types.ModuleType("quad_envs.agents.jax_learner")

@@ -64,7 +64,8 @@ def test_base_shapes_have_the_reference_point_counts(dataset):
     ("retreat", 34, (-0.5, 0.0, 2.0)),
     ("roll", 3, (0.4, 0.0, 1.0)),
     ("roll", 52, (1.5, 0.0, 1.0)),
-    ("cross", 36, (0.5, 0.0, 0.5)),          # the reference's cross descends to z = 0.5
+    ("cross", 0, (0.0, 0.0, 1.5)),           # the reference's cross raised by 0.5 m (CROSS_LIFT_M)
+    ("cross", 36, (0.5, 0.0, 1.0)),          # the reference's descends to z = 0.5, below the floor
 ])
 def test_base_shape_coordinates_by_hand(dataset, name, index, expected):
     np.testing.assert_array_equal(dataset[name].points[index], expected)
@@ -114,8 +115,47 @@ def test_variants_obey_the_flight_rules(dataset):
         assert p[:, 2].min() >= 1.0, traj.name
         steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
         assert steps.max() <= 0.5 and steps.min() > 0, traj.name
-        if traj.name != "cross_lifted":  # cross_lifted is the reference cross raised by 0.5 m
-            np.testing.assert_array_equal(p[0], (0.0, 0.0, 1.0), err_msg=traj.name)
+        np.testing.assert_array_equal(p[0], (0.0, 0.0, 1.0), err_msg=traj.name)
+
+
+def test_every_dataset_trajectory_is_flyable_and_the_held_out_split_is_whole():
+    from quad_envs.task.config import TaskConfig
+    from quad_envs.task.tracking import unflyable_reason
+
+    task = TaskConfig()
+    refused = {n: unflyable_reason(T.load(n).points, task) for n in T.names()}
+    assert {n: r for n, r in refused.items() if r is not None} == {}
+    held = T.names("held_out")
+    assert len(held) == 11 and "cross" in held and "cross_lifted" not in T.names()
+    # the reference's cross (z down to 0.5 m) would be refused: the lift is what makes it flyable
+    reference_cross = T.load("cross").points - np.array([0.0, 0.0, 0.5])
+    assert "below the 0.8 m floor" in unflyable_reason(reference_cross, task)
+
+
+def test_default_env_vector_env_and_both_checkers_raise_no_warning():
+    """gym.make("QuadTrack-v0") with its default pool (every trajectory), make_vec and both env
+    checkers, with every warning an error (the render check needs a display: skipped)."""
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import quad_envs  # noqa: F401  (registers the env)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make("QuadTrack-v0")
+        assert env.unwrapped.skipped_trajectories == {}
+        check_env(env.unwrapped, skip_render_check=True)
+        env.close()
+        vec = gym.make_vec("QuadTrack-v0", num_envs=2, vectorization_mode="vector_entry_point")
+        vec.reset(seed=0)
+        vec.step(vec.action_space.sample())
+        vec.close()
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make("QuadTrack-v0")
+        sb3_checker.check_env(env.unwrapped, warn=True)
+        env.close()
 
 
 def test_names_filters_by_tag(dataset):

@@ -26,7 +26,9 @@ PINNED = {
         # baseline's common-14 results re-measured identical (every mean error and step count).
         "env_config_sha256": "220b248d72f52064f2687ea4c168a63838c342dcc561feeb7fb834933c99cdd4",
         "model_sha256": "41c3127a7bb5074f76a683be07fb39f46fac4232d9d34fb8d46681dc44e92452",
-        "dataset_sha256": "ae460963785793922444aba875df91d8e334c7bce765c0b18a78fea5c0e33ab1",
+        # Re-pinned at the v0 freeze (issue 28): cross raised by 0.5 m (every trajectory flyable),
+        # cross_lifted dropped (it was the same path); docs/benchmark.md, "Changelog".
+        "dataset_sha256": "71359cc689a5e0dacdb63f11d34df5358e37a9e0c0d645d55b8e2721881f2f51",
     },
 }
 

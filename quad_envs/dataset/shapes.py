@@ -2,7 +2,8 @@
 
 ``base_shapes()`` reproduces the 20 waypoint lists of the reference report (see
 ``docs/dataset.md``: point counts, parameter ranges and piece order are exactly the reference
-ones). ``variants()`` derives further trajectories from them (scaled, mirrored, rotated about z,
+ones), with one change: ``cross`` is raised by ``CROSS_LIFT_M`` so that it stays above the env's
+0.8 m floor (the reference's descends to z = 0.5 m, which no episode can fly). ``variants()`` derives further trajectories from them (scaled, mirrored, rotated about z,
 tilted, re-sampled denser, composed of two shapes). Coordinates are rounded to 3 decimals only at
 the very end, by :func:`finish`, so every transform acts on the exact curve.
 
@@ -162,8 +163,13 @@ def _cross() -> np.ndarray:
     ])
 
 
+#: How far ``cross`` is raised above the reference's (whose last point lies at z = 0.5 m).
+CROSS_LIFT_M = 0.5
+
+
 def base_shapes() -> dict[str, np.ndarray]:
-    """The reference's 20 base shapes, unrounded, in the order of the reference table."""
+    """The reference's 20 base shapes, unrounded, in the order of the reference table
+    (``cross`` raised by :data:`CROSS_LIFT_M`)."""
     return {
         "line_x": _line_x(),
         "line_xy": _line_xy(),
@@ -184,7 +190,7 @@ def base_shapes() -> dict[str, np.ndarray]:
         "playground": _playground(),
         "retreat": _retreat(),
         "roll": _roll(),
-        "cross": _cross(),
+        "cross": _cross() + np.array([0.0, 0.0, CROSS_LIFT_M]),
     }
 
 
@@ -275,8 +281,6 @@ def variants(base: dict[str, np.ndarray]) -> list[VariantSpec]:
         # uncommon families
         VariantSpec("wheel_rot90", "wheel", True, rotate_z(base["wheel"], 90.0)),
         VariantSpec("line_fold_dense", "line_fold", False, to_start(subdivide(base["line_fold"], 4))),
-        # cross descends to z = 0.5 (below the env's 0.8 m floor): lift it by 0.5 m
-        VariantSpec("cross_lifted", "cross", True, base["cross"] + np.array([0.0, 0.0, 0.5])),
         VariantSpec("roll_mirror", "roll", True, mirror(base["roll"], 0)),
         # compositions of two shapes
         VariantSpec("circle_then_sin", COMPOSITE_FAMILY, True, compose(base["circle"], base["sin"])),
