@@ -4,11 +4,10 @@ takes at each commanded speed against the most the MJCF's rotors give.
     python benchmarks/timed_feasibility.py                       # common 14 at 2 and 4 m/s
     python benchmarks/timed_feasibility.py --speeds 1,2,3,4 --json out.json
 
-Flying a curve of curvature kappa at speed v takes v^2 kappa sideways; at constant height the
-rotors give at most sqrt((4 f_max / m)^2 - g^2) (19.1 m/s^2 for the shipped model, thrust to
-weight 2.18), less whatever attitude control needs. The curvature is the dataset's
-``curvature_profile`` (resampled every 0.1 m, smoothed over 0.1 m). Where a path takes more,
-no controller stays on it: it flies a wider arc, off the scheduled point.
+The computation is :mod:`quad_envs.benchmark.feasibility` (``quadtrack-bench --reference-mode
+timed`` reports the same share per trajectory and speed): flying a curve of curvature kappa at
+speed v takes v^2 kappa sideways; at constant height the rotors give at most
+sqrt((4 f_max / m)^2 - g^2) (19.1 m/s^2 for the shipped model, thrust to weight 2.18).
 """
 
 from __future__ import annotations
@@ -19,28 +18,20 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from quad_envs import trajectories
+from quad_envs.benchmark.feasibility import path_feasibility, sideways_accel_limit
 from quad_envs.task.model import VehicleParams, load_model
-
-
-def max_sideways_accel(vehicle: VehicleParams) -> float:
-    """Largest horizontal acceleration at constant height, all rotors at their limit (m/s^2)."""
-    a_thrust = vehicle.max_total_thrust / vehicle.mass
-    return math.sqrt(max(a_thrust**2 - vehicle.gravity**2, 0.0))
 
 
 def feasibility(name: str, speeds, a_max: float) -> dict:
     """Per speed: the largest sideways acceleration the path takes and the share of its length
     that takes more than ``a_max``."""
-    s, kappa = trajectories.curvature_profile(trajectories.load(name).points)
-    weights = np.gradient(s) if len(s) > 1 else np.ones_like(s)
-    row = {"name": name, "length_m": float(trajectories.load(name).length), "max_curvature": float(kappa.max())}
+    traj = trajectories.load(name)
+    s, kappa = trajectories.curvature_profile(traj.points)
+    row = {"name": name, "length_m": float(traj.length), "max_curvature": float(kappa.max())}
     for v in speeds:
-        a = v * v * kappa
-        row[f"{v:g}"] = {"max_accel": float(a.max()),
-                         "share_over_limit": float(weights[a > a_max].sum() / weights.sum())}
+        f = path_feasibility(traj.points, v, a_max)
+        row[f"{v:g}"] = {"max_accel": f["max_sideways_accel"], "share_over_limit": 1.0 - f["share_within_limit"]}
     return row
 
 
@@ -61,7 +52,7 @@ def main(argv=None) -> int:
     except (KeyError, ValueError, FileNotFoundError) as exc:
         p.error(f"--trajectories {args.trajectories!r}: {exc}")
     vehicle = VehicleParams.from_model(load_model())
-    a_max = max_sideways_accel(vehicle)
+    a_max = sideways_accel_limit(vehicle)
     rows = [feasibility(n, speeds, a_max) for n in names]
     print(f"most sideways acceleration at constant height: {a_max:.1f} m/s^2 "
           f"(thrust to weight {vehicle.max_total_thrust / vehicle.hover_thrust:.2f})\n")

@@ -1,6 +1,10 @@
 """quadtrack-bench's robustness (--domain-randomization) and agility (--reference-mode timed) reports."""
 
+import dataclasses
 import json
+
+import numpy as np
+import pytest
 
 from quad_envs.benchmark.cli import main
 
@@ -29,7 +33,67 @@ def test_agility_table_has_one_column_per_speed(tmp_path, capsys):
 
     rows = data["results_by_speed"]["1"]
     cell = _timed_cell(data)
-    assert cell.startswith("0.5 m/s: ") and f"1 m/s: {100 * rows[0]['completion_rate']:.0f}%, {rows[0]['mean_cm']:.2f}" in cell
+    k = data["summary"]["completed_within_3cm_feasible"]
+    assert cell.startswith(f"{k} of 2 feasible; 0.5 m/s: ")
+    assert f"1 m/s: {100 * rows[0]['completion_rate']:.0f}%, {rows[0]['schedule_error_mean_cm']:.2f}" in cell
+    assert f"completed within 3 cm: {k} of the 2 feasible pairs" in text.lower()
+
+
+def test_timed_rows_name_the_schedule_and_the_path_error(tmp_path):
+    """The schedule error (to the scheduled point, the env's info["tracking_error"]) and the path
+    error (to the polyline) have their own keys; no Table II fields (Table II is the waypoint task)."""
+    out = tmp_path / "a.json"
+    assert main(["--trajectories", "circle", "--reference-mode", "timed", "--speeds", "2", "--max-steps", "120",
+                 "--json", str(out), "--quiet"]) == 0
+    (row,) = json.loads(out.read_text())["results_by_speed"]["2"]
+    for gone in ("mean_cm", "rmse_cm", "table_ii", "beats_table_ii"):
+        assert gone not in row
+    # the drone starts on the path, behind a schedule that leaves at once: off the scheduled point
+    # by more than it is off the polyline
+    assert row["schedule_error_mean_cm"] > row["path_error_mean_cm"] >= 0.0
+    assert row["path_error_rmse_cm"] >= row["path_error_mean_cm"]
+    assert row["episode_details"][0]["schedule_error_mean_cm"] == pytest.approx(row["schedule_error_mean_cm"])
+
+
+def test_feasibility_share_from_the_model():
+    """circle (radius 1 m) at 2 m/s takes 4 m/s^2 sideways: feasible; sin's tips (curvature up to
+    ~64 1/m before smoothing) exceed the rotors' limit at 2 m/s on part of the path."""
+    from quad_envs import trajectories
+    from quad_envs.benchmark.feasibility import path_feasibility, sideways_accel_limit
+    from quad_envs.task.model import VehicleParams, load_model
+
+    vehicle = VehicleParams.from_model(load_model())
+    a_max = sideways_accel_limit(vehicle)
+    t2w = vehicle.max_total_thrust / (vehicle.mass * vehicle.gravity)
+    assert a_max == pytest.approx(vehicle.gravity * np.sqrt(t2w**2 - 1))  # from the MJCF, not typed in
+    circle = path_feasibility(trajectories.load("circle").points, 2.0, a_max)
+    assert circle["feasible"] and circle["share_within_limit"] == 1.0
+    assert circle["max_sideways_accel"] == pytest.approx(4.0, rel=0.1)  # v^2 / r (a 30-gon: a few % more)
+    sin = path_feasibility(trajectories.load("sin").points, 2.0, a_max)
+    assert not sin["feasible"] and 0.5 < sin["share_within_limit"] < 1.0 and sin["max_sideways_accel"] > a_max
+    line = path_feasibility(trajectories.load("line_x").points, 6.0, a_max)
+    assert line["feasible"] and line["max_sideways_accel"] == 0.0
+    # a weaker vehicle has a lower limit: the circle at 2 m/s is no longer feasible
+    weak = dataclasses.replace(vehicle, f_max=vehicle.f_max * 0.48)  # thrust to weight 1.05: 3 m/s^2
+    assert not path_feasibility(trajectories.load("circle").points, 2.0, sideways_accel_limit(weak))["feasible"]
+
+
+def _row(name, speed, feasible, completed, error):
+    return {"name": name, "speed": speed, "feasible": feasible, "completed": completed,
+            "completed_within_3cm": completed and error <= 3.0, "completion_rate": float(completed),
+            "schedule_error_mean_cm": error, "path_error_mean_cm": error / 2, "sideways_accel_limit": 19.05}
+
+
+def test_agility_summary_counts_only_the_feasible_pairs():
+    from quad_envs.benchmark.variants import agility_summary
+
+    rows = {"1": [_row("a", 1, True, True, 2.0), _row("b", 1, True, True, 3.5), _row("c", 1, True, False, 1.0)],
+            "4": [_row("a", 4, True, True, 2.5), _row("b", 4, False, True, 1.0), _row("c", 4, False, False, 9.0)]}
+    s = agility_summary(rows)
+    # within 3 cm and completed: a@1, a@4 (b@4 too, but it is beyond the limit: not counted)
+    assert (s["completed_within_3cm_feasible"], s["feasible_pairs"], s["pairs"]) == (2, 4, 6)
+    assert s["by_speed"]["4"]["feasible_pairs"] == 1 and s["by_speed"]["1"]["completed_within_3cm_feasible"] == 1
+    assert s["line"].startswith("completed within 3 cm: 2 of the 4 feasible pairs")
 
 
 def test_bad_speeds_get_a_clear_error(capsys):

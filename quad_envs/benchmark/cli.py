@@ -13,7 +13,8 @@ from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
 from quad_envs._files import atomic_write_text
 from quad_envs._files import write_json as write_json_file
-from quad_envs.benchmark.variants import agility_markdown, parse_speeds, plot_agility, robustness_markdown
+from quad_envs.benchmark.variants import (agility_markdown, agility_rows, agility_summary, parse_speeds, plot_agility,
+                                         robustness_markdown)
 from quad_envs.benchmark.provenance import benchmark_meta
 
 def _int_at_least(lo: int):
@@ -164,18 +165,19 @@ def _agility(args, policy, description, specs, env_kwargs) -> int:
         kw = dict(env_kwargs, reference_mode="timed", reference_speed=speed)
         by_speed[speed] = evaluate(policy, specs, episodes=args.episodes, seed=args.seed,
                                    reset_noise=args.reset_noise, env_kwargs=kw)
-    table = agility_markdown(by_speed, f"Agility: {description}, timed reference")
+    rows = agility_rows(by_speed)
+    table = agility_markdown(rows, f"Agility: {description}, timed reference")
     if args.json:
-        rows = {f"{s:g}": [r.to_row() for r in rs] for s, rs in by_speed.items()}
         meta = {"policy": description, "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
                 **benchmark_meta([r for rs in by_speed.values() for r in rs])}
         write_json_file(args.json, {"meta": meta, "policy": description, "reference_mode": "timed", "speeds": speeds,
                                     "reference_accel": make_config(**env_kwargs).task.reference_accel,
-                                    "env_kwargs": env_kwargs, "results_by_speed": rows})
+                                    "env_kwargs": env_kwargs, "results_by_speed": rows,
+                                    "summary": agility_summary(rows)})
     if args.markdown:
         atomic_write_text(args.markdown, table)
     if args.plots:
-        plot_agility(by_speed, args.plots)
+        plot_agility(rows, args.plots)
     if not args.quiet:
         sys.stdout.write(table)
     return 0

@@ -186,7 +186,8 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
             options = config_dict({"reset_noise": reset_noise, **env_kwargs})
             results.append(TrajectoryResult(name=name, spec=str(spec), points=np.array(traj.points), tags=traj.tags,
                                             ctrl_dt=env.ctrl_dt, episodes=eps, complexity=complexity,
-                                            env_options=options, env_config=config_dict(env.config)))
+                                            env_options=options, env_config=config_dict(env.config),
+                                            vehicle=env.vehicle))
         finally:
             env.close()
     return results

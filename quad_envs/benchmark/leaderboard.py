@@ -66,19 +66,42 @@ def _fmt(value, digits: int = 2, suffix: str = "") -> str:
     return NOT_MEASURED if value is None else f"{value:.{digits}f}{suffix}"
 
 
+def _timed_rows(timed: Mapping) -> dict[str, list[dict]]:
+    """An agility file's rows per speed, with the feasibility fields filled in for files written
+    before the bench recorded them (from the dataset path and the shipped vehicle)."""
+    from quad_envs.benchmark.feasibility import WITHIN_CM, path_feasibility, sideways_accel_limit
+    from quad_envs.benchmark.variants import schedule_error
+
+    out = {}
+    for speed, rows in timed["results_by_speed"].items():
+        filled = []
+        for r in rows:
+            if "feasible" not in r:
+                a_max = sideways_accel_limit()
+                r = dict(r, speed=float(speed), sideways_accel_limit=a_max,
+                         **path_feasibility(trajectory_data.load(r["name"]).points, float(speed), a_max))
+                error = schedule_error(r)
+                r["completed_within_3cm"] = bool(r["completed"] and error is not None and error <= WITHIN_CM)
+            filled.append(r)
+        out[speed] = filled
+    return out
+
+
 def _timed_cell(timed: Mapping | None) -> str:
-    """Completion and mean error of a timed-mode result: per commanded speed for an agility file
-    (``quadtrack-bench --reference-mode timed --speeds ...``), else its summary."""
+    """An agility file (``quadtrack-bench --reference-mode timed --speeds ...``): the feasible
+    pairs completed within 3 cm, then per commanded speed the completion and mean schedule error;
+    a plain timed result: its completion and mean schedule error."""
     if timed is None:
         return NOT_MEASURED
     if "results_by_speed" in timed:
-        cells = []
-        for speed, rows in timed["results_by_speed"].items():
-            done = sum(r["completion_rate"] for r in rows) / len(rows)
-            err = sum(r["mean_cm"] for r in rows) / len(rows)
-            cells.append(f"{float(speed):g} m/s: {_pct(done)}, {_fmt(err)}")
-        return "; ".join(cells)
-    return f"{_pct(timed['summary'].get('completion_rate'))}, {_fmt(timed['summary'].get('mean_cm'))}"
+        from quad_envs.benchmark.variants import agility_summary
+
+        summary = agility_summary(_timed_rows(timed))
+        cells = [f"{float(speed):g} m/s: {_pct(b['completion_rate'])}, {_fmt(b['schedule_error_mean_cm'])}"
+                 for speed, b in summary["by_speed"].items()]
+        return f"{summary['completed_within_3cm_feasible']} of {summary['feasible_pairs']} feasible; " + "; ".join(cells)
+    s = timed["summary"]
+    return f"{_pct(s.get('completion_rate'))}, {_fmt(s.get('schedule_error_mean_cm', s.get('mean_cm')))}"
 
 
 def _pct(value) -> str:
@@ -187,7 +210,8 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
         "made (commands, budget, hardware, wall-clock) is in its `entry.json`; how to add one: docs/benchmark.md.",
         "",
         "| # | entry | mean error, common 14 (cm) | beats Table II | completion | mean speed (m/s) "
-        "| held-out completion | DR-eval completion | timed mode (completion, error cm) | training env steps "
+        "| held-out completion | DR-eval completion | timed: feasible pairs completed within 3 cm (per speed: completion, "
+        "schedule error cm) | training env steps "
         "| training wall-clock | hardware | benchmark |",
         "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |",
     ]

@@ -44,11 +44,14 @@ def to_markdown(results: Sequence[TrajectoryResult], title: str | None = None) -
     """A markdown table: our tracking error beside Table II's on its trajectories (our mean in
     bold and ✓ where it beats Table II's mean with every episode completed), then the
     completion, time, speeds, and the Spearman correlations of the set."""
+    timed = bool(results) and all(r.timed for r in results)
     lines = []
     if title:
         lines += [f"### {title}", ""]
+    error_head = "schedule error mean ± std (cm) | max | min | path error RMSE (cm)" if timed else \
+        "mean ± std (cm) | max | min | RMSE (cm)"
     lines += [
-        "| trajectory | mean ± std (cm) | max | min | RMSE (cm) | Table II mean ± std | max | min | beats II "
+        f"| trajectory | {error_head} | Table II mean ± std | max | min | beats II "
         "| completed | time (s) | mean / peak speed (m/s) | crashes |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | :---: | :---: | ---: | ---: | ---: |",
     ]
@@ -70,14 +73,16 @@ def to_markdown(results: Sequence[TrajectoryResult], title: str | None = None) -
         )
     s = summarize(results)
     lines.append("")
+    error = (f"mean schedule error {_fmt(s['schedule_error_mean_cm'])} cm, mean path error "
+             f"{_fmt(s['path_error_mean_cm'])} cm" if timed else f"mean tracking error {_fmt(s['mean_cm'])} cm")
     lines.append(
         f"{s['n_trajectories']} trajectories, {results[0].n_episodes if results else 0} episode(s) each; "
-        f"mean tracking error {_fmt(s['mean_cm'])} cm; completion {_fmt(100 * s['completion_rate'] if results else None, 0)}%"
-        + (f"; beats Table II's mean on {s['beats_table_ii']}" if s["beats_table_ii"] else "")
+        f"{error}; completion {_fmt(100 * s['completion_rate'] if results else None, 0)}%"
+        + (f"; beats Table II's mean on {s['beats_table_ii']}" if s.get("beats_table_ii") else "")
         + "."
     )
     rho = ", ".join(f"{m} {_fmt(v)}" for m, v in s["spearman"].items())
-    lines.append(f"Spearman correlation of complexity with mean tracking error: {rho}.")
+    lines.append(f"Spearman correlation of complexity with mean {'schedule' if timed else 'tracking'} error: {rho}.")
     return "\n".join(lines) + "\n"
 
 

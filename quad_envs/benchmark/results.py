@@ -36,6 +36,14 @@ ROW_FIELDS = (
 )
 """Keys of a JSON row, in order."""
 
+TIMED_ERROR_KEYS = {
+    "mean_cm": "schedule_error_mean_cm", "std_cm": "schedule_error_std_cm", "max_cm": "schedule_error_max_cm",
+    "min_cm": "schedule_error_min_cm", "rmse_cm": "path_error_rmse_cm",
+}
+"""Timed mode's names of a row's error keys: there ``info["tracking_error"]`` is the schedule error
+(distance to the scheduled point), and the polyline distance is the path error; a timed row also
+has ``path_error_mean_cm`` and no Table II fields (Table II measured the waypoint task)."""
+
 SPECIAL_POLICIES = ("baseline", "pretrained")
 PRETRAINED_FILE = "pretrained/policy.npz"
 
@@ -76,6 +84,12 @@ class TrajectoryResult:
     complexity: Mapping[str, float] = field(default_factory=dict)
     env_options: Mapping[str, Any] = field(default_factory=dict)  # what evaluate() built the env with
     env_config: Mapping[str, Any] | None = None  # the env's resolved EnvConfig, as a dict
+    vehicle: Any = None  # the VehicleParams of the env flown (its limits, for feasibility)
+
+    @property
+    def timed(self) -> bool:
+        """Flown on the timed reference (``reference_mode="timed"``)."""
+        return ((self.env_config or {}).get("task") or {}).get("reference_mode") == "timed"
 
     # ------------------------------------------------------------- aggregates
     def _all(self, attr: str) -> np.ndarray:
@@ -109,6 +123,11 @@ class TrajectoryResult:
     def rmse_cm(self) -> float:
         d = self._all("polyline_distance_cm")
         return float(np.sqrt(np.mean(d * d)))
+
+    @property
+    def path_error_mean_cm(self) -> float:
+        """Mean distance to the reference polyline (cm): the path error of the timed mode."""
+        return float(np.mean(self._all("polyline_distance_cm")))
 
     @property
     def completion_rate(self) -> float:
@@ -146,8 +165,9 @@ class TrajectoryResult:
 
     @property
     def table_ii(self) -> tuple[float, float, float, float] | None:
-        """The reference's numbers for this trajectory (dataset trajectories tagged common)."""
-        return TABLE_II.get(self.name) if "common" in self.tags else None
+        """The reference's numbers for this trajectory (dataset trajectories tagged common, flown
+        on the waypoint task: Table II has no timed form)."""
+        return TABLE_II.get(self.name) if "common" in self.tags and not self.timed else None
 
     @property
     def beats_table_ii(self) -> bool | None:
@@ -200,7 +220,29 @@ class TrajectoryResult:
         for key in ("mean_cm", "std_cm", "max_cm", "min_cm", "rmse_cm", "mean_speed", "peak_speed", "time_s"):
             row[key] = _finite_or_none(row[key], key, reasons, "is not finite (a non-finite state)")
         row["null_reasons"] = reasons
-        return row
+        if not self.timed:
+            return row
+        path_mean = _finite_or_none(self.path_error_mean_cm, "path_error_mean_cm", reasons,
+                                    "is not finite (a non-finite state)")
+        return timed_row(row, path_mean)
+
+
+def timed_row(row: Mapping[str, Any], path_error_mean_cm: float | None) -> dict[str, Any]:
+    """A timed-mode row: the error keys renamed (:data:`TIMED_ERROR_KEYS`), ``path_error_mean_cm``
+    added after ``path_error_rmse_cm``, no Table II fields."""
+    out: dict[str, Any] = {}
+    reasons = {TIMED_ERROR_KEYS.get(k, k): v for k, v in row.get("null_reasons", {}).items()
+               if k not in ("table_ii", "beats_table_ii")}
+    for key, value in row.items():
+        if key in ("table_ii", "beats_table_ii", "null_reasons"):
+            continue
+        out[TIMED_ERROR_KEYS.get(key, key)] = value
+        if key == "rmse_cm":
+            out["path_error_mean_cm"] = path_error_mean_cm
+    out["episode_details"] = [{("schedule_error_mean_cm" if k == "mean_cm" else k): v for k, v in e.items()}
+                              for e in row.get("episode_details", [])]
+    out["null_reasons"] = reasons
+    return out
 
 
 def _finite_or_none(value, key: str | None = None, reasons: dict | None = None, why: str = ""):
@@ -286,6 +328,11 @@ def summarize(results: Sequence[TrajectoryResult]) -> dict[str, Any]:
     }
     if not results:
         reasons["mean_cm"] = "no trajectories"
+    if results and all(r.timed for r in results):  # named as in the timed rows
+        out = {("schedule_error_mean_cm" if k == "mean_cm" else k): v for k, v in out.items() if k != "beats_table_ii"}
+        out["path_error_mean_cm"] = _finite_or_none(np.mean([r.path_error_mean_cm for r in results]))
+        out["null_reasons"] = reasons
+        return out
     if not compared:
         reasons["beats_table_ii"] = "no Table II trajectory in the set"
     out["null_reasons"] = reasons
