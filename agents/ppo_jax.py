@@ -272,6 +272,7 @@ class PPO:
             mean, v_raw = apply(r.params, obs_n, s)
             action = mean + jnp.exp(r.params["log_std"]) * jax.random.normal(k_act, mean.shape)
             logp = log_prob(mean, r.params["log_std"], action)
+            started_at_random = r.batch.env.random_start  # of the episode this step continues
             batch = self.step_fn(r.batch, jnp.clip(action, -1.0, 1.0))
             env = batch.env
             reward = env.reward
@@ -287,6 +288,7 @@ class PPO:
             info = {"reward": env.reward, "done": done, "final_return": jnp.where(done, batch.final_return, 0.0),
                     "final_length": jnp.where(done, batch.final_length, 0),
                     **{f"reward_{k}": v for k, v in env.terms.items()},
+                    "random_start": started_at_random,
                     **{k: env.metrics[k] for k in ("tracking_error", "speed", "completed")}}
             t = Transition(obs_n, action, logp, self._value(r.value_stats, v_raw), reward, done)
             r = r._replace(obs_stats=obs_stats, ret_stats=ret_stats, discounted_return=jnp.where(done, 0.0, ret),
@@ -400,12 +402,17 @@ def explained_variance(pred, target):
 
 
 def rollout_metrics(info: dict) -> dict:
-    """Batch means over a rollout; episode statistics over the episodes that ended in it."""
+    """Batch means over a rollout; episode statistics over the episodes that ended in it. The
+    completion share counts only the episodes that started at point 0 (``random_start`` off for
+    them): one started at a random point has less of the path to fly, and would inflate it."""
     n_done = info["done"].sum()
-    out = {k: v.mean() for k, v in info.items() if k not in ("done", "final_return", "final_length", "completed")}
+    skip = ("done", "final_return", "final_length", "completed", "random_start")
+    out = {k: v.mean() for k, v in info.items() if k not in skip}
     out["episodes"] = n_done
     out["episode_return"] = jnp.where(n_done > 0, info["final_return"].sum() / jnp.maximum(n_done, 1), jnp.nan)
     out["episode_length"] = jnp.where(n_done > 0, info["final_length"].sum() / jnp.maximum(n_done, 1), jnp.nan)
-    out["completed_fraction"] = jnp.where(n_done > 0, (info["completed"] & info["done"]).sum() / jnp.maximum(n_done, 1),
-                                          jnp.nan)
+    from_start = info["done"] & ~info.get("random_start", jnp.zeros_like(info["done"]))
+    n_from_start = from_start.sum()
+    out["completed_fraction"] = jnp.where(n_from_start > 0,
+                                          (info["completed"] & from_start).sum() / jnp.maximum(n_from_start, 1), jnp.nan)
     return out

@@ -36,6 +36,23 @@ def _leaves(runner):
     return [np.asarray(x) for x in jax.tree.leaves(runner.params)]
 
 
+def test_logged_completion_leaves_out_episodes_that_started_at_a_random_point():
+    from quad_envs.agents.ppo_jax import rollout_metrics
+
+    # 4 steps x 3 envs; ended episodes: (0,0) completed from point 0, (1,1) completed from a random
+    # point, (2,2) crashed from point 0, (3,0) completed from a random point
+    done = jnp.zeros((4, 3), bool).at[0, 0].set(True).at[1, 1].set(True).at[2, 2].set(True).at[3, 0].set(True)
+    completed = jnp.zeros((4, 3), bool).at[0, 0].set(True).at[1, 1].set(True).at[3, 0].set(True)
+    random = jnp.zeros((4, 3), bool).at[1, 1].set(True).at[3, 0].set(True)
+    info = {"done": done, "completed": completed, "random_start": random, "reward": jnp.ones((4, 3)),
+            "final_return": jnp.zeros((4, 3)), "final_length": jnp.zeros((4, 3), jnp.int32)}
+    out = rollout_metrics(info)
+    assert int(out["episodes"]) == 4 and float(out["completed_fraction"]) == pytest.approx(0.5)  # 1 of 2 from point 0
+    assert "random_start" not in out
+    only_random = rollout_metrics(dict(info, random_start=done))
+    assert np.isnan(float(only_random["completed_fraction"]))  # no episode from point 0: not measured
+
+
 def test_clipped_surrogate_has_no_gradient_past_the_clip():
     grad = jax.grad(lambda r, a: clipped_surrogate(r, a, 0.2).sum())
     ratio = jnp.array([0.5, 0.9, 1.1, 1.5, 0.5, 1.5])

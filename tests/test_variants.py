@@ -226,6 +226,16 @@ def test_random_start_begins_at_a_waypoint_flying_along_the_path_on_cpu_and_mjx(
     for i in range(16):
         _check_random_start(points, np.asarray(states.qpos[i, :3]), np.asarray(states.qvel[i, :3]), int(firsts[i]), 1.5)
     assert len(set(firsts.tolist())) >= 8
+    assert np.asarray(states.random_start).all()
+    # the state says which episodes started at a random point (the training log leaves them out
+    # of its completion share): the others start at point 0, at rest
+    half = MjxQuadTrack("circle", physics="rigid_body", random_start=0.5, random_start_speed=1.5)
+    states = jax.vmap(half.reset)(jax.random.split(jax.random.PRNGKey(1), 64))
+    flag = np.asarray(states.random_start)
+    assert 10 < flag.sum() < 54
+    assert (np.asarray(states.task.target_idx)[~flag] == 1).all()
+    np.testing.assert_array_equal(np.asarray(states.qvel[~flag, :3]), 0.0)
+    assert (np.linalg.norm(np.asarray(states.qvel[flag, :3]), axis=1) > 0).mean() > 0.9
     # probability 0 (the default) is the reference start
     obs, info = QuadTrackEnv(trajectory="circle").reset(seed=0)
     assert info["target_index"] == 1

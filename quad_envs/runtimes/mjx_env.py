@@ -33,8 +33,8 @@ from quad_envs.task import randomization as dr
 from quad_envs.task.randomization import DRState
 from quad_envs.task.timed import draw_speed, path_table
 from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, RANDOM_START_DRAWS, START_NOISE_DRAWS, TaskState,
-                                     initial_task_state, make_task_step, random_start, reset_observation, start_state,
-                                     term_names)
+                                     initial_task_state, make_task_step, random_start, random_start_used, reset_observation,
+                                     start_state, term_names)
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
@@ -54,6 +54,7 @@ class EnvState(NamedTuple):
     key: jax.Array
     path: tuple | None = None  # (points (P, 3), n_points, arc (P,)) when the pool has procedural paths
     dr: DRState | None = None  # domain-randomisation draw, motor and action-queue state
+    random_start: jax.Array | None = None  # () bool: this episode started at a random point (random_start_used)
 
 
 class TrajectoryTable(NamedTuple):
@@ -145,12 +146,12 @@ class MjxQuadTrack:
             n_points = jnp.where(is_proc, n_drawn, n_points)
             arc = jnp.where(is_proc, arc_drawn, arc)
         draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
-        first, start_pos, start_vel = 1, points[0], None
+        first, start_pos, start_vel, started_at_random = 1, points[0], None, jnp.zeros((), bool)
         if self.config.task.random_start > 0:
             key, k_start = jax.random.split(key)
-            k, start_pos, start_vel = random_start(points, n_points, jax.random.uniform(k_start, (RANDOM_START_DRAWS,)),
-                                                   self.config.task, xp=jnp)
-            first = k + 1
+            start_draws = jax.random.uniform(k_start, (RANDOM_START_DRAWS,))
+            k, start_pos, start_vel = random_start(points, n_points, start_draws, self.config.task, xp=jnp)
+            first, started_at_random = k + 1, random_start_used(start_draws, self.config.task)
         state = start_state(start_pos, self.config.task.reset_noise, draws, xp=jnp)
         if start_vel is not None:
             state = state._replace(vel=state.vel + start_vel)
@@ -184,6 +185,7 @@ class MjxQuadTrack:
             key=key,
             path=(points, n_points, arc) if self._procedural_fraction else None,
             dr=dr_state,
+            random_start=started_at_random,
         )
 
     def _obs_noise(self, key):
@@ -311,7 +313,7 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         fresh = jax.vmap(lambda k, p, n, a: env.reset(k, fixed_traj_id, path=(p, n, a)))(
             keys[:, 1], points[slot], n_points[slot], arc[slot])
         restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
-                               path=fresh.path, dr=fresh.dr)
+                               path=fresh.path, dr=fresh.dr, random_start=fresh.random_start)
         where = jax.vmap(lambda d, a, c: jax.tree.map(lambda x, y: jnp.where(d, x, y), a, c))
         out = where(done, restarted, s)._replace(key=keys[:, 0])
         return out, s.obs, done, draw_pool(pool_key, points.shape[0])
@@ -323,7 +325,7 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         fresh = reset_one(k_reset)
         # Keep this step's outputs (reward, flags, metrics); restart the dynamic state.
         restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
-                               path=fresh.path, dr=fresh.dr)
+                               path=fresh.path, dr=fresh.dr, random_start=fresh.random_start)
         out = jax.tree.map(lambda a, b: jnp.where(done, a, b), restarted, s)
         return out._replace(key=key), s.obs, done
 
@@ -360,6 +362,7 @@ class BatchView(NamedTuple):
     truncated: jax.Array
     terms: dict
     metrics: dict
+    random_start: jax.Array
 
 
 class MixedBatch(NamedTuple):
@@ -377,7 +380,7 @@ class MixedBatch(NamedTuple):
         terms = {k: self._cat(lambda p: p.env.terms.get(k, jnp.zeros_like(p.env.reward))) for k in names}
         metrics = {k: self._cat(lambda p: p.env.metrics[k]) for k in self.parts[0].env.metrics}
         return BatchView(*(self._cat(lambda p: getattr(p.env, f)) for f in ("obs", "reward", "terminated", "truncated")),
-                         terms, metrics)
+                         terms, metrics, self._cat(lambda p: p.env.random_start))
 
     def __getattr__(self, name):  # terminal_obs, episode_return, final_return, ...
         if name in BatchState._fields and name != "env":

@@ -80,11 +80,17 @@ RANDOM_START_DRAWS = 3
 """Uniform draws in [0, 1) that :func:`random_start` turns into a start waypoint and speed."""
 
 
+def random_start_used(draws, task):
+    """Whether the draws of :func:`random_start` start the episode at a random point (with
+    probability ``task.random_start``) rather than at point 0 at rest."""
+    return draws[0] < task.random_start
+
+
 def random_start(points, n_points, draws, task, *, xp):
     """(index of the start waypoint k, its position, start velocity) of a random start (see
     ``TaskConfig.random_start``): waypoint k in 0..n_points-2 with probability
     ``task.random_start``, else point 0 at rest. The first target is then point k + 1."""
-    use = draws[0] < task.random_start
+    use = random_start_used(draws, task)
     k = xp.where(use, xp.minimum(xp.floor(draws[1] * (n_points - 1)), n_points - 2), 0).astype(xp.int32)
     start, ahead = points[k], points[k + 1]
     direction = (ahead - start) / xp.maximum(xp.sqrt((ahead - start) @ (ahead - start)), 1e-9)
