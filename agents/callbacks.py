@@ -248,7 +248,7 @@ class TrainingMonitor(BaseCallback):
                 info = infos[i] if i < len(infos) else {}
                 self._episodes += 1
                 self._timeouts += bool(info.get("TimeLimit.truncated", False))
-                if "completed" in info:
+                if "completed" in info and not info.get("random_start", False):  # from point 0 only
                     self._with_completed += 1
                     self._completed += bool(info["completed"])
 

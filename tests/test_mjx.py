@@ -200,7 +200,15 @@ def test_sb3_adapter_follows_vecenv_contract():
         assert info["TimeLimit.truncated"] is True
         assert info["terminal_observation"].shape == (19,)
         assert info["episode"]["l"] == 4
+        assert info["random_start"] is False  # random starts are off by default
     assert "reward_proximity" in venv.last_metrics
+    # with random starts on, the info of an ending episode says whether it began at a random point
+    # (the training log leaves those out of its completion rate)
+    venv = make_sb3_vec_env(16, trajectory="circle", max_steps=2, random_start=0.5)
+    venv.reset()
+    flags = [venv.step(np.tile(hover, (16, 1)))[3] for _ in range(2)][-1]
+    flags = [info["random_start"] for info in flags]
+    assert any(flags) and not all(flags)
 
 
 def test_rigid_body_env_matches_mjx_env_rollout(mjx_env):

@@ -236,9 +236,20 @@ def test_random_start_begins_at_a_waypoint_flying_along_the_path_on_cpu_and_mjx(
     assert (np.asarray(states.task.target_idx)[~flag] == 1).all()
     np.testing.assert_array_equal(np.asarray(states.qvel[~flag, :3]), 0.0)
     assert (np.linalg.norm(np.asarray(states.qvel[flag, :3]), axis=1) > 0).mean() > 0.9
+    # the CPU env's step info says the same (only while random starts are on)
+    cpu = QuadTrackEnv(trajectory="circle", random_start=0.5)
+    seen = set()
+    for seed in range(12):
+        _, info = cpu.reset(seed=seed)
+        step_info = cpu.step(np.zeros(4))[-1]
+        seen.add(step_info["random_start"])
+        if not step_info["random_start"]:
+            assert info["target_index"] == 1
+    assert seen == {True, False}
     # probability 0 (the default) is the reference start
-    obs, info = QuadTrackEnv(trajectory="circle").reset(seed=0)
-    assert info["target_index"] == 1
+    default = QuadTrackEnv(trajectory="circle")
+    obs, info = default.reset(seed=0)
+    assert info["target_index"] == 1 and "random_start" not in default.step(np.zeros(4))[-1]
 
 
 @pytest.mark.parametrize("kwargs, message", [

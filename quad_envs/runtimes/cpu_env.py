@@ -30,7 +30,7 @@ from quad_envs.task import randomization as dr
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
 from quad_envs.task.timed import draw_speed
 from quad_envs.task.tracking import (RANDOM_START_DRAWS, START_NOISE_DRAWS, initial_task_state, make_task_step,
-                                     random_start, reset_observation, start_state, term_names)
+                                     random_start, random_start_used, reset_observation, start_state, term_names)
 from quad_envs.task.xp import clip_each, scalar
 
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
@@ -119,6 +119,7 @@ class QuadTrackEnv(gym.Env):
         self.trajectory = self._fixed or self._draw_trajectory()
         self._set_points()
         self._task = None
+        self._random_start = None
         self._renderer = None
         self._viewer = None
         self._width, self._height = width, height
@@ -137,10 +138,12 @@ class QuadTrackEnv(gym.Env):
         noise = self.config.task.reset_noise
         draws = self.np_random.uniform(-1.0, 1.0, START_NOISE_DRAWS) if noise > 0 else None
         first, start_pos, start_vel = 1, self._points[0], None
+        self._random_start = None  # reported in step infos only when random starts are on
         if self.config.task.random_start > 0:
-            k, start_pos, start_vel = random_start(self._points, len(self._points),
-                                                   self.np_random.uniform(size=RANDOM_START_DRAWS), self.config.task, xp=np)
+            start_draws = self.np_random.uniform(size=RANDOM_START_DRAWS)
+            k, start_pos, start_vel = random_start(self._points, len(self._points), start_draws, self.config.task, xp=np)
             first = int(k) + 1
+            self._random_start = bool(random_start_used(start_draws, self.config.task))
         state = start_state(start_pos.astype(np.float64), noise, draws, xp=np)
         if start_vel is not None:
             state = state._replace(vel=state.vel + start_vel)
@@ -214,6 +217,8 @@ class QuadTrackEnv(gym.Env):
         info["target_index"] = task.target_idx
         info["nonfinite_action"] = nonfinite_action
         info["nonfinite_state"] = not finite
+        if self._random_start is not None:
+            info["random_start"] = self._random_start  # this episode started at a random point
         if self.render_mode == "human":
             self.render()
         return np.array(obs, np.float32), reward, terminated, truncated, info

@@ -59,12 +59,14 @@ class MjxBatch:
                 else:  # a trajectory outside the pool: its own table (compiles once more)
                     env, fixed = MjxQuadTrack([trajectory], self.config), 0
             reset, step = batched(env, fixed)
-            self._compiled[trajectory] = (env, reset, jax.jit(lambda b, a: self._pack(step(b, a))))
+            self._compiled[trajectory] = (env, reset, jax.jit(lambda b, a: self._pack(step(b, a), b.env.random_start)))
         env, reset, packed = self._compiled[trajectory]
         self.env = env
         return reset, packed
 
-    def _pack(self, b: BatchState):
+    def _pack(self, b: BatchState, random_start):
+        """One float array per env row; ``random_start``: whether the episode this step continued
+        (before any auto-reset) started at a random point."""
         s = b.env
         cols = [
             s.obs,
@@ -76,6 +78,7 @@ class MjxBatch:
             b.final_length[:, None],
             s.task.target_idx[:, None],
             s.traj_id[:, None],
+            random_start[:, None],
         ]
         cols += [s.metrics[k][:, None] for k in METRIC_KEYS]
         cols += [s.terms[k][:, None] for k in self.term_names]
@@ -84,11 +87,12 @@ class MjxBatch:
     def _unpack(self, packed: np.ndarray) -> dict[str, np.ndarray]:
         n = self.obs_size
         out = {"obs": packed[:, :n], "terminal_obs": packed[:, n : 2 * n]}
-        names = ["reward", "terminated", "truncated", "final_return", "final_length", "target_index", "traj_id"]
+        names = ["reward", "terminated", "truncated", "final_return", "final_length", "target_index", "traj_id",
+                 "random_start"]
         names += list(METRIC_KEYS) + [f"reward_{k}" for k in self.term_names]
         for i, name in enumerate(names):
             out[name] = packed[:, 2 * n + i]
-        for k in ("terminated", "truncated", *sorted(BOOL_METRICS)):
+        for k in ("terminated", "truncated", "random_start", *sorted(BOOL_METRICS)):
             out[k] = out[k] > 0.5
         return out
 

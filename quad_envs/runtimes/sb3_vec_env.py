@@ -57,6 +57,7 @@ class MjxSB3VecEnv(VecEnv):
                 "TimeLimit.truncated": bool(trunc[i] and not term[i]),
                 "episode": {"r": float(out["final_return"][i]), "l": int(out["final_length"][i]), "t": elapsed},
                 "completed": bool(out["completed"][i]),
+                "random_start": bool(out["random_start"][i]),
             }
         keys = list(METRIC_KEYS) + [f"reward_{k}" for k in self.batch.term_names]
         self.last_metrics = {k: float(np.mean(out[k])) for k in keys}
