@@ -8,7 +8,7 @@ from typing import Sequence
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import PROG
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
-from quad_envs.benchmark.evaluate import evaluate
+from quad_envs.benchmark.evaluate import evaluate, expand_procedural
 from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
 from quad_envs._files import atomic_write_text
@@ -51,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "another installed named policy (default: baseline); a .zip SB3 checkpoint needs "
                         "--trust-checkpoint")
     p.add_argument("--trajectories", default="common",
-                   help="comma-separated dataset names, or one tag (common, all, held_out, a family ...), or "
+                   help="comma-separated dataset names, or one tag (common, all, held_out, a family ...), "
+                        "'procedural:N' (the first N paths of the procedural test set, e.g. procedural:100), or "
                         "'none' to fly only --trajectory-file entries (default: common)")
     p.add_argument("--trajectory-file", action="append", default=[], metavar="CSV",
                    help="your own trajectory CSV (header x,y,z); repeatable, added to the set")
@@ -90,6 +91,10 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
         if not items:
             raise ValueError("--trajectories is empty")
         for item in items:
+            procedural = expand_procedural(item)
+            if procedural is not None:
+                specs.extend(procedural)
+                continue
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 entries, skipped = flyable_pool(item, TaskConfig())

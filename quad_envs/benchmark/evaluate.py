@@ -8,16 +8,19 @@ import numpy as np
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import EpisodeResult, TrajectoryResult, polyline_distance
 from quad_envs.benchmark.policies import _check_action, load_policy_spec, policy_env_kwargs
+from quad_envs.benchmark.procedural_set import member as procedural_member, member_index, member_specs, parse_set_spec
 from quad_envs.benchmark.provenance import config_dict
+from quad_envs.dataset.procedural import PROCEDURAL
 from quad_envs.runtimes.pools import check_flyable, flyable_pool
 from quad_envs.task.config import make_config
 
 def _resolve_specs(trajectories, task) -> list[str]:
     """Entries to fly; a tag leaves out (with a warning) what the task cannot fly, see
-    :func:`quad_envs.runtimes.pools.flyable_pool`."""
+    :func:`quad_envs.runtimes.pools.flyable_pool`; ``"procedural:N"`` gives the N member specs of
+    the procedural test set (:mod:`quad_envs.benchmark.procedural_set`)."""
 
     def resolve_trajectories(item):
-        return flyable_pool(item, task)[0]
+        return expand_procedural(item) or flyable_pool(item, task)[0]
 
     if isinstance(trajectories, (trajectory_data.Trajectory, os.PathLike)):
         trajectories = [trajectories]
@@ -36,6 +39,25 @@ def _resolve_specs(trajectories, task) -> list[str]:
     return specs
 
 
+def expand_procedural(item) -> list[str] | None:
+    """The member specs of ``"procedural:N"`` (or of one member ``"procedural#k"``); None for
+    another spec. The bare ``"procedural"`` (a new path at every reset) is refused: a benchmark
+    flies a fixed set."""
+    if item == PROCEDURAL:
+        raise ValueError("'procedural' draws a new random path at every reset (a training option); "
+                         "the benchmark flies the fixed procedural test set: procedural:N, e.g. procedural:100")
+    if member_index(item) is not None:
+        return [item]
+    n = parse_set_spec(item)
+    return None if n is None else member_specs(n)
+
+
+def load_spec(spec) -> trajectory_data.Trajectory:
+    """The trajectory of a resolved spec: a procedural test-set member, a dataset name or a CSV."""
+    k = member_index(spec)
+    return procedural_member(k) if k is not None else trajectory_data.load(spec)
+
+
 def _make_env(spec: str, reset_noise: float, env_kwargs: Mapping[str, Any]):
     """``QuadTrackEnv(trajectory=spec, ...)`` for a dataset name. A CSV path goes in as a pool of
     one and is selected at reset (``trajectory=<path>`` is refused by the env, which re-loads the
@@ -45,6 +67,8 @@ def _make_env(spec: str, reset_noise: float, env_kwargs: Mapping[str, Any]):
 
     if spec in trajectory_data.names():
         return QuadTrackEnv(trajectory=spec, reset_noise=reset_noise, **env_kwargs)
+    if member_index(spec) is not None:  # a procedural test path: flown as the Trajectory itself
+        return QuadTrackEnv(trajectory=load_spec(spec), reset_noise=reset_noise, **env_kwargs)
     return QuadTrackEnv(trajectories=[spec], reset_noise=reset_noise, **env_kwargs)
 
 
@@ -135,7 +159,8 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
             ``observe_previous_target`` is flown on envs built with those settings (see
             :func:`policy_env_kwargs`); ``env_kwargs`` given here win over them.
         trajectories: what :func:`quad_envs.runtimes.cpu_env.resolve_trajectories` accepts: a tag
-            ("common", "all", ...), a dataset name, a CSV path, or a list of those.
+            ("common", "all", ...), a dataset name, a CSV path, ``"procedural:N"`` (the first N
+            paths of the procedural test set), or a list of those.
         episodes: episodes per trajectory; episode k uses ``seed + k``.
         reset_noise: start-state perturbation (see :class:`quad_envs.task.config.TaskConfig`).
         env_kwargs: more keywords for :class:`quad_envs.runtimes.cpu_env.QuadTrackEnv` (e.g. ``max_steps``,
@@ -164,7 +189,7 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
     task = make_config(env_kwargs.get("config")).task
     specs = _resolve_specs(trajectories, task)
     # Fail early on a bad name or file, or one the task's rules make unflyable.
-    loaded = [check_flyable(trajectory_data.load(s), task) for s in specs]
+    loaded = [check_flyable(load_spec(s), task) for s in specs]
 
     act = None
     if not (isinstance(policy, str) and policy == "baseline"):  # the baseline is built from the env's config
@@ -181,7 +206,8 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
             used[name] = used.get(name, 0) + 1
             if used[name] > 1:  # two CSVs with the same stem, or a name given twice
                 name = f"{name}_{used[name]}"
-            eps = tuple(_run_episode(env, act, spec, seed + k, name, validate=True) for k in range(episodes))
+            flown = traj if member_index(spec) is not None else spec  # reset options take either
+            eps = tuple(_run_episode(env, act, flown, seed + k, name, validate=True) for k in range(episodes))
             complexity = {m: trajectory_data.complexity(traj.points, m) for m in trajectory_data.COMPLEXITY_METHODS}
             options = config_dict({"reset_noise": reset_noise, **env_kwargs})
             results.append(TrajectoryResult(name=name, spec=str(spec), points=np.array(traj.points), tags=traj.tags,

@@ -21,9 +21,13 @@ from quad_envs.benchmark.provenance import result_version
 from quad_envs.benchmark.results import PROG
 
 ENTRY_FILE = "entry.json"
-RESULT_SETS = ("common", "held_out", "dr", "timed")
+RESULT_SETS = ("common", "held_out", "dr", "timed", "procedural")
 """Evaluation sets an entry may name: the 14 common trajectories, the held-out split, a
-domain-randomised evaluation and a timed-mode evaluation (each optional but ``common``)."""
+domain-randomised evaluation, a timed-mode evaluation and the procedural test set
+(``--trajectories procedural:100``; each optional but ``common``). An entry folder's
+``procedural.json`` is read as its ``procedural`` set when ``entry.json`` does not name one."""
+PROCEDURAL_PATHS = 100
+"""The leaderboard's procedural column flies ``procedural:100``."""
 DEFAULT_ENTRIES = "benchmarks/results/leaderboard"
 DEFAULT_OUT = "docs/leaderboard.md"
 NOT_MEASURED = "n/m"
@@ -145,7 +149,7 @@ def compare_markdown(paths: Sequence[str], allow_mixed: bool = False) -> str:
 # ------------------------------------------------------------------ leaderboard
 def load_entries(folder) -> list[dict[str, Any]]:
     """Every ``*/entry.json`` under ``folder``, with its named result files loaded into
-    ``entry["loaded"][set]`` (placeholders, ``"status": "placeholder"``, load none)."""
+    ``entry["loaded"][set]``. A placeholder (``"status": "placeholder"``) is refused."""
     folder = Path(folder)
     files = sorted(folder.glob(f"*/{ENTRY_FILE}"))
     if not files:
@@ -162,9 +166,20 @@ def load_entries(folder) -> list[dict[str, Any]]:
         unknown = set(results) - set(RESULT_SETS)
         if unknown:
             raise ValueError(f"{file}: unknown result sets {sorted(unknown)}; known: {', '.join(RESULT_SETS)}")
-        if entry.get("status") != "placeholder" and not results.get("common"):
+        if entry.get("status") == "placeholder":
+            raise ValueError(f"{file}: placeholder entries are not allowed; measure the entry or remove its folder")
+        if not results.get("common"):
             raise ValueError(f"{file}: a measured entry needs results.common (the 14 common trajectories)")
+        if not results.get("procedural") and (file.parent / "procedural.json").is_file():
+            results = dict(results, procedural="procedural.json")
+            entry["results"] = results
         entry["loaded"] = {k: load_result(file.parent / v) for k, v in results.items() if v}
+        procedural = entry["loaded"].get("procedural")
+        if procedural is not None:
+            want = [f"procedural_{k:04d}" for k in range(PROCEDURAL_PATHS)]
+            if [r["name"] for r in procedural["rows"]] != want:
+                raise ValueError(f"{file}: results.procedural must fly procedural:{PROCEDURAL_PATHS} "
+                                 f"(quadtrack-bench --trajectories procedural:{PROCEDURAL_PATHS})")
         common = entry["loaded"].get("common")
         if common is not None:
             flown = [r["name"] for r in common["rows"]]
@@ -177,8 +192,6 @@ def load_entries(folder) -> list[dict[str, Any]]:
 
 def _budget(entry: Mapping) -> tuple[str, str]:
     """(env steps, wall-clock) cells: "none" for an untrained entry (``"training": null``)."""
-    if entry.get("status") == "placeholder":
-        return NOT_MEASURED, NOT_MEASURED
     training = entry.get("training")
     if training is None:
         return "none", "none"
@@ -190,8 +203,25 @@ def _budget(entry: Mapping) -> tuple[str, str]:
 
 def _sort_key(entry):
     s = entry["loaded"].get("common", {}).get("summary", {})
-    placeholder = entry.get("status") == "placeholder"
-    return (placeholder, -(s.get("completion_rate") or 0.0), s.get("mean_cm") or float("inf"), entry["name"])
+    return (-(s.get("completion_rate") or 0.0), s.get("mean_cm") or float("inf"), entry["name"])
+
+
+def _completion_and_error(data: Mapping | None) -> str:
+    """Completion and mean tracking error of a set: "42%, 1.23"."""
+    if data is None:
+        return NOT_MEASURED
+    s = data.get("summary", {})
+    return f"{_pct(s.get('completion_rate'))}, {_fmt(s.get('mean_cm'))}"
+
+
+def _measured_cells(entry: Mapping) -> list[str]:
+    """The row's cells measured by the benchmark (common, held-out, DR, timed, procedural)."""
+    common, held, dr, timed, procedural = (entry["loaded"].get(k) for k in RESULT_SETS)
+    cs = (common or {}).get("summary", {})
+    return [_fmt(cs.get("mean_cm")), cs.get("beats_table_ii") or NOT_MEASURED, _pct(cs.get("completion_rate")),
+            _fmt(_mean_speed(common) if common else None), _of(held),
+            _pct((dr or {}).get("summary", {}).get("completion_rate")), _timed_cell(timed),
+            _completion_and_error(procedural)]
 
 
 def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> str:
@@ -207,27 +237,27 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
         "",
         "Common 14 = the trajectories of the report's Table II (1 episode each, seed 0, default env). Rows are "
         "ordered by completion on them, then mean tracking error. `n/m` = not measured. How each entry was "
-        "made (commands, budget, hardware, wall-clock) is in its `entry.json`; how to add one: docs/benchmark.md.",
+        "made (commands, budget, hardware, wall-clock) is in its `entry.json`; how to add one: docs/benchmark.md. "
+        f"Held-out = the {len(trajectory_data.names('held_out'))} trajectories of the held-out split. Timed: of the "
+        "(trajectory, speed) pairs within the vehicle's sideways acceleration limit along the whole path (from its "
+        "model), those completed with a mean schedule error of at most 3 cm. "
+        f"Procedural-{PROCEDURAL_PATHS} = `quadtrack-bench --trajectories procedural:{PROCEDURAL_PATHS}`, paths no "
+        "policy trained on.",
         "",
         "| # | entry | mean error, common 14 (cm) | beats Table II | completion | mean speed (m/s) "
-        "| held-out completion | DR-eval completion | timed: feasible pairs completed within 3 cm (per speed: completion, "
-        "schedule error cm) | training env steps "
+        "| held-out completion | DR-eval completion | timed: feasible pairs completed within 3 cm (per speed: "
+        f"completion, schedule error cm) | procedural-{PROCEDURAL_PATHS} (completion, error cm) | training env steps "
         "| training wall-clock | hardware | benchmark |",
-        "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |",
+        "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |",
     ]
     for rank, e in enumerate(entries, 1):
-        common, held, dr, timed = (e["loaded"].get(k) for k in RESULT_SETS)
-        cs = (common or {}).get("summary", {})
-        steps, seconds = _budget(e)
-        timed_cell = _timed_cell(timed)
+        cells = _measured_cells(e)
+        if all(c == NOT_MEASURED for c in cells):
+            raise ValueError(f"entry {e['folder']!r} ({e['name']}) has no measured cell (every one is {NOT_MEASURED}): "
+                             "measure it or remove its folder")
+        cells += list(_budget(e))
         version = ", ".join(sorted({result_version(d) for d in e["loaded"].values()})) or NOT_MEASURED
-        name = e["name"] + (" *(place held: to be added)*" if e.get("status") == "placeholder" else "")
-        lines.append(
-            f"| {rank} | {name} | {_fmt(cs.get('mean_cm'))} | {cs.get('beats_table_ii') or NOT_MEASURED} | "
-            f"{_pct(cs.get('completion_rate'))} | {_fmt(_mean_speed(common) if common else None)} | "
-            f"{_of(held)} | "
-            f"{_pct((dr or {}).get('summary', {}).get('completion_rate'))} | {timed_cell} | {steps} | {seconds} | "
-            f"{e.get('hardware') or NOT_MEASURED} | {version} |")
+        lines.append(f"| {rank} | {e['name']} | " + " | ".join(cells) + f" | {e.get('hardware') or NOT_MEASURED} | {version} |")
     notes = [f"- **{e['name']}**: {e['notes']}" for e in entries if e.get("notes")]
     if notes:
         lines += ["", "Notes:", "", *notes]

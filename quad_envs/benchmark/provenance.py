@@ -27,10 +27,17 @@ def _digest_lines(lines: Sequence[str]) -> str:
 def trajectory_set(specs: Sequence[str]) -> dict[str, Any]:
     """The trajectories flown, each with the SHA-256 of its CSV, and one digest of the set
     (over the ``name sha256`` lines in order): equal digests mean the same waypoints."""
+    from quad_envs.benchmark import procedural_set
+
     dataset = trajectory_data.dataset_files()
     files = []
     for spec in specs:
         spec = str(spec)
+        k = procedural_set.member_index(spec)
+        if k is not None:  # a path of the procedural test set: the digest of its CSV text
+            files.append({"name": procedural_set.member(k).name, "source": "procedural", "path": spec,
+                          "sha256": procedural_set.member_sha256(k)})
+            continue
         if spec in trajectory_data.names():
             path, source = dataset[f"{spec}.csv"], "dataset"
         else:
@@ -113,10 +120,25 @@ def benchmark_meta(results) -> dict[str, Any]:
         "env_config": configs[0] if configs else None,
         "seeds": sorted({e.seed for r in results for e in r.episodes}),
     }
+    procedural = _procedural_set_meta([r.spec for r in results])
+    if procedural:
+        meta["procedural_set"] = procedural
     if any(o != options[0] for o in options) or any(c != configs[0] for c in configs):
         meta["env_options_by_trajectory"] = {r.name: o for r, o in zip(results, options)}
         meta["env_config_by_trajectory"] = {r.name: c for r, c in zip(results, configs)}
     return json_safe(meta)
+
+
+def _procedural_set_meta(specs: Sequence[str]) -> dict[str, Any] | None:
+    """How the procedural test-set paths among ``specs`` were drawn, and their set's digest."""
+    from quad_envs.benchmark import procedural_set
+
+    members = [str(s) for s in specs if procedural_set.member_index(str(s)) is not None]
+    if not members:
+        return None
+    return {"n_paths": len(members), "namespace": procedural_set.PROCEDURAL_SET_NAMESPACE,
+            "seed_sequence_entropy": str(procedural_set.PROCEDURAL_SET_ENTROPY), "spawn_keys": "(k,) for path k",
+            "sha256": trajectory_set(members)["sha256"]}
 
 
 def result_version(data: Mapping[str, Any]) -> str:
