@@ -319,3 +319,107 @@ def test_cli_subprocess_writes_files(tmp_path):
     assert text == proc.stdout
     assert "| line_x | **" in text and "1.74 ± 0.87" in text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # nothing written elsewhere
+
+
+# ------------------------------------------------------------------ the procedural test set
+
+
+def test_procedural_set_is_deterministic_nested_and_digested(tmp_path):
+    from quad_envs.benchmark import procedural_set as P
+
+    first = [P.member_rng(k).uniform(size=96) for k in range(5)]
+    again = [P.member_rng(k).uniform(size=96) for k in range(5)]
+    np.testing.assert_array_equal(first, again)
+    assert P.member_specs(3) == ["procedural#0", "procedural#1", "procedural#2"]
+    paths = [P.member(k) for k in range(20)]
+    assert len({p.points.tobytes() for p in paths}) == 20  # 20 different paths
+    assert all(p.split == "held_out" and p.tags[0] == "procedural" for p in paths)
+    np.testing.assert_array_equal(paths[0].points, np.round(paths[0].points, 3))  # as its CSV holds it
+    # the same N gives the same digest; procedural:5 is the first 5 of procedural:20
+    from quad_envs.benchmark.provenance import trajectory_set
+
+    five, twenty = trajectory_set(P.member_specs(5)), trajectory_set(P.member_specs(20))
+    assert five == trajectory_set(P.member_specs(5)) and five["sha256"] != twenty["sha256"]
+    assert five["files"] == twenty["files"][:5]
+    assert five["files"][2] == {"name": "procedural_0002", "source": "procedural", "path": "procedural#2",
+                                "sha256": P.member_sha256(2)}
+    # the digest is the one of the path's CSV: written out and flown as a file, the same path
+    csv = tmp_path / "p2.csv"
+    csv.write_text(P.member_csv(2))
+    from quad_envs import trajectories
+
+    np.testing.assert_array_equal(trajectories.read_csv(csv).points, paths[2].points)
+    from quad_envs._files import sha256_file
+
+    assert sha256_file(csv) == P.member_sha256(2)
+
+
+def test_bench_flies_procedural_n_and_records_the_set(tmp_path, capsys):
+    out = tmp_path / "p.json"
+    assert main(["--trajectories", "procedural:2", "--max-steps", "60", "--json", str(out), "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    assert [r["name"] for r in data["rows"]] == ["procedural_0000", "procedural_0001"]
+    assert data["summary"]["n_trajectories"] == 2 and data["summary"]["completion_rate"] == 0.0  # 0.6 s flown
+    meta = data["meta"]
+    from quad_envs.benchmark import procedural_set as P
+
+    assert meta["procedural_set"]["n_paths"] == 2 and meta["procedural_set"]["sha256"] == meta["trajectory_set"]["sha256"]
+    assert meta["procedural_set"]["namespace"] == P.PROCEDURAL_SET_NAMESPACE
+    assert [f["sha256"] for f in meta["trajectory_set"]["files"]] == [P.member_sha256(0), P.member_sha256(1)]
+    # the Python API takes the same spec; the flight is the same
+    again = evaluate("baseline", "procedural:2", env_kwargs={"max_steps": 60})
+    assert [r.to_row()["mean_cm"] for r in again] == [r["mean_cm"] for r in data["rows"]]
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("procedural:0", "needs 1 <= N <= 10000, got 0"),
+    ("procedural:-3", "needs 1 <= N <= 10000, got -3"),
+    ("procedural:abc", "needs a whole number of paths N, got 'abc'"),
+    ("procedural", "the benchmark flies the fixed procedural test set: procedural:N"),
+])
+def test_bad_procedural_specs_are_refused_in_one_line(spec, message, capsys):
+    assert main(["--trajectories", spec]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and "Traceback" not in err
+
+
+def test_procedural_test_paths_differ_from_the_training_draws():
+    """Training draws procedural paths from Gymnasium's np_random (CPU env, seeded per reset) and
+    jax.random keys (MJX); the test set from SeedSequence(PROCEDURAL_SET_ENTROPY, spawn_key=(k,)).
+    For the seeds training uses, no training path is a test path."""
+    from quad_envs.benchmark import procedural_set as P
+    from quad_envs.runtimes.cpu_env import QuadTrackEnv
+
+    test = {P.member(k).points.tobytes() for k in range(100)}
+    assert P.PROCEDURAL_SET_ENTROPY >= 2**64  # no small training seed equals it
+    env = QuadTrackEnv(trajectories="procedural")
+    seen = 0
+    for seed in (0, 1, 2, 3, 69_058_560):  # the recipe's seeds, SB3's env seeds seed + i, a resumed run's seed + steps
+        env.reset(seed=seed)
+        for _ in range(10):
+            pts = np.round(np.asarray(env.trajectory.points), 3) + 0.0
+            assert pts.tobytes() not in test
+            seen += 1
+            env.reset()
+    assert seen == 50
+    # the draw k of a plain default_rng(k) (the dataset gallery's stream) is not test path k either
+    from quad_envs.dataset.procedural import draw
+
+    assert all(not np.array_equal(np.round(draw(np.random.default_rng(k))[0], 3) + 0.0, P.member(k).points)
+               for k in range(10))
+
+
+def test_procedural_test_paths_differ_from_the_mjx_training_draws():
+    pytest.importorskip("jax")
+    import jax
+
+    from quad_envs.benchmark import procedural_set as P
+    from quad_envs.runtimes.mjx_env import MjxQuadTrack
+
+    test = [P.member(k).points for k in range(100)]
+    env = MjxQuadTrack("procedural", physics="rigid_body")
+    for seed in range(3):
+        points, n, _ = jax.vmap(env.draw_path)(jax.random.split(jax.random.PRNGKey(seed), 16))
+        for p, m in zip(np.asarray(points), np.asarray(n)):
+            drawn = np.round(p[: int(m)].astype(np.float64), 3)
+            assert not any(t.shape == drawn.shape and np.allclose(t, drawn, atol=2e-3) for t in test)

@@ -179,3 +179,46 @@ def test_leaderboard_entry_must_cover_the_common_14(tmp_path, result_json, capsy
     assert bench.main(["leaderboard", "--entries", str(tmp_path / "lb"), "--out", str(tmp_path / "x.md")]) == 2
     assert "must cover the 14 common trajectories" in capsys.readouterr().err
     assert len(names("common")) == 14
+
+
+def test_leaderboard_refuses_placeholders_and_entries_with_nothing_measured(tmp_path, capsys):
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES, entries)
+    out = tmp_path / "leaderboard.md"
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out)]) == 0
+    held = entries / "held"
+    held.mkdir()
+    (held / "entry.json").write_text(json.dumps({"name": "to come", "status": "placeholder", "results": {}}))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out), "--check"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "placeholder entries are not allowed" in err
+    # an entry whose every measured cell is n/m (a common result with nothing in it) is refused too
+    data = json.loads((entries / "baseline" / "common.json").read_text())
+    data["summary"] = {k: None for k in data["summary"]}
+    data["rows"] = [dict(r, mean_speed=None) for r in data["rows"]]
+    (held / "common.json").write_text(json.dumps(data))
+    (held / "entry.json").write_text(json.dumps({"name": "empty", "results": {"common": "common.json"}}))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out), "--check"]) == 2
+    assert "no measured cell" in capsys.readouterr().err
+    # the committed entries have none such
+    assert "placeholder" not in (ROOT / "docs" / "leaderboard.md").read_text(encoding="utf-8")
+
+
+def test_leaderboard_procedural_column_reads_an_optional_procedural_json(tmp_path, capsys):
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES, entries)
+    out = tmp_path / "leaderboard.md"
+    row = lambda text: next(line for line in text.splitlines() if "| classical baseline |" in line)  # noqa: E731
+    header = next(line for line in leaderboard.leaderboard_markdown(entries).splitlines() if line.startswith("| # |"))
+    column = header.split(" | ").index("procedural-100 (completion, error cm)")
+    if not (entries / "baseline" / "procedural.json").exists():
+        assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "n/m"
+    fake = json.loads((entries / "baseline" / "common.json").read_text())
+    fake["rows"] = [dict(fake["rows"][0], name=f"procedural_{k:04d}") for k in range(100)]
+    fake["summary"] = dict(fake["summary"], completion_rate=0.37, mean_cm=1.234)
+    (entries / "baseline" / "procedural.json").write_text(json.dumps(fake))
+    assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "37%, 1.23"
+    fake["rows"] = fake["rows"][:10]  # not procedural:100
+    (entries / "baseline" / "procedural.json").write_text(json.dumps(fake))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out)]) == 2
+    assert "must fly procedural:100" in capsys.readouterr().err
