@@ -222,3 +222,29 @@ def test_leaderboard_procedural_column_reads_an_optional_procedural_json(tmp_pat
     (entries / "baseline" / "procedural.json").write_text(json.dumps(fake))
     assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out)]) == 2
     assert "must fly procedural:100" in capsys.readouterr().err
+
+
+def test_remeasure_script_plans_every_recorded_command(tmp_path):
+    """benchmarks/remeasure_leaderboard.py re-runs each entry's recorded commands into the entry's
+    folder under --root; a command it cannot run (not quadtrack-bench) is listed, never dropped."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("remeasure", ROOT / "benchmarks" / "remeasure_leaderboard.py")
+    remeasure = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(remeasure)
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES, entries)
+    jobs, skipped = remeasure.plan(entries, None, list(remeasure.SETS), ["--max-steps", "5"])
+    for entry in leaderboard.load_entries(entries):
+        commands = entry["evaluation"]["commands"]
+        for name in set(entry["results"]) & set(commands):
+            planned = [j for j in jobs if j["entry"] == entry["folder"] and j["set"] == name]
+            listed = [s for s in skipped if s.startswith(f"{entry['folder']}/{name}:")]
+            assert len(planned) + len(listed) == 1, (entry["folder"], name)
+        if any(j["entry"] == entry["folder"] for j in jobs):
+            assert "procedural:100" in commands["procedural"]
+    for j in jobs:
+        assert j["out"].parent == entries / j["entry"] and j["argv"][-2:] == ["--max-steps", "5"]
+        assert j["argv"][1:3] == ["-m", "quad_envs.bench"]
+    with pytest.raises(SystemExit, match="unknown entries"):
+        remeasure.plan(entries, ["nope"], ["common"], [])
