@@ -16,8 +16,8 @@ from quad_envs.trajectories import names
 ROOT = Path(__file__).resolve().parents[1]
 ENTRIES = ROOT / "benchmarks" / "results" / "leaderboard"
 
-# What v0 stands for. A change to the default env config, the MJCF or the dataset changes
-# these digests: then bump quad_envs.task.version.BENCHMARK_VERSION (README, "Benchmark
+# What v0 stands for. A change to the default env config, the MJCF, the dataset or the
+# procedural test set changes these digests: then bump quad_envs.task.version.BENCHMARK_VERSION (README, "Benchmark
 # version") and pin the new digests here under the new version.
 PINNED = {
     "v0": {
@@ -29,6 +29,9 @@ PINNED = {
         # Re-pinned at the v0 freeze (issue 28): cross raised by 0.5 m (every trajectory flyable),
         # cross_lifted dropped (it was the same path); docs/benchmark.md, "Changelog".
         "dataset_sha256": "71359cc689a5e0dacdb63f11d34df5358e37a9e0c0d645d55b8e2721881f2f51",
+        # The procedural test set (procedural:100), pinned at the freeze: a change to the procedural
+        # generator or to the set's seed stream changes it.
+        "procedural_set_sha256": "3f5635937dec79d48c5af29d57c6ad8930b5c6b08f074722dfb388531e00fb3e",
     },
 }
 

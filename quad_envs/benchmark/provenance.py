@@ -74,7 +74,9 @@ leaderboard's were re-measured."""
 
 def task_fingerprint() -> dict[str, str]:
     """Digests of what the benchmark version stands for: the default env config, the MJCF
-    vehicle and the dataset. ``tests/test_versioning.py`` pins them to :data:`BENCHMARK_VERSION`."""
+    vehicle, the dataset and the procedural test set (its first 100 paths, the leaderboard's
+    ``procedural:100``). ``tests/test_versioning.py`` pins them to :data:`BENCHMARK_VERSION`."""
+    from quad_envs.benchmark import procedural_set
     from quad_envs.task.config import EnvConfig
     from quad_envs.task.model import model_path
 
@@ -88,7 +90,8 @@ def task_fingerprint() -> dict[str, str]:
             del holder[name]
     cfg = json.dumps(values, sort_keys=True)
     return {"env_config_sha256": hashlib.sha256(cfg.encode("utf-8")).hexdigest(),
-            "model_sha256": sha256_file(model_path()), "dataset_sha256": dataset_sha256()}
+            "model_sha256": sha256_file(model_path()), "dataset_sha256": dataset_sha256(),
+            "procedural_set_sha256": trajectory_set(procedural_set.member_specs(100))["sha256"]}
 
 
 def hardware() -> str:
