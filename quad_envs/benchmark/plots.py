@@ -41,7 +41,8 @@ def plot_results(results: Sequence[TrajectoryResult], out_dir) -> list[Path]:
         ax.set_ylabel("y (m)")
         ax.set_zlabel("z (m)")
         _equal_3d(ax, np.vstack([r.points, pos]))
-        ax.set_title(f"{r.name}: mean error {_fmt(r.mean_cm)} cm")
+        error_name = "schedule error" if r.timed else "tracking error"  # timed: distance to the scheduled point
+        ax.set_title(f"{r.name}: mean {error_name} {_fmt(r.mean_cm)} cm")
         ax.legend(loc="upper left", fontsize=7)
         fig.tight_layout()
         written.append(_save(fig, out / f"{stem}_path.png", plt))
@@ -54,7 +55,7 @@ def plot_results(results: Sequence[TrajectoryResult], out_dir) -> list[Path]:
         ax.axhline(float(np.mean(ep.tracking_error_cm)), color="tab:blue", ls=":", lw=1,
                    label=f"mean {np.mean(ep.tracking_error_cm):.2f} cm")
         ax.set_xlabel("time (s)")
-        ax.set_ylabel("tracking error (cm)")
+        ax.set_ylabel(f"{error_name} (cm)")
         ax.set_title(f"{r.name}, episode 1 (seed {ep.seed})")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
