@@ -99,3 +99,16 @@ def test_agility_summary_counts_only_the_feasible_pairs():
 def test_bad_speeds_get_a_clear_error(capsys):
     assert main(["--trajectories", "line_x", "--reference-mode", "timed", "--speeds", "1,-2"]) == 2
     assert "--speeds" in capsys.readouterr().err
+
+
+def test_leaderboard_counts_old_timed_files_by_their_paths():
+    """A timed file written before the feasibility fields and the schedule-error rename (its
+    ``mean_cm`` is the schedule error) is counted from the dataset paths and the shipped vehicle."""
+    from quad_envs.benchmark.leaderboard import _timed_cell
+
+    old = {"meta": {}, "results_by_speed": {"2": [
+        {"name": "circle", "completed": True, "completion_rate": 1.0, "mean_cm": 2.5},   # feasible, within 3 cm
+        {"name": "sin", "completed": True, "completion_rate": 1.0, "mean_cm": 1.0},      # beyond the limit at 2 m/s
+        {"name": "line_x", "completed": True, "completion_rate": 1.0, "mean_cm": 3.5},   # feasible, 3.5 cm
+    ]}}
+    assert _timed_cell(old) == "1 of 2 feasible; 2 m/s: 100%, 2.33"
