@@ -232,9 +232,30 @@ def test_random_start_begins_at_a_waypoint_flying_along_the_path_on_cpu_and_mjx(
     for i in range(16):
         _check_random_start(points, np.asarray(states.qpos[i, :3]), np.asarray(states.qvel[i, :3]), int(firsts[i]), 1.5)
     assert len(set(firsts.tolist())) >= 8
+    assert np.asarray(states.random_start).all()
+    # the state says which episodes started at a random point (the training log leaves them out
+    # of its completion share): the others start at point 0, at rest
+    half = MjxQuadTrack("circle", physics="rigid_body", random_start=0.5, random_start_speed=1.5)
+    states = jax.vmap(half.reset)(jax.random.split(jax.random.PRNGKey(1), 64))
+    flag = np.asarray(states.random_start)
+    assert 10 < flag.sum() < 54
+    assert (np.asarray(states.task.target_idx)[~flag] == 1).all()
+    np.testing.assert_array_equal(np.asarray(states.qvel[~flag, :3]), 0.0)
+    assert (np.linalg.norm(np.asarray(states.qvel[flag, :3]), axis=1) > 0).mean() > 0.9
+    # the CPU env's step info says the same (only while random starts are on)
+    cpu = QuadTrackEnv(trajectory="circle", random_start=0.5)
+    seen = set()
+    for seed in range(12):
+        _, info = cpu.reset(seed=seed)
+        step_info = cpu.step(np.zeros(4))[-1]
+        seen.add(step_info["random_start"])
+        if not step_info["random_start"]:
+            assert info["target_index"] == 1
+    assert seen == {True, False}
     # probability 0 (the default) is the reference start
-    obs, info = QuadTrackEnv(trajectory="circle").reset(seed=0)
-    assert info["target_index"] == 1
+    default = QuadTrackEnv(trajectory="circle")
+    obs, info = default.reset(seed=0)
+    assert info["target_index"] == 1 and "random_start" not in default.step(np.zeros(4))[-1]
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -16,8 +16,8 @@ from quad_envs.trajectories import names
 ROOT = Path(__file__).resolve().parents[1]
 ENTRIES = ROOT / "benchmarks" / "results" / "leaderboard"
 
-# What v0 stands for. A change to the default env config, the MJCF or the dataset changes
-# these digests: then bump quad_envs.task.version.BENCHMARK_VERSION (README, "Benchmark
+# What v0 stands for. A change to the default env config, the MJCF, the dataset or the
+# procedural test set changes these digests: then bump quad_envs.task.version.BENCHMARK_VERSION (README, "Benchmark
 # version") and pin the new digests here under the new version.
 PINNED = {
     "v0": {
@@ -26,7 +26,12 @@ PINNED = {
         # baseline's common-14 results re-measured identical (every mean error and step count).
         "env_config_sha256": "220b248d72f52064f2687ea4c168a63838c342dcc561feeb7fb834933c99cdd4",
         "model_sha256": "41c3127a7bb5074f76a683be07fb39f46fac4232d9d34fb8d46681dc44e92452",
-        "dataset_sha256": "ae460963785793922444aba875df91d8e334c7bce765c0b18a78fea5c0e33ab1",
+        # Re-pinned at the v0 freeze (issue 28): cross raised by 0.5 m (every trajectory flyable),
+        # cross_lifted dropped (it was the same path); docs/benchmark.md, "Changelog".
+        "dataset_sha256": "71359cc689a5e0dacdb63f11d34df5358e37a9e0c0d645d55b8e2721881f2f51",
+        # The procedural test set (procedural:100), pinned at the freeze: a change to the procedural
+        # generator or to the set's seed stream changes it.
+        "procedural_set_sha256": "3f5635937dec79d48c5af29d57c6ad8930b5c6b08f074722dfb388531e00fb3e",
     },
 }
 
@@ -258,3 +263,72 @@ def test_compare_on_a_binary_or_malformed_file_names_it(tmp_path, capsys):
     odd.write_text(json.dumps({"meta": {}, "rows": "x", "summary": {}}))
     assert bench.main(["compare", str(odd)]) == 2
     _one_line_error(capsys, str(odd), "malformed")
+
+
+def test_leaderboard_refuses_placeholders_and_entries_with_nothing_measured(tmp_path, capsys):
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES, entries)
+    out = tmp_path / "leaderboard.md"
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out)]) == 0
+    held = entries / "held"
+    held.mkdir()
+    (held / "entry.json").write_text(json.dumps({"name": "to come", "status": "placeholder", "results": {}}))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out), "--check"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "placeholder entries are not allowed" in err
+    # an entry whose every measured cell is n/m (a common result with nothing in it) is refused too
+    data = json.loads((entries / "baseline" / "common.json").read_text())
+    data["summary"] = {k: None for k in data["summary"]}
+    data["rows"] = [dict(r, mean_speed=None) for r in data["rows"]]
+    (held / "common.json").write_text(json.dumps(data))
+    (held / "entry.json").write_text(json.dumps({"name": "empty", "results": {"common": "common.json"}}))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out), "--check"]) == 2
+    assert "no measured cell" in capsys.readouterr().err
+    # the committed entries have none such
+    assert "placeholder" not in (ROOT / "docs" / "leaderboard.md").read_text(encoding="utf-8")
+
+
+def test_leaderboard_procedural_column_reads_an_optional_procedural_json(tmp_path, capsys):
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES, entries)
+    out = tmp_path / "leaderboard.md"
+    row = lambda text: next(line for line in text.splitlines() if "| classical baseline |" in line)  # noqa: E731
+    header = next(line for line in leaderboard.leaderboard_markdown(entries).splitlines() if line.startswith("| # |"))
+    column = header.split(" | ").index("procedural-100 (completion, error cm)")
+    if not (entries / "baseline" / "procedural.json").exists():
+        assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "n/m"
+    fake = json.loads((entries / "baseline" / "common.json").read_text())
+    fake["rows"] = [dict(fake["rows"][0], name=f"procedural_{k:04d}") for k in range(100)]
+    fake["summary"] = dict(fake["summary"], completion_rate=0.37, mean_cm=1.234)
+    (entries / "baseline" / "procedural.json").write_text(json.dumps(fake))
+    assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "37%, 1.23"
+    fake["rows"] = fake["rows"][:10]  # not procedural:100
+    (entries / "baseline" / "procedural.json").write_text(json.dumps(fake))
+    assert bench.main(["leaderboard", "--entries", str(entries), "--out", str(out)]) == 2
+    assert "must fly procedural:100" in capsys.readouterr().err
+
+
+def test_remeasure_script_plans_every_recorded_command(tmp_path):
+    """benchmarks/remeasure_leaderboard.py re-runs each entry's recorded commands into the entry's
+    folder under --root; a command it cannot run (not quadtrack-bench) is listed, never dropped."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("remeasure", ROOT / "benchmarks" / "remeasure_leaderboard.py")
+    remeasure = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(remeasure)
+    entries = tmp_path / "lb"
+    shutil.copytree(ENTRIES, entries)
+    jobs, skipped = remeasure.plan(entries, None, list(remeasure.SETS), ["--max-steps", "5"])
+    for entry in leaderboard.load_entries(entries):
+        commands = entry["evaluation"]["commands"]
+        for name in set(entry["results"]) & set(commands):
+            planned = [j for j in jobs if j["entry"] == entry["folder"] and j["set"] == name]
+            listed = [s for s in skipped if s.startswith(f"{entry['folder']}/{name}:")]
+            assert len(planned) + len(listed) == 1, (entry["folder"], name)
+        if any(j["entry"] == entry["folder"] for j in jobs):
+            assert "procedural:100" in commands["procedural"]
+    for j in jobs:
+        assert j["out"].parent == entries / j["entry"] and j["argv"][-2:] == ["--max-steps", "5"]
+        assert j["argv"][1:3] == ["-m", "quad_envs.bench"]
+    with pytest.raises(SystemExit, match="unknown entries"):
+        remeasure.plan(entries, ["nope"], ["common"], [])

@@ -9,12 +9,13 @@ from quad_envs import dataset as trajectory_data
 from quad_envs.dataset.cli import OneLineParser
 from quad_envs.benchmark.results import PROG
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs, policy_vehicle
-from quad_envs.benchmark.evaluate import evaluate
+from quad_envs.benchmark.evaluate import evaluate, expand_procedural
 from quad_envs.benchmark.report import to_markdown, write_json, write_markdown
 from quad_envs.benchmark.plots import plot_results
 from quad_envs._files import atomic_write_text, check_output_path
 from quad_envs._files import write_json as write_json_file
-from quad_envs.benchmark.variants import agility_markdown, parse_speeds, plot_agility, robustness_markdown
+from quad_envs.benchmark.variants import (agility_markdown, agility_rows, agility_summary, parse_speeds, plot_agility,
+                                         robustness_markdown)
 from quad_envs.benchmark.provenance import benchmark_meta
 
 def _int_at_least(lo: int):
@@ -54,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "another installed named policy (default: baseline); a .zip SB3 checkpoint needs "
                         "--trust-checkpoint")
     p.add_argument("--trajectories", default="common",
-                   help="comma-separated dataset names, or one tag (common, all, held_out, a family ...), or "
+                   help="comma-separated dataset names, or one tag (common, all, held_out, a family ...), "
+                        "'procedural:N' (the first N paths of the procedural test set, e.g. procedural:100), or "
                         "'none' to fly only --trajectory-file entries (default: common)")
     p.add_argument("--trajectory-file", action="append", default=[], metavar="CSV",
                    help="your own trajectory CSV (header x,y,z); repeatable, added to the set")
@@ -99,6 +101,10 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
         if not all(items):
             raise ValueError(f"--trajectories {text!r} has an empty entry (comma-separated names, or one tag)")
         for item in items:
+            procedural = expand_procedural(item)
+            if procedural is not None:
+                specs.extend(procedural)
+                continue
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 entries, skipped = flyable_pool(item, TaskConfig())
@@ -193,21 +199,19 @@ def _agility(args, policy, description, specs, env_kwargs, vehicles) -> int:
         by_speed[speed] = evaluate(policy, specs, episodes=args.episodes, seed=args.seed,
                                    reset_noise=args.reset_noise, env_kwargs=kw,
                                    allow_vehicle_mismatch=args.allow_vehicle_mismatch)
-    from quad_envs.task.model import VehicleParams, load_model
-
-    limit = VehicleParams.from_model(load_model(vehicle=args.vehicle)).max_sideways_accel
-    table = agility_markdown(by_speed, f"Agility: {description}, timed reference", sideways_limit=limit)
+    rows = agility_rows(by_speed)
+    table = agility_markdown(rows, f"Agility: {description}, timed reference")
     if args.json:
-        rows = {f"{s:g}": [r.to_row() for r in rs] for s, rs in by_speed.items()}
         meta = {"policy": description, "episodes": args.episodes, "seed": args.seed, "reset_noise": args.reset_noise,
                 **benchmark_meta([r for rs in by_speed.values() for r in rs]), **vehicles}
         write_json_file(args.json, {"meta": meta, "policy": description, "reference_mode": "timed", "speeds": speeds,
                                     "reference_accel": make_config(**env_kwargs).task.reference_accel,
-                                    "env_kwargs": env_kwargs, "results_by_speed": rows})
+                                    "env_kwargs": env_kwargs, "results_by_speed": rows,
+                                    "summary": agility_summary(rows)})
     if args.markdown:
         atomic_write_text(args.markdown, table)
     if args.plots:
-        plot_agility(by_speed, args.plots)
+        plot_agility(rows, args.plots)
     if not args.quiet:
         sys.stdout.write(table)
     return 0

@@ -22,9 +22,13 @@ from quad_envs.benchmark.results import PROG
 from quad_envs.task.model import DEFAULT_VEHICLE
 
 ENTRY_FILE = "entry.json"
-RESULT_SETS = ("common", "held_out", "dr", "timed")
+RESULT_SETS = ("common", "held_out", "dr", "timed", "procedural")
 """Evaluation sets an entry may name: the 14 common trajectories, the held-out split, a
-domain-randomised evaluation and a timed-mode evaluation (each optional but ``common``)."""
+domain-randomised evaluation, a timed-mode evaluation and the procedural test set
+(``--trajectories procedural:100``; each optional but ``common``). An entry folder's
+``procedural.json`` is read as its ``procedural`` set when ``entry.json`` does not name one."""
+PROCEDURAL_PATHS = 100
+"""The leaderboard's procedural column flies ``procedural:100``."""
 DEFAULT_ENTRIES = "benchmarks/results/leaderboard"
 DEFAULT_OUT = "docs/leaderboard.md"
 NOT_MEASURED = "n/m"
@@ -95,16 +99,22 @@ def _summaries(label: str, data: Mapping) -> list[tuple[str, Mapping, list]]:
 
 def check_dataset_trajectories(data: Mapping, where: str) -> None:
     """Refuse a result not flown on the shipped dataset: every trajectory file its ``meta``
-    records must be a dataset CSV whose SHA-256 is the shipped one, and every row one of them.
+    records must be a dataset CSV whose SHA-256 is the shipped one (or a path of the procedural
+    test set with the digest this version draws), and every row one of them.
     A user's own CSVs (even named like dataset trajectories) are not a leaderboard set."""
     shipped = {Path(k).stem: sha256_file(p) for k, p in trajectory_data.dataset_files().items() if k.endswith(".csv")}
     files = ((data.get("meta") or {}).get("trajectory_set") or {}).get("files")
     if not isinstance(files, list) or not files:
         raise ValueError(f"{where} records no trajectory files with digests (meta.trajectory_set); "
                          "evaluate with a current quadtrack-bench --json")
+    from quad_envs.benchmark import procedural_set
+
     for f in files:
         f = f if isinstance(f, dict) else {}
         name = f.get("name")
+        k = procedural_set.member_index(str(f.get("path", "")))
+        if f.get("source") == "procedural" and k is not None and procedural_set.member_sha256(k) == f.get("sha256"):
+            continue  # a path of the benchmark's procedural test set, as this version draws it
         if f.get("source") != "dataset" or shipped.get(name) != f.get("sha256"):
             raise ValueError(f"{where}: trajectory {name!r} was not flown on the shipped dataset's file "
                              f"(source {f.get('source')!r}, SHA-256 differs or missing); the leaderboard "
@@ -131,19 +141,42 @@ def _fmt(value, digits: int = 2, suffix: str = "") -> str:
     return NOT_MEASURED if value is None else f"{value:.{digits}f}{suffix}"
 
 
+def _timed_rows(timed: Mapping) -> dict[str, list[dict]]:
+    """An agility file's rows per speed, with the feasibility fields filled in for files written
+    before the bench recorded them (from the dataset path and the shipped vehicle)."""
+    from quad_envs.benchmark.feasibility import WITHIN_CM, path_feasibility, sideways_accel_limit
+    from quad_envs.benchmark.variants import schedule_error
+
+    out = {}
+    for speed, rows in timed["results_by_speed"].items():
+        filled = []
+        for r in rows:
+            if "feasible" not in r:
+                a_max = sideways_accel_limit()
+                r = dict(r, speed=float(speed), sideways_accel_limit=a_max,
+                         **path_feasibility(trajectory_data.load(r["name"]).points, float(speed), a_max))
+                error = schedule_error(r)
+                r["completed_within_3cm"] = bool(r["completed"] and error is not None and error <= WITHIN_CM)
+            filled.append(r)
+        out[speed] = filled
+    return out
+
+
 def _timed_cell(timed: Mapping | None) -> str:
-    """Completion and mean error of a timed-mode result: per commanded speed for an agility file
-    (``quadtrack-bench --reference-mode timed --speeds ...``), else its summary."""
+    """An agility file (``quadtrack-bench --reference-mode timed --speeds ...``): the feasible
+    pairs completed within 3 cm, then per commanded speed the completion and mean schedule error;
+    a plain timed result: its completion and mean schedule error."""
     if timed is None:
         return NOT_MEASURED
     if "results_by_speed" in timed:
-        cells = []
-        for speed, rows in timed["results_by_speed"].items():
-            done = sum(r["completion_rate"] for r in rows) / len(rows)
-            err = sum(r["mean_cm"] for r in rows) / len(rows)
-            cells.append(f"{float(speed):g} m/s: {_pct(done)}, {_fmt(err)}")
-        return "; ".join(cells)
-    return f"{_pct(timed['summary'].get('completion_rate'))}, {_fmt(timed['summary'].get('mean_cm'))}"
+        from quad_envs.benchmark.variants import agility_summary
+
+        summary = agility_summary(_timed_rows(timed))
+        cells = [f"{float(speed):g} m/s: {_pct(b['completion_rate'])}, {_fmt(b['schedule_error_mean_cm'])}"
+                 for speed, b in summary["by_speed"].items()]
+        return f"{summary['completed_within_3cm_feasible']} of {summary['feasible_pairs']} feasible; " + "; ".join(cells)
+    s = timed["summary"]
+    return f"{_pct(s.get('completion_rate'))}, {_fmt(s.get('schedule_error_mean_cm', s.get('mean_cm')))}"
 
 
 def _pct(value) -> str:
@@ -190,7 +223,7 @@ def compare_markdown(paths: Sequence[str], allow_mixed: bool = False) -> str:
 # ------------------------------------------------------------------ leaderboard
 def load_entries(folder) -> list[dict[str, Any]]:
     """Every ``*/entry.json`` under ``folder``, with its named result files loaded into
-    ``entry["loaded"][set]`` (placeholders, ``"status": "placeholder"``, load none)."""
+    ``entry["loaded"][set]``. A placeholder (``"status": "placeholder"``) is refused."""
     folder = Path(folder)
     files = sorted(folder.glob(f"*/{ENTRY_FILE}"))
     if not files:
@@ -204,13 +237,24 @@ def load_entries(folder) -> list[dict[str, Any]]:
         unknown = set(results) - set(RESULT_SETS)
         if unknown:
             raise ValueError(f"{file}: unknown result sets {sorted(unknown)}; known: {', '.join(RESULT_SETS)}")
-        if entry.get("status") != "placeholder" and not results.get("common"):
+        if entry.get("status") == "placeholder":
+            raise ValueError(f"{file}: placeholder entries are not allowed; measure the entry or remove its folder")
+        if not results.get("common"):
             raise ValueError(f"{file}: a measured entry needs results.common (the 14 common trajectories)")
+        if not results.get("procedural") and (file.parent / "procedural.json").is_file():
+            results = dict(results, procedural="procedural.json")
+            entry["results"] = results
         entry["loaded"] = {k: load_result(file.parent / v) for k, v in results.items() if v}
         for set_name, data in entry["loaded"].items():
             if set_name != "timed" and is_timed(data):
                 raise ValueError(f"{file}: results.{set_name} ({results[set_name]}) is a timed-mode file "
                                  "(results_by_speed); it belongs under results.timed")
+        procedural = entry["loaded"].get("procedural")
+        if procedural is not None:
+            want = [f"procedural_{k:04d}" for k in range(PROCEDURAL_PATHS)]
+            if [r["name"] for r in procedural["rows"]] != want:
+                raise ValueError(f"{file}: results.procedural must fly procedural:{PROCEDURAL_PATHS} "
+                                 f"(quadtrack-bench --trajectories procedural:{PROCEDURAL_PATHS})")
         common = entry["loaded"].get("common")
         if common is not None:
             flown = [r["name"] for r in common["rows"]]
@@ -229,8 +273,6 @@ def load_entries(folder) -> list[dict[str, Any]]:
 
 def _budget(entry: Mapping) -> tuple[str, str]:
     """(env steps, wall-clock) cells: "none" for an untrained entry (``"training": null``)."""
-    if entry.get("status") == "placeholder":
-        return NOT_MEASURED, NOT_MEASURED
     training = entry.get("training")
     if training is None:
         return "none", "none"
@@ -242,10 +284,27 @@ def _budget(entry: Mapping) -> tuple[str, str]:
 
 def _sort_key(entry):
     s = entry["loaded"].get("common", {}).get("summary", {})
-    placeholder = entry.get("status") == "placeholder"
     vehicle = entry["vehicle"]
-    return (vehicle != DEFAULT_VEHICLE, vehicle, placeholder, -(s.get("completion_rate") or 0.0),
-            s.get("mean_cm") or float("inf"), entry["name"])
+    return (vehicle != DEFAULT_VEHICLE, vehicle, -(s.get("completion_rate") or 0.0), s.get("mean_cm") or float("inf"),
+            entry["name"])
+
+
+def _completion_and_error(data: Mapping | None) -> str:
+    """Completion and mean tracking error of a set: "42%, 1.23"."""
+    if data is None:
+        return NOT_MEASURED
+    s = data.get("summary", {})
+    return f"{_pct(s.get('completion_rate'))}, {_fmt(s.get('mean_cm'))}"
+
+
+def _measured_cells(entry: Mapping) -> list[str]:
+    """The row's cells measured by the benchmark (common, held-out, DR, timed, procedural)."""
+    common, held, dr, timed, procedural = (entry["loaded"].get(k) for k in RESULT_SETS)
+    cs = (common or {}).get("summary", {})
+    return [_fmt(cs.get("mean_cm")), cs.get("beats_table_ii") or NOT_MEASURED, _pct(cs.get("completion_rate")),
+            _fmt(_mean_speed(common) if common else None), _of(held),
+            _pct((dr or {}).get("summary", {}).get("completion_rate")), _timed_cell(timed),
+            _completion_and_error(procedural)]
 
 
 def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> str:
@@ -262,28 +321,30 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
         "Common 14 = the trajectories of the report's Table II (1 episode each, seed 0, default env). Rows are "
         "grouped by vehicle (the default crazyflie first; `quadtrack-bench --vehicle`, docs/env.md) and ranked "
         "within it by completion on them, then mean tracking error. `n/m` = not measured. How each entry was "
-        "made (commands, budget, hardware, wall-clock) is in its `entry.json`; how to add one: docs/benchmark.md.",
+        "made (commands, budget, hardware, wall-clock) is in its `entry.json`; how to add one: docs/benchmark.md. "
+        f"Held-out = the {len(trajectory_data.names('held_out'))} trajectories of the held-out split. Timed: of the "
+        "(trajectory, speed) pairs within the vehicle's sideways acceleration limit along the whole path (from its "
+        "model), those completed with a mean schedule error of at most 3 cm. "
+        f"Procedural-{PROCEDURAL_PATHS} = `quadtrack-bench --trajectories procedural:{PROCEDURAL_PATHS}`, paths no "
+        "policy trained on.",
         "",
         "| # | entry | vehicle | mean error, common 14 (cm) | beats Table II | completion | mean speed (m/s) "
-        "| held-out completion | DR-eval completion | timed mode (completion, error cm) | training env steps "
+        "| held-out completion | DR-eval completion | timed: feasible pairs completed within 3 cm (per speed: "
+        f"completion, schedule error cm) | procedural-{PROCEDURAL_PATHS} (completion, error cm) | training env steps "
         "| training wall-clock | hardware | benchmark |",
-        "| ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |",
+        "| ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |",
     ]
     ranks: dict[str, int] = {}
     for e in entries:
         rank = ranks[e["vehicle"]] = ranks.get(e["vehicle"], 0) + 1
-        common, held, dr, timed = (e["loaded"].get(k) for k in RESULT_SETS)
-        cs = (common or {}).get("summary", {})
-        steps, seconds = _budget(e)
-        timed_cell = _timed_cell(timed)
+        cells = _measured_cells(e)
+        if all(c == NOT_MEASURED for c in cells):
+            raise ValueError(f"entry {e['folder']!r} ({e['name']}) has no measured cell (every one is {NOT_MEASURED}): "
+                             "measure it or remove its folder")
+        cells += list(_budget(e))
         version = ", ".join(sorted({result_version(d) for d in e["loaded"].values()})) or NOT_MEASURED
-        name = e["name"] + (" *(place held: to be added)*" if e.get("status") == "placeholder" else "")
-        lines.append(
-            f"| {rank} | {name} | {e['vehicle']} | {_fmt(cs.get('mean_cm'))} | {cs.get('beats_table_ii') or NOT_MEASURED} | "
-            f"{_pct(cs.get('completion_rate'))} | {_fmt(_mean_speed(common) if common else None)} | "
-            f"{_of(held)} | "
-            f"{_pct((dr or {}).get('summary', {}).get('completion_rate'))} | {timed_cell} | {steps} | {seconds} | "
-            f"{e.get('hardware') or NOT_MEASURED} | {version} |")
+        lines.append(f"| {rank} | {e['name']} | {e['vehicle']} | " + " | ".join(cells)
+                     + f" | {e.get('hardware') or NOT_MEASURED} | {version} |")
     notes = [f"- **{e['name']}**: {e['notes']}" for e in entries if e.get("notes")]
     if notes:
         lines += ["", "Notes:", "", *notes]
