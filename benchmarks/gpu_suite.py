@@ -1,9 +1,12 @@
 """Every GPU measurement of QuadTrack in one run: MJX throughput beside the hand-written step,
-the stage profile, end-to-end training speed of both learners, and time-to-quality.
+MJX's JAX and Warp implementations (Warp where ``pip install '.[warp]'`` made it importable),
+the stage profiles, the PPO update's levers, end-to-end training speed of both learners, and
+time-to-quality.
 
-    python benchmarks/gpu_suite.py OUT_DIR                 # the whole suite (< 9 min on one H100)
+    python benchmarks/gpu_suite.py OUT_DIR                 # the whole suite
     python benchmarks/gpu_suite.py OUT_DIR --small         # tiny sizes: a CPU smoke run (tested)
-    python benchmarks/gpu_suite.py OUT_DIR --only mjx,profile
+    python benchmarks/gpu_suite.py OUT_DIR --only mjx,profile,update    # physics and update only
+    python benchmarks/gpu_suite.py OUT_DIR --only train,time_to_quality # the learners
 
 Each stage runs as its own subprocess with a time limit and writes its JSON and log into
 OUT_DIR as it finishes, so a run cut off midway still leaves what it measured.
@@ -28,32 +31,50 @@ REPO = Path(__file__).resolve().parent.parent
 BENCH = REPO / "benchmarks"
 
 
-def _stages(small: bool, out: Path, ttq_budget: float = 120.0) -> list[tuple[str, list[str], int]]:
-    """(name, argv, time limit in s). ``small`` shrinks every size for a CPU smoke run."""
+def _warp_problem() -> str | None:
+    try:
+        from quad_envs.runtimes.mjx_env import warp_problem
+    except Exception as exc:  # recorded, not fatal
+        return f"{type(exc).__name__}: {exc}"
+    return warp_problem()
+
+
+def _stages(small: bool, out: Path, ttq_budget: float = 120.0, warp: bool = False) -> list[tuple[str, list[str], int]]:
+    """(name, argv, time limit in s). ``small`` shrinks every size for a CPU smoke run; ``warp``
+    adds MJX's Warp implementation beside its JAX one."""
     py = sys.executable
-    ns = ["64", "128"] if small else ["1024", "4096", "16384", "65536", "262144"]
+    ns = ["64", "128"] if small else ["4096", "65536", "262144"]
     mjx_steps = "5" if small else "50"
+    impls = ["jax", "warp"] if warp else ["jax"]
     stages = [
         ("mjx", [py, str(BENCH / "bench_mjx.py"), "--num-envs", *ns, "--steps", mjx_steps, "--repeats", "2",
+                 "--mjx-impl", *impls, "--mjx-jacobian", "sparse", "dense",
                  "--adapter-envs", "64" if small else "4096", "--adapter-steps", "5" if small else "30",
-                 "--json", str(out / "mjx.json")], 300),
+                 "--json", str(out / "mjx.json")], 420),
         ("mjx_variants", [py, str(BENCH / "bench_mjx.py"), "--num-envs", ns[-1] if small else "65536",
                           "--steps", mjx_steps, "--repeats", "2", "--adapter-envs", "--variants",
                           "--json", str(out / "mjx_variants.json")], 150),
-        ("profile", [py, str(BENCH / "profile_mjx.py"), "--num-envs", "64" if small else "65536",
-                     "--inner", "2" if small else "10", "--json", str(out / "profile.json")], 90),
     ]
-    train_sizes = [("sb3", "64"), ("jax", "64")] if small else [
-        ("sb3", "4096"), ("sb3", "16384"), ("jax", "4096"), ("jax", "16384"), ("jax", "65536")]
-    for learner, n in train_sizes:
-        name = f"train_{learner}_{n}"
-        argv = [py, str(BENCH / "bench_train.py"), "--learner", learner, "--num-envs", n,
+    for impl in impls:
+        stages.append((f"profile_{impl}", [py, str(BENCH / "profile_mjx.py"), "--num-envs", "64" if small else "65536",
+                                           "--inner", "2" if small else "10", "--mjx-impl", impl,
+                                           "--json", str(out / f"profile_{impl}.json")], 150))
+    stages.append(("update", [py, str(BENCH / "profile_update.py"), "--num-envs", "64" if small else "65536",
+                              "--repeats", "1" if small else "3", "--json", str(out / "update.json")]
+                   + (["--mini-batches", "8", "--precisions", "default", "bfloat16"] if small else []), 240))
+    train_sizes = [("sb3", "64", "mjx"), ("jax", "64", "mjx")] if small else [
+        ("sb3", "4096", "mjx"), ("jax", "4096", "mjx"), ("jax", "16384", "mjx"), ("jax", "65536", "mjx")]
+    if warp and not small:
+        train_sizes.append(("jax", "65536", "warp"))
+    for learner, n, impl in train_sizes:
+        name = f"train_{learner}_{n}" + ("_warp" if impl == "warp" else "")
+        argv = [py, str(BENCH / "bench_train.py"), "--learner", learner, "--num-envs", n, "--mjx-impl", impl,
                 "--json", str(out / f"{name}.json")]
-        if learner == "jax" and n == ("64" if small else "65536"):
+        if learner == "jax" and n == ("64" if small else "65536") and impl == "jax":
             argv += ["--physics", "mjx", "rigid_body"]
         if small:
             argv += ["--steps", "2048"]
-        stages.append((name, argv, 180))
+        stages.append((name, argv, 240))
     budget = "20" if small else str(ttq_budget)
     stages.append(("time_to_quality", [py, str(BENCH / "time_to_quality.py"), "--time-budget", budget,
                                        "--out", str(out / "ttq_run"), "--json", str(out / "time_to_quality.json")]
@@ -105,14 +126,29 @@ def summary(out: Path) -> str:
                          f"compile {r['compile_s']:.1f} s {ratio}".strip()))
         for r in mjx.get("adapter", []):
             rows.append((f"SB3 adapter N={r['num_envs']:,}", f"{r['steps_per_s']:,.0f} steps/s", "host round trip"))
-    prof = _load(out / "profile.json")
-    if prof:
-        rows.append((f"mjx.step stage profile N={prof['num_envs']:,}", f"{prof['mjx_step_ns_per_env_step']:.1f} ns/step",
+    for f in sorted(out.glob("profile_*.json")):
+        prof = _load(f)
+        if not prof:
+            continue
+        rows.append((f"mjx.step ({prof.get('mjx_impl', 'jax')}) N={prof['num_envs']:,}",
+                     f"{prof['mjx_step_ns_per_env_step']:.1f} ns/step",
                      ", ".join(f"{s['stage']} {s['stage_ns_per_env_step']:.1f}" for s in prof["stages"])))
+        batch = prof.get("batch")
+        if batch:
+            rows.append((f"batch step ({prof.get('mjx_impl', 'jax')}): QuadTrack's own share",
+                         f"{100 * batch['ours_share']:.0f}%",
+                         ", ".join(f"{k} {v:.2f} ns" for k, v in batch["cost_ns_per_env_step"].items())))
+    upd = _load(out / "update.json")
+    if upd:
+        for r in upd.get("runs", []):
+            rows.append((f"PPO update N={upd['num_envs']:,} mini-batches {r['mini_batches']} {r['precision']}",
+                         f"{1e3 * r['update_s']:.0f} ms",
+                         f"{r['samples_per_s']:,.0f} samples/s" + (f", differs by {r['param_change_rel_to_update']:.1e}"
+                                                                   if "param_change_rel_to_update" in r else "")))
     for f in sorted(out.glob("train_*.json")):
         for r in (_load(f) or {}).get("runs", []):
             split = r.get("time_split_s", {})
-            rows.append((f"train {r['learner']} ({r['physics']}) N={r['num_envs']:,}",
+            rows.append((f"train {r['learner']} ({r['physics']}, {r.get('mjx_impl', 'jax')}) N={r['num_envs']:,}",
                          f"{r['steady_steps_per_s']:,.0f} steps/s",
                          ", ".join(f"{k} {v:.1f}" for k, v in split.items() if isinstance(v, (int, float)))))
     ttq = _load(out / "time_to_quality.json")
@@ -133,7 +169,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     out = args.out_dir
     out.mkdir(parents=True, exist_ok=True)
-    stages = _stages(args.small, out, args.ttq_budget)
+    warp_problem = _warp_problem()
+    stages = _stages(args.small, out, args.ttq_budget, warp=warp_problem is None)
     if args.only:
         wanted = set(args.only.split(","))
         unknown = {w for w in wanted if not any(s[0].startswith(w) for s in stages)}
@@ -142,7 +179,7 @@ def main(argv=None) -> int:
         order = args.only.split(",")  # in the order given
         stages = sorted((s for s in stages if any(s[0].startswith(w) for w in wanted)),
                         key=lambda s: min(i for i, w in enumerate(order) if s[0].startswith(w)))
-    suite = {"machine": machine(), "stages": {}}
+    suite = {"machine": dict(machine(), mjx_warp=warp_problem or "available"), "stages": {}}
     (out / "suite.json").write_text(json.dumps(suite, indent=2))
     print(json.dumps(suite["machine"], indent=2), flush=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1", XLA_PYTHON_CLIENT_PREALLOCATE="false")

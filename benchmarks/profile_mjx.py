@@ -99,14 +99,15 @@ def batch_breakdown(env: MjxQuadTrack, n: int, inner: int) -> dict:
           "physics (CTBR, wrench, mjx.step)": (b.env.qpos, b.env.qvel), "mjx.step, Data rebuilt per substep": (b.env.qpos, b.env.qvel)}
     x0["mjx.step, Data carried"] = jax.vmap(lambda q, v: d0.replace(qpos=q, qvel=v, ctrl=ctrl0[0]))(b.env.qpos, b.env.qvel)
     ns = {k: 1e9 * timed(f, x0[k], repeats=3) / (n * inner) for k, f in parts.items()}
+    rebuilt, carried = ns["mjx.step, Data rebuilt per substep"], ns["mjx.step, Data carried"]
     costs = {
         "auto-reset": ns["batch step"] - ns["env step (no auto-reset)"],
         "task step, sanitise, flags (in the env step)": ns["env step (no auto-reset)"] - ns["physics (CTBR, wrench, mjx.step)"],
-        "CTBR + wrench assembly": ns["physics (CTBR, wrench, mjx.step)"] - ns["mjx.step, Data rebuilt per substep"],
-        "mjx.Data rebuild per substep": ns["mjx.step, Data rebuilt per substep"] - ns["mjx.step, Data carried"],
-        "mjx.step itself": ns["mjx.step, Data carried"],
+        "CTBR + wrench assembly": ns["physics (CTBR, wrench, mjx.step)"] - rebuilt,
+        "mjx.step with the per-substep Data rebuild": rebuilt,
+        "carrying the whole mjx.Data instead of rebuilding it": carried - rebuilt,
     }
-    ours = ns["batch step"] - ns["mjx.step, Data carried"]
+    ours = ns["batch step"] - min(rebuilt, carried)  # everything but the physics call in its cheaper form
     return {"num_envs": n, "inner": inner, "mjx_impl": env.mjx_impl, "ns_per_env_step": ns, "cost_ns_per_env_step": costs,
             "ours_ns_per_env_step": ours, "ours_share": ours / ns["batch step"]}
 
