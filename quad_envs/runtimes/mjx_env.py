@@ -75,6 +75,9 @@ def put_physics_model(model, impl: str = "jax", jacobian: str = "sparse"):
         problem = warp_problem()
         if problem:
             raise RuntimeError(f"mjx_impl='warp': {problem}")
+        import warp
+
+        warp.config.quiet = True  # no line per kernel module loaded
         with contextlib.redirect_stdout(io.StringIO()):
             return mjx.put_model(model, impl="warp"), mjx.make_data(model, impl="warp")
     model.opt.jacobian = int(mujoco.mjtJacobian.mjJAC_SPARSE if jacobian == "sparse" else mujoco.mjtJacobian.mjJAC_DENSE)
