@@ -53,7 +53,7 @@ def _stages(small: bool, out: Path, ttq_budget: float = 120.0, warp: bool = Fals
                  "--json", str(out / "mjx.json")], 420),
         ("mjx_variants", [py, str(BENCH / "bench_mjx.py"), "--num-envs", ns[-1] if small else "65536",
                           "--steps", mjx_steps, "--repeats", "2", "--adapter-envs", "--variants",
-                          "--json", str(out / "mjx_variants.json")], 150),
+                          "--json", str(out / "mjx_variants.json")], 300),
     ]
     for impl in impls:
         stages.append((f"profile_{impl}", [py, str(BENCH / "profile_mjx.py"), "--num-envs", "64" if small else "65536",
