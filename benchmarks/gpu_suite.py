@@ -58,7 +58,7 @@ def _stages(small: bool, out: Path, ttq_budget: float = 120.0, warp: bool = Fals
     for impl in impls:
         stages.append((f"profile_{impl}", [py, str(BENCH / "profile_mjx.py"), "--num-envs", "64" if small else "65536",
                                            "--inner", "2" if small else "10", "--mjx-impl", impl,
-                                           "--json", str(out / f"profile_{impl}.json")], 150))
+                                           "--json", str(out / f"profile_{impl}.json")], 300))
     stages.append(("update", [py, str(BENCH / "profile_update.py"), "--num-envs", "64" if small else "65536",
                               "--repeats", "1" if small else "3", "--json", str(out / "update.json")]
                    + (["--mini-batches", "8", "--precisions", "default", "bfloat16"] if small else []), 240))
