@@ -43,7 +43,7 @@ def _stages(small: bool, out: Path, ttq_budget: float = 120.0, warp: bool = Fals
     """(name, argv, time limit in s). ``small`` shrinks every size for a CPU smoke run; ``warp``
     adds MJX's Warp implementation beside its JAX one."""
     py = sys.executable
-    ns = ["64", "128"] if small else ["4096", "65536", "262144"]
+    ns = ["64", "128"] if small else ["4096", "65536", "262144"]  # the time-to-quality size and the large ones
     mjx_steps = "5" if small else "50"
     impls = ["jax", "warp"] if warp else ["jax"]
     stages = [

@@ -1,5 +1,6 @@
 """Where the JAX learner's PPO update spends its time, and what its levers buy: the update of
-one rollout timed alone (after compilation) for each matmul precision and mini-batch count,
+one rollout timed alone (after compilation) for each matmul precision (at the first mini-batch
+count) and each mini-batch count (at the default precision),
 with the parameters it produces compared against the default's (so a faster form is only
 taken where the result stays within tolerance). Also the parts of one update: GAE and the
 flattening of the rollout, one mini-batch step, one epoch's shuffle and gathers.
@@ -82,7 +83,8 @@ def main(argv=None) -> int:
         if n_batch % mb:
             continue
         ppo_mb, _ = make_learner(dict(base, mini_batches=mb))
-        for prec in args.precisions:
+        # every precision at the first mini-batch count, the default one at the others
+        for prec in (args.precisions if mb == args.mini_batches[0] else args.precisions[:1]):
             with jax.default_matmul_precision(prec if prec != "default" else None):
                 update = jax.jit(ppo_mb.update)
                 t0 = time.perf_counter()
