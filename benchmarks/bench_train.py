@@ -52,9 +52,11 @@ def run_learner(args, learner: str, physics: str, steps: int, out: Path) -> dict
             targs += ["--devices", str(args.devices)]
     rc = train.main(targs + list(args.extra))
     run = json.loads((out / "run.json").read_text())
-    if rc != 0 or run.get("learner") != learner:
-        raise WrongLearner(f"asked for --learner {learner}, but {out / 'run.json'} names {run.get('learner')!r} "
-                           f"(exit {rc}): the benchmark would report another learner's speed")
+    named = {run.get("learner"), (run.get("options") or {}).get("learner")} - {None}  # SB3 names it in options
+    if rc != 0 or named != {learner}:
+        raise WrongLearner(f"asked for --learner {learner}, but {out / 'run.json'} names "
+                           f"{', '.join(map(repr, sorted(named))) or 'no learner'} (exit {rc}): the benchmark would "
+                           "report another learner's speed")
     split = run["time_split"]
     opts = run["options"]
     kind = ("mjx" if opts.get("backend") == "mjx" else "cpu") if learner == "sb3" else physics
