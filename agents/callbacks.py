@@ -165,7 +165,6 @@ class TrainingMonitor(BaseCallback):
         self._phase: str | None = None
         self._t_phase = 0.0
         self._steps_in_rollout = 0
-        self._last_print = time.perf_counter()
         self._reset_stats()
 
     def _reset_stats(self) -> None:
@@ -211,9 +210,7 @@ class TrainingMonitor(BaseCallback):
     def _on_rollout_end(self) -> None:
         self.rollout_s += time.perf_counter() - self._t_phase
         self._record()
-        if not self.s.progress_bar and time.perf_counter() - self._last_print >= 30.0:
-            self._last_print = time.perf_counter()
-            self.s.print_status(self.model, self.last)
+        self.s.report_progress(self.model, self.last)
         self._phase, self._t_phase = "train", time.perf_counter()
 
     def _on_training_end(self) -> None:

@@ -1,6 +1,9 @@
-"""Export an SB3 PPO checkpoint to a weights-only policy file (quad_envs.benchmark.policy_file).
+"""Export a checkpoint to a weights-only policy file (quad_envs.benchmark.policy_file).
 
     quadtrack-train export RUN_DIR [--out policy.npz]
+
+A JAX learner's run folder (``jax_checkpoint.npz``, no pickle) is exported by
+:func:`quad_envs.agents.jax_learner.export_run`; the rest of this module is the SB3 side.
 
 The checkpoint and its ``vecnormalize.pkl`` are unpickled, so they are loaded only when their
 SHA-256 is the one recorded in the run folder's ``checkpoint.json`` when the trainer wrote them
@@ -17,9 +20,10 @@ import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
+from quad_envs._cli import OneLineParser
 from quad_envs.agents.nets import activation_name
 from quad_envs.agents.options import PROG, TrainOptions
-from quad_envs.agents.run_folder import (CHECKPOINT, POLICY, RUN_INFO, RunFolderError, read_json, read_verified,
+from quad_envs.agents.run_folder import (CHECKPOINT, JAX_CHECKPOINT, POLICY, RUN_INFO, RunFolderError, read_json, read_verified,
                                          trusted_model_files)
 from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON
 
@@ -128,14 +132,15 @@ def export_checkpoint(checkpoint: Path, out: Path | None = None, vecnormalize: P
 
 
 def build_export_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog=f"{PROG} export",
-        description="Convert an SB3 checkpoint (+ its vecnormalize.pkl) to a weights-only policy file "
+        description="Convert a run folder's checkpoint (SB3: checkpoint.zip + vecnormalize.pkl; JAX: "
+        "jax_checkpoint.npz) to a weights-only policy file "
         "(quad_envs.benchmark.policy_file format, loads without pickle). Only files whose SHA-256 the trainer "
         "recorded in the run folder's checkpoint.json are unpickled, unless --trust-checkpoint.",
     )
     p.add_argument("checkpoint", type=Path, metavar="CHECKPOINT",
-                   help="a run folder or its checkpoint.zip (or checkpoint.prev.zip)")
+                   help="a run folder (of either learner) or its checkpoint.zip (or checkpoint.prev.zip)")
     p.add_argument("--out", type=Path, default=None, help="policy file to write, .npz (default: policy.npz beside the checkpoint)")
     p.add_argument("--vecnormalize", type=Path, default=None,
                    help="VecNormalize statistics (default: vecnormalize.pkl beside the checkpoint)")
@@ -148,22 +153,39 @@ def build_export_parser() -> argparse.ArgumentParser:
 def run_export(argv: Sequence[str]) -> int:
     parser = build_export_parser()
     args = parser.parse_args(argv)
+    if args.out is not None and args.out.is_dir():
+        parser.error(f"--out {args.out} is a directory; give the policy file to write, e.g. {args.out / POLICY}")
+    if args.out is not None and args.out.suffix != ".npz":
+        parser.error(f"--out must end in .npz, got {args.out}")
+    jax_folder = args.checkpoint if args.checkpoint.name == JAX_CHECKPOINT else args.checkpoint / JAX_CHECKPOINT
+    if jax_folder.is_file() and not (jax_folder.parent / CHECKPOINT).is_file():  # a JAX learner's run folder
+        if args.vecnormalize is not None:
+            parser.error("--vecnormalize is for SB3 checkpoints; a JAX checkpoint holds its statistics")
+        from quad_envs.agents.jax_learner import CheckpointError, export_run
+
+        try:
+            path = export_run(jax_folder.parent, args.out, args.trust_checkpoint)
+        except CheckpointError as exc:
+            parser.error(str(exc))
+    else:
+        path = _export_sb3(parser, args)
+    print(f"[{PROG}] wrote {path} ({path.stat().st_size / 1024:.0f} KiB)")
+    return 0
+
+
+def _export_sb3(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Path:
     zip_path = args.checkpoint / CHECKPOINT if args.checkpoint.is_dir() else args.checkpoint
     if not zip_path.is_file():
         parser.error(f"checkpoint not found: {zip_path}")
     if args.vecnormalize is not None and not args.vecnormalize.is_file():
         parser.error(f"--vecnormalize: file not found: {args.vecnormalize}")
-    if args.out is not None and args.out.suffix != ".npz":
-        parser.error(f"--out must end in .npz, got {args.out}")
     try:
-        path = export_checkpoint(zip_path, args.out, args.vecnormalize, args.trust_checkpoint)
+        return export_checkpoint(zip_path, args.out, args.vecnormalize, args.trust_checkpoint)
     except RunFolderError as exc:
         parser.error(str(exc))
     except Exception as exc:  # a damaged file that passed --trust-checkpoint: zipfile, pickle, torch errors
         parser.error(f"cannot load {zip_path} as an SB3 checkpoint ({type(exc).__name__}: "
                      f"{' '.join(str(exc).split())})")
-    print(f"[{PROG}] wrote {path} ({path.stat().st_size / 1024:.0f} KiB)")
-    return 0
 
 
 __all__ = ["build_export_parser", "export_checkpoint", "export_meta", "n_targets_of", "normalisation_of",

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from quad_envs._cli import OneLineParser
 from quad_envs.agents.options import (PROG, comma_list, layer_sizes, nonneg_float, nonneg_int, positive_float,
                                       positive_int, trajectory_spec)
 from quad_envs.benchmark.policy_file import ACTIVATIONS
@@ -24,7 +25,7 @@ def _imitation_defaults() -> dict[str, Any]:
 
 def build_imitate_parser() -> argparse.ArgumentParser:
     d = _imitation_defaults()
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog=f"{PROG} imitate",
         description="Behaviour-clone the classical controller (quad_envs.agents.baseline) into PPO's MLP with "
         "DAgger (quad_envs.agents.imitation.behaviour_clone) and save a weights-only policy file, the warm start "

@@ -2,9 +2,12 @@
 
 A run folder holds ``jax_checkpoint.npz`` (the whole training state: parameters, optimiser
 state, normaliser statistics, the env batch and the RNG key; plain arrays, no pickle),
-``checkpoint.json`` (progress and the checkpoint's SHA-256), ``run.json`` (options, versions,
-hardware, time split), ``progress.csv``, ``tensorboard/`` and, at the end, ``policy.npz`` in
-the weights-only format that ``quadtrack-bench --policy`` flies.
+``checkpoint.json`` (progress and the checkpoint's SHA-256), the previous checkpoint
+(``*.prev.*``), ``run.json`` (options, versions, hardware, time split; written when the run
+starts, so a killed run resumes), ``progress.csv``, ``tensorboard/`` and, at the end,
+``policy.npz`` in the weights-only format that ``quadtrack-bench --policy`` flies. A checkpoint
+is loaded only if its SHA-256 is the one checkpoint.json records (or ``--trust-checkpoint``)
+and its parameters are finite.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import os
 import platform
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -28,9 +32,11 @@ import numpy as np
 from quad_envs._files import atomic_write, sha256_file, write_json
 from quad_envs.agents.ppo_jax import PPO, PPOSettings, Runner, to_policy
 from quad_envs.agents.options import DEFAULT_TIMED_SPEEDS
-from quad_envs.agents.run_folder import CHECKPOINT_INFO, POLICY, RUN_INFO, versions
+from quad_envs.agents.run_folder import (JAX_CHECKPOINT, JAX_LATEST, POLICY, RUN_INFO, RunFolderError, now, read_json,
+                                         read_verified, resume_checkpoint, verify_checkpoint, versions,
+                                         write_checkpoint)
 
-CHECKPOINT = "jax_checkpoint.npz"
+CHECKPOINT = JAX_CHECKPOINT
 PROGRESS = "progress.csv"
 ENV_KEYS = ("action_mode", "reward_variant", "reset_noise", "random_start", "random_start_speed", "stall_steps",
             "capture_radius",
@@ -102,24 +108,40 @@ def _leaves(runner: Runner):
     return jax.tree_util.tree_flatten_with_path(runner)[0]
 
 
-def save_checkpoint(path: Path, runner: Runner) -> str:
-    """Write the whole training state atomically as plain arrays; returns its SHA-256."""
+def state_bytes(runner: Runner) -> bytes:
+    """The whole training state as an npz of plain arrays (no pickle)."""
     leaves = _leaves(runner)
     arrays = {f"leaf_{i:04d}": np.asarray(jax.device_get(v)) for i, (_, v) in enumerate(leaves)}
     arrays["paths"] = np.frombuffer(json.dumps([jax.tree_util.keystr(p) for p, _ in leaves]).encode(), np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    atomic_write(path, lambda f: f.write(buf.getvalue()))
+    return buf.getvalue()
+
+
+def save_checkpoint(path: Path, runner: Runner) -> str:
+    """Write the whole training state atomically as plain arrays; returns its SHA-256."""
+    data = state_bytes(runner)
+    atomic_write(path, lambda f: f.write(data))
     return sha256_file(path)
 
 
-def load_checkpoint(path: Path, template: Runner) -> Runner:
-    """The state saved in ``path``, placed like ``template`` (same structure, shapes, dtypes)."""
+TRAINED_STATE = ("params", "opt_state", "obs_stats", "ret_stats", "value_stats", "discounted_return")
+"""The Runner fields that must be finite in a checkpoint (the env batch may hold a crashed env's NaN)."""
+
+
+def load_checkpoint(path: Path, template, digest: str | None = None) -> Runner:
+    """The state saved in ``path``, placed like ``template`` (same structure, shapes, dtypes; a
+    Runner or its ``jax.eval_shape``). With ``digest``, the bytes loaded are checked against
+    it. CheckpointError if the file is damaged, does not fit, holds non-finite parameters or
+    statistics, or a negative update count."""
     try:
-        with np.load(path, allow_pickle=False) as z:
+        data = read_verified(path, digest)
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise CheckpointError(f"{path}: no such checkpoint") from None
+    except RunFolderError as exc:
+        raise CheckpointError(str(exc)) from None
     except Exception as exc:  # truncated zip, not an npz, ...
         raise CheckpointError(f"{path}: damaged checkpoint ({type(exc).__name__}: {exc})") from None
     leaves = _leaves(template)
@@ -129,11 +151,37 @@ def load_checkpoint(path: Path, template: Runner) -> Runner:
     new = []
     for i, (p, t) in enumerate(leaves):
         a = arrays[f"leaf_{i:04d}"]
+        name = jax.tree_util.keystr(p)
         if a.shape != t.shape or a.dtype != t.dtype:
-            raise CheckpointError(f"{path}: {jax.tree_util.keystr(p)} is {a.dtype}{list(a.shape)}, "
-                                  f"expected {t.dtype}{list(t.shape)}")
-        new.append(jax.device_put(a, t.sharding) if hasattr(t, "sharding") else jnp.asarray(a))
+            raise CheckpointError(f"{path}: {name} is {a.dtype}{list(a.shape)}, expected {t.dtype}{list(t.shape)}")
+        if (getattr(p[0], "name", None) in TRAINED_STATE and np.issubdtype(a.dtype, np.inexact)
+                and not np.all(np.isfinite(a))):
+            raise CheckpointError(f"{path}: {name} holds non-finite values (NaN or inf); refusing to load it")
+        if name == ".update" and int(a) < 0:
+            raise CheckpointError(f"{path}: update count {int(a)} is negative; refusing to load it")
+        sharding = getattr(t, "sharding", None)
+        new.append(jax.device_put(a, sharding) if sharding is not None else jnp.asarray(a))
     return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), new)
+
+
+def verified_checkpoint(out: Path, trust: bool = False, previous: bool = False) -> dict:
+    """The info of the checkpoint in ``out`` to resume or export from, its SHA-256 checked
+    (see :func:`quad_envs.agents.run_folder.resume_checkpoint`); CheckpointError otherwise."""
+    try:
+        return resume_checkpoint(out, previous, trust, learner="jax")
+    except RunFolderError as exc:
+        raise CheckpointError(str(exc)) from None
+
+
+def load_verified(out: Path, info: dict, template, trust: bool, steps_per_update: int) -> Runner:
+    """The runner of the verified checkpoint ``info``, whose update count must be the one the info records."""
+    digest = None if trust else (info.get("sha256") or {}).get("state")
+    runner = load_checkpoint(out / CHECKPOINT, template, digest)
+    update = int(runner.update)
+    if update * steps_per_update != info["num_timesteps"]:
+        raise CheckpointError(f"{out / CHECKPOINT} holds update {update} ({update * steps_per_update:,} env steps), "
+                              f"but {out / JAX_LATEST.info} records {info['num_timesteps']:,} steps; refusing to load it")
+    return runner
 
 
 # ------------------------------------------------------------------ run bookkeeping
@@ -184,12 +232,76 @@ class _Logger:
             self.writer.close()
 
 
+# ------------------------------------------------------------------ the policy file
+def policy_meta(options, env, env_steps: int, out: Path) -> dict:
+    meta = {"env": {k: _get(options, k) for k in ENV_KEYS + ("trajectories",)},
+            "source": {"learner": "jax", "run": str(out), "env_steps": int(env_steps)}}
+    meta["env"]["n_targets"] = env.config.task.n_targets
+    meta["env"]["action_mode"] = env.config.action_mode
+    meta["env"]["observe_previous_target"] = env.config.task.observe_previous_target
+    meta["env"]["observe_reference_mode"] = env.config.task.observe_reference_mode
+    meta["env"]["timed_fraction"] = float(_get(options, "timed_fraction", 0.0))
+    meta["env"]["timed_speeds"] = list(_get(options, "timed_speeds", DEFAULT_TIMED_SPEEDS))
+    return meta
+
+
+def export_run(folder: str | os.PathLike, out: str | os.PathLike | None = None, trust: bool = False) -> Path:
+    """Write the weights-only policy of the JAX run folder's latest checkpoint (verified as
+    :func:`load_verified` does) to ``out`` (default: the folder's policy.npz); returns the file.
+    CheckpointError if the folder's run.json or checkpoint does not serve."""
+    from quad_envs.agents.options import TrainOptions
+
+    folder = Path(folder)
+    try:
+        run = read_json(folder / RUN_INFO)
+        options = TrainOptions.from_record({**run["options"], "learner": "jax"})
+        info = verify_checkpoint(folder, JAX_LATEST, trust)
+    except RunFolderError as exc:
+        raise CheckpointError(str(exc)) from None
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise CheckpointError(f"cannot read the options in {folder / RUN_INFO} ({type(exc).__name__}: {exc})") from None
+    ppo, env = make_learner(options, devices=1)
+    template = jax.eval_shape(ppo.init, jax.random.PRNGKey(0))
+    runner = load_verified(folder, info, template, trust, ppo.s.num_envs * ppo.s.n_steps)
+    meta = policy_meta(options, env, info["num_timesteps"], folder)
+    return to_policy(runner.params, runner.obs_stats, ppo.s, meta).save(Path(out) if out is not None else folder / POLICY)
+
+
+def trim_progress(path: Path, env_steps: int) -> None:
+    """Drop the rows of ``path`` (progress.csv) logged past ``env_steps`` (after the checkpoint a
+    killed run resumes from) and a last row cut by the kill, so that each update is logged once."""
+    if not path.is_file():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    if not lines:
+        return
+    keep = [lines[0]] if lines[0].endswith("\n") else []
+    for line in lines[1:]:
+        if not line.endswith("\n"):
+            break  # a row cut by the kill
+        try:
+            step = float(line.split(",", 1)[0])
+        except ValueError:
+            continue
+        if step <= env_steps:
+            keep.append(line)
+    if len(keep) != len(lines):
+        atomic_write(path, lambda f: f.write("".join(keep).encode()))
+
+
 # ------------------------------------------------------------------ training
-def train(options, out: str | os.PathLike, resume: bool = False, command=None) -> dict:
+def train(options, out: str | os.PathLike, resume: bool = False, command=None, checkpoint: dict | None = None) -> dict:
     """Train with the JAX learner into run folder ``out``; returns the run summary (run.json).
-    ``command`` (the invocation's argv) is recorded in run.json (default: ``sys.argv``)."""
+    On ``resume``, continues from the verified checkpoint info ``checkpoint`` (default: the
+    folder's latest, verified here). ``command`` (the invocation's argv) is recorded in run.json
+    (default: ``sys.argv``)."""
+    from quad_envs.agents.console import ConsoleReport
+
     t_start = time.perf_counter()
     out = Path(out)
+    trust = bool(_get(options, "trust_checkpoint", False))
+    if resume and checkpoint is None:
+        checkpoint = verified_checkpoint(out, trust)
     ppo, env = make_learner(options)
     s = ppo.s
     seed = int(_get(options, "seed", 0))
@@ -203,51 +315,90 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None) -
     out.mkdir(parents=True, exist_ok=True)
     runner = ppo.init(jax.random.PRNGKey(seed))
     if resume:
-        runner = load_checkpoint(out / CHECKPOINT, runner)
+        runner = load_verified(out, checkpoint, runner, trust, steps_per_update)
+        trim_progress(out / PROGRESS, int(runner.update) * steps_per_update)
+    start_update = int(runner.update)
+    run = {}
+    if resume and (out / RUN_INFO).is_file():
+        try:
+            run = read_json(out / RUN_INFO)
+        except RunFolderError:
+            run = {}
+    run.setdefault("run_id", out.resolve().name)
+    run.setdefault("created_at", now())
+    segments = run.get("segments") if isinstance(run.get("segments"), list) else []
+    segment = {"index": len(segments), "started_at": now(), "command": list(command or sys.argv),
+               "resume": bool(resume), "start_steps": start_update * steps_per_update}
+    run["segments"] = segments + [segment]
+    n_dev = 1 if ppo.mesh is None else int(ppo.mesh.devices.size)
+    devs = jax.local_devices()
+    run.update(learner="jax", status="running", command=segment["command"], options=options_dict(options),
+               settings=dataclasses.asdict(s), versions=versions(), hardware=hardware(),
+               env_steps=start_update * steps_per_update)
+    write_json(out / RUN_INFO, run)  # from now on the folder resumes (once a checkpoint is written)
+
     rollout = jax.jit(ppo.rollout, donate_argnums=0)
     update = jax.jit(ppo.update, donate_argnums=0)
     logger = _Logger(out, bool(_get(options, "tensorboard", True)))
-    bar = None
-    if _get(options, "progress_bar", sys.stdout.isatty()):
-        from tqdm import tqdm
-
-        bar = tqdm(total=n_updates * steps_per_update, initial=int(runner.update) * steps_per_update,
-                   unit="step", unit_scale=True)
+    report = ConsoleReport(out, "jax", f"{devs[0].platform} x{n_dev}", start_update * steps_per_update,
+                           n_updates * steps_per_update, budget, _get(options, "progress_bar"), resume,
+                           detail=f"physics {_get(options, 'physics', 'mjx')}, {s.num_envs} envs")
+    report.start()
     split = {"setup_s": time.perf_counter() - t_start, "compile_s": 0.0, "rollout_s": 0.0, "update_s": 0.0,
              "checkpoint_s": 0.0, "log_s": 0.0}
     stop = {"signal": None}
 
     def on_signal(signum, _frame):
-        stop["signal"] = signum
+        stop["signal"] = signal.Signals(signum).name
+        signal.signal(signum, signal.SIG_DFL)  # a second one ends the process at once
 
-    old_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    old_handlers = {}
+    if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread
+        old_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     pending: list = []
-    start_update = int(runner.update)
+    latest: dict = {}
     status = "running"
     t_loop = time.perf_counter()
 
-    def write_state(final: bool):
+    def flush_log():
+        nonlocal latest
+        if not pending:
+            return
         t0 = time.perf_counter()
-        digest = save_checkpoint(out / CHECKPOINT, runner)
-        info = {"update": int(runner.update), "env_steps": int(runner.update) * steps_per_update,
-                "checkpoint": CHECKPOINT, "sha256": digest, "final": final}
-        write_json(out / CHECKPOINT_INFO, info)
-        split["checkpoint_s"] += time.perf_counter() - t0
+        for step, m in jax.device_get(pending):
+            elapsed = time.perf_counter() - t_loop
+            logger.log(step, dict(m, wall_s=time.perf_counter() - t_start,
+                                  steps_per_s=(step - start_update * steps_per_update) / max(elapsed, 1e-9)))
+        latest = pending[-1][1]
+        pending.clear()
+        split["log_s"] += time.perf_counter() - t0
 
     def summary(status_: str) -> dict:
         trained = (int(runner.update) - start_update) * steps_per_update
         steady = split["rollout_s"] + split["update_s"]
-        return {"learner": "jax", "status": status_, "command": list(command or sys.argv),
-                "options": options_dict(options),
-                "settings": dataclasses.asdict(s), "versions": versions(), "hardware": hardware(),
-                "env_steps": int(runner.update) * steps_per_update,
-                "time_split": dict({k: round(v, 3) for k, v in split.items()}, wall_s=round(time.perf_counter() - t_start, 3),
-                                   steps=trained, steps_per_s=trained / max(time.perf_counter() - t_start, 1e-9),
-                                   steady_steps_per_s=(trained - steps_per_update) / steady if steady > 0 else None)}
+        wall = time.perf_counter() - t_start
+        segment.update(status=status_, env_steps=int(runner.update) * steps_per_update, wall_s=round(wall, 3),
+                       updated_at=now())
+        return dict(run, status=status_, env_steps=int(runner.update) * steps_per_update,
+                    time_split=dict({k: round(v, 3) for k, v in split.items()}, wall_s=round(wall, 3),
+                                    steps=trained, steps_per_s=trained / max(wall, 1e-9),
+                                    steady_steps_per_s=(trained - steps_per_update) / steady if steady > 0 else None))
+
+    def write_state(final: bool, status_: str):
+        """The log so far, the checkpoint, then run.json: a kill after any of them resumes."""
+        flush_log()
+        t0 = time.perf_counter()
+        steps = int(runner.update) * steps_per_update
+        data = state_bytes(runner)
+        write_checkpoint(out, {"state": lambda f: f.write(data)},
+                         {"num_timesteps": steps, "update": int(runner.update), "env_steps": steps, "final": final,
+                          "saved_at": now()}, learner="jax")
+        split["checkpoint_s"] += time.perf_counter() - t0
+        write_json(out / RUN_INFO, summary(status_))
 
     try:
         while int(runner.update) < n_updates:
-            first = not pending and split["compile_s"] == 0.0
+            first = split["compile_s"] == 0.0
             t0 = time.perf_counter()
             runner, traj, last_value, roll = rollout(runner)
             jax.block_until_ready(last_value)
@@ -262,45 +413,30 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None) -
                 split["update_s"] += t2 - t1
             pending.append((int(runner.update) * steps_per_update, {**roll, **upd}))
             u = int(runner.update)
-            if bar is not None:
-                bar.update(steps_per_update)
             if len(pending) >= log_every or u >= n_updates:
-                t0 = time.perf_counter()
-                for step, m in jax.device_get(pending):
-                    elapsed = time.perf_counter() - t_loop
-                    logger.log(step, dict(m, wall_s=time.perf_counter() - t_start,
-                                          steps_per_s=(step - start_update * steps_per_update) / max(elapsed, 1e-9)))
-                last = pending[-1][1]
-                pending.clear()
-                split["log_s"] += time.perf_counter() - t0
-                if bar is not None:
-                    bar.set_postfix(ret=f"{float(last['episode_return']):.1f}", err=f"{100 * float(last['tracking_error']):.1f}cm")
-            if u % ckpt_every == 0:
-                write_state(False)
+                flush_log()
+            report.update(u * steps_per_update, latest.get("episode_return"), latest.get("tracking_error"))
+            if u % ckpt_every == 0 and u < n_updates:
+                write_state(False, "running")
             if stop["signal"] is not None:
-                status = f"stopped by signal {stop['signal']}"
+                status = f"stopped: signal {stop['signal']}"
                 break
             if budget is not None and time.perf_counter() - t_start > float(budget):
-                status = "time budget reached"
+                status = "stopped: time budget"
                 break
         else:
             status = "finished"
+        t0 = time.perf_counter()
+        write_state(status == "finished", status)
+        meta = policy_meta(options, env, int(runner.update) * steps_per_update, out)
+        to_policy(runner.params, runner.obs_stats, s, meta).save(out / POLICY)
+        split["checkpoint_s"] += time.perf_counter() - t0
     finally:
         for sig, h in old_handlers.items():
             signal.signal(sig, h)
-        if bar is not None:
-            bar.close()
+        report.close()
         logger.close()
-    write_state(status == "finished")
-    meta = {"env": {k: _get(options, k) for k in ENV_KEYS + ("trajectories",)},
-            "source": {"learner": "jax", "run": str(out), "env_steps": int(runner.update) * steps_per_update}}
-    meta["env"]["n_targets"] = env.config.task.n_targets
-    meta["env"]["action_mode"] = env.config.action_mode
-    meta["env"]["observe_previous_target"] = env.config.task.observe_previous_target
-    meta["env"]["observe_reference_mode"] = env.config.task.observe_reference_mode
-    meta["env"]["timed_fraction"] = float(_get(options, "timed_fraction", 0.0))
-    meta["env"]["timed_speeds"] = list(_get(options, "timed_speeds", DEFAULT_TIMED_SPEEDS))
-    to_policy(runner.params, runner.obs_stats, s, meta).save(out / POLICY)
     run = summary(status)
     write_json(out / RUN_INFO, run)
+    report.finish(status, int(runner.update) * steps_per_update, run["time_split"]["wall_s"], out / POLICY)
     return run

@@ -20,6 +20,7 @@ import textwrap
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Mapping, Sequence
 
+from quad_envs._cli import OneLineParser
 from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
 from quad_envs.task.config import TaskConfig
 from quad_envs.task.randomization import DR_PRESETS
@@ -440,8 +441,8 @@ def add_field_arguments(parser: argparse.ArgumentParser, cls=TrainOptions) -> No
 
 
 def build_train_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=f"{PROG} [train]",
+    p = OneLineParser(
+        prog=PROG, usage=f"{PROG} [train] [OPTIONS]  (every option: {PROG} --help)",
         description="Train a PPO policy on QuadTrack. Without options: QuadTrack's from-scratch recipe "
         "(--preset recipe: the JAX learner on 1024 envs, 25 min). --preset reference: the report's "
         "Table I hyper-parameters on 1000 MJX envs, with Stable-Baselines3.",

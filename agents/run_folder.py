@@ -37,23 +37,41 @@ class RunFolderError(ValueError):
 
 @dataclass(frozen=True)
 class CheckpointFiles:
-    """The three files of one checkpoint."""
+    """The files of one checkpoint: the info file (checkpoint.json) and the data files it vouches
+    for, as (role, file name) pairs in write order."""
 
     info: str
-    model: str
-    vecnormalize: str
+    data: tuple[tuple[str, str], ...]
+    unpickled: bool = True
+    """whether loading unpickles the data files (which can run code)"""
 
-    def paths(self, out: Path) -> tuple[Path, Path, Path]:
-        return out / self.info, out / self.model, out / self.vecnormalize
+    @property
+    def model(self) -> str:
+        """The main data file (the SB3 model, the JAX training state)."""
+        return self.data[0][1]
 
-    def write_order(self, out: Path) -> tuple[Path, Path, Path]:
-        """Model, statistics, then the info that vouches for them."""
-        info, model, vecnormalize = self.paths(out)
-        return model, vecnormalize, info
+    @property
+    def vecnormalize(self) -> str:
+        return dict(self.data)["vecnormalize"]
+
+    def data_paths(self, out: Path) -> dict[str, Path]:
+        return {role: out / name for role, name in self.data}
+
+    def write_order(self, out: Path) -> tuple[Path, ...]:
+        """The data files, then the info that vouches for them."""
+        return (*self.data_paths(out).values(), out / self.info)
 
 
-LATEST = CheckpointFiles(CHECKPOINT_INFO, CHECKPOINT, VECNORMALIZE)
-PREVIOUS = CheckpointFiles("checkpoint.prev.json", "checkpoint.prev.zip", "vecnormalize.prev.pkl")
+JAX_CHECKPOINT = "jax_checkpoint.npz"
+LATEST = CheckpointFiles(CHECKPOINT_INFO, (("model", CHECKPOINT), ("vecnormalize", VECNORMALIZE)))
+PREVIOUS = CheckpointFiles("checkpoint.prev.json", (("model", "checkpoint.prev.zip"),
+                                                    ("vecnormalize", "vecnormalize.prev.pkl")))
+JAX_LATEST = CheckpointFiles(CHECKPOINT_INFO, (("state", JAX_CHECKPOINT),), unpickled=False)
+JAX_PREVIOUS = CheckpointFiles("checkpoint.prev.json", (("state", "jax_checkpoint.prev.npz"),), unpickled=False)
+CHECKPOINTS = {"sb3": (LATEST, PREVIOUS), "jax": (JAX_LATEST, JAX_PREVIOUS)}
+"""(latest, previous) checkpoint files of each learner."""
+LOCK = ".quadtrack-train.lock"
+"""Held (flock) by the process training in a run folder, for its whole life."""
 
 
 def now() -> str:
@@ -67,6 +85,48 @@ def default_out() -> Path:
         k += 1
         out = Path("runs") / f"{stamp}-{k}"
     return out
+
+
+def new_run_problem(out: Path) -> str | None:
+    """Why ``out`` cannot receive a new run, or None. A new run goes into a new or empty folder
+    (a lock file alone counts as empty), so that nothing of the user's is overwritten."""
+    if out.exists() and not out.is_dir():
+        return f"--out {out} is a file, not a folder"
+    if (out / RUN_INFO).exists() or (out / CHECKPOINT_INFO).exists():
+        return f"{out} already holds a run; pass --resume to continue it or choose another --out"
+    try:
+        foreign = out.is_dir() and any(p.name != LOCK for p in out.iterdir())
+    except OSError as exc:
+        return f"--out {out}: cannot list it ({exc.strerror or exc})"
+    if foreign:
+        return (f"--out {out} is not empty and holds no quadtrack-train run; choose a new or empty folder "
+                "(files there would be overwritten)")
+    return None
+
+
+def lock_run_folder(out: Path):
+    """Create ``out`` and lock it for this process: an exclusive ``flock`` on its lock file,
+    held while the returned file is open. The kernel releases it when the process ends, also
+    on kill -9, so a killed run's folder resumes. RunFolderError if another process holds it."""
+    out.mkdir(parents=True, exist_ok=True)
+    handle = open(out / LOCK, "a+")
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        return handle
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.seek(0)
+        holder = handle.read().strip()
+        handle.close()
+        raise RunFolderError(f"{out} is in use by another quadtrack-train{f' (pid {holder})' if holder.isdigit() else ''}; "
+                             "wait for it to end or choose another --out") from None
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"{os.getpid()}\n")
+    handle.flush()
+    return handle
 
 
 def read_json(path: Path) -> dict:
@@ -84,7 +144,7 @@ def read_json(path: Path) -> dict:
 
 
 def has_checkpoint(out: Path, files: CheckpointFiles = LATEST) -> bool:
-    return all(p.is_file() for p in files.paths(out))
+    return all(p.is_file() for p in files.write_order(out))
 
 
 # ============================================================================ writing
@@ -94,18 +154,20 @@ def _copy_checkpoint(out: Path, src: CheckpointFiles, dst: CheckpointFiles) -> N
         atomic_write(b, lambda f, data=data: f.write(data))
 
 
-def write_checkpoint(out: Path, save_model: Callable, save_vecnormalize: Callable, info: dict) -> dict:
-    """Write a checkpoint: ``save_model(file)`` and ``save_vecnormalize(file)`` write the two binary
-    files; ``info`` goes to checkpoint.json with their digests. The current checkpoint, if
-    intact (copying unpickles nothing), first becomes the previous one. Returns the info written."""
-    if verify_checkpoint(out, LATEST, trust=True, quiet=True) is not None:
-        _copy_checkpoint(out, LATEST, PREVIOUS)
-    info_path, model_path, vn_path = LATEST.paths(out)
-    atomic_write(model_path, save_model)
-    atomic_write(vn_path, save_vecnormalize)
-    info = dict(info, files=[LATEST.model, LATEST.vecnormalize],
-                sha256={"model": sha256_file(model_path), "vecnormalize": sha256_file(vn_path)})
-    write_json(info_path, info)
+def write_checkpoint(out: Path, savers: dict[str, Callable], info: dict, learner: str = "sb3") -> dict:
+    """Write a checkpoint of ``learner``: ``savers[role](file)`` writes each data file of its
+    :data:`CHECKPOINTS` entry; ``info`` goes to checkpoint.json with their digests. The current
+    checkpoint, if intact (copying loads nothing), first becomes the previous one. Returns the
+    info written."""
+    latest, previous = CHECKPOINTS[learner]
+    if verify_checkpoint(out, latest, trust=True, quiet=True) is not None:
+        _copy_checkpoint(out, latest, previous)
+    paths = latest.data_paths(out)
+    for role, path in paths.items():
+        atomic_write(path, savers[role])
+    info = dict(info, files=[p.name for p in paths.values()],
+                sha256={role: sha256_file(path) for role, path in paths.items()})
+    write_json(out / latest.info, info)
     return info
 
 
@@ -116,22 +178,24 @@ def verify_checkpoint(out: Path, files: CheckpointFiles = LATEST, trust: bool = 
     program recorded (their SHA-256 equals the one in the info file). Otherwise RunFolderError
     naming the file and the problem, or None with ``quiet``. ``trust`` accepts files without a
     recorded digest (run folders written before digests were recorded)."""
+    verb = "unpickle" if files.unpickled else "load"
     try:
-        info_path, model_path, vn_path = files.paths(out)
+        info_path = out / files.info
         info = read_json(info_path)
-        if not isinstance(info.get("num_timesteps"), int):
+        if isinstance(info.get("num_timesteps"), bool) or not isinstance(info.get("num_timesteps"), int):
             raise RunFolderError(f"{info_path} is damaged: no integer num_timesteps")
         digests = info.get("sha256")
-        for role, path in (("model", model_path), ("vecnormalize", vn_path)):
+        for role, path in files.data_paths(out).items():
             if not path.is_file():
                 raise RunFolderError(f"{path} is missing")
             if isinstance(digests, dict) and role in digests:
                 if sha256_file(path) != digests[role]:
                     raise RunFolderError(f"{path} does not match the SHA-256 recorded in {info_path} "
-                                         "(truncated, damaged or replaced); refusing to unpickle it")
+                                         f"(truncated, damaged or replaced); refusing to {verb} it")
             elif not trust:
+                risk = "unpickling can run code" if files.unpickled else "its weights and counters could be anything"
                 raise RunFolderError(f"{info_path} records no SHA-256 for {path.name}, so it cannot be verified as "
-                                     "written by quadtrack-train; unpickling can run code: pass --trust-checkpoint "
+                                     f"written by quadtrack-train; {risk}: pass --trust-checkpoint "
                                      "if you trust this run folder")
         return info
     except RunFolderError:
@@ -140,22 +204,32 @@ def verify_checkpoint(out: Path, files: CheckpointFiles = LATEST, trust: bool = 
         raise
 
 
-def resume_checkpoint(out: Path, previous: bool, trust: bool) -> dict:
+def resume_checkpoint(out: Path, previous: bool, trust: bool, learner: str = "sb3") -> dict:
     """The checkpoint info to resume from (the latest, or with ``previous`` the previous one,
     which then replaces the latest); RunFolderError with a one-line reason otherwise, which
-    names an intact previous checkpoint when there is one."""
+    names an intact previous checkpoint when there is one. A latest checkpoint cut by a kill
+    while it was written, whose previous one is the checkpoint its info still names (same step
+    count), resumes from that previous one: nothing is lost."""
+    latest, older_files = CHECKPOINTS[learner]
     if previous:
-        info = verify_checkpoint(out, PREVIOUS, trust)
-        _copy_checkpoint(out, PREVIOUS, LATEST)
+        info = verify_checkpoint(out, older_files, trust)
+        _copy_checkpoint(out, older_files, latest)
         return info
     try:
-        return verify_checkpoint(out, LATEST, trust)
+        return verify_checkpoint(out, latest, trust)
     except RunFolderError as exc:
-        older = verify_checkpoint(out, PREVIOUS, trust, quiet=True)
-        if older is not None:
-            raise RunFolderError(f"{exc}; the previous checkpoint ({older['num_timesteps']:,} steps, "
-                                 f"{PREVIOUS.model}) is intact: add --resume-previous to continue from it") from None
-        raise
+        older = verify_checkpoint(out, older_files, trust, quiet=True)
+        if older is None:
+            raise
+        try:
+            named = read_json(out / latest.info).get("num_timesteps")
+        except RunFolderError:
+            named = None
+        if named == older["num_timesteps"]:  # the kill came between a data file and its info
+            _copy_checkpoint(out, older_files, latest)
+            return older
+        raise RunFolderError(f"{exc}; the previous checkpoint ({older['num_timesteps']:,} steps, "
+                             f"{older_files.model}) is intact: add --resume-previous to continue from it") from None
 
 
 def trusted_model_files(zip_path: Path, vecnormalize: Path | None, trust: bool) -> tuple[dict | None, Path]:
@@ -246,7 +320,8 @@ def write_run_info(out: Path, run: dict) -> None:
     write_json(out / RUN_INFO, run)
 
 
-__all__ = ["CHECKPOINT", "CHECKPOINT_INFO", "LATEST", "POLICY", "PREVIOUS", "RUN_INFO", "RunFolderError",
+__all__ = ["CHECKPOINT", "CHECKPOINTS", "CHECKPOINT_INFO", "JAX_CHECKPOINT", "JAX_LATEST", "JAX_PREVIOUS", "LATEST",
+           "LOCK", "POLICY", "PREVIOUS", "RUN_INFO", "RunFolderError", "lock_run_folder", "new_run_problem",
            "VECNORMALIZE", "default_out", "has_checkpoint", "hardware", "now", "read_json", "read_verified",
            "resume_checkpoint", "trusted_model_files", "verify_checkpoint", "versions", "write_checkpoint",
            "write_run_info"]

@@ -106,15 +106,6 @@ def make_logger(out: Path, segment: int, tensorboard: bool):
     return Logger(folder=str(out), output_formats=formats)
 
 
-def _progress_bar_usable() -> bool:
-    try:
-        import rich  # noqa: F401
-        import tqdm  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 # ============================================================================ session
 class Session:
     """One invocation of training: paths, options, timings, checkpoint writer."""
@@ -125,7 +116,7 @@ class Session:
         self.resume = resume
         self.t_invocation = t_invocation
         self.signal_received: str | None = None
-        self.progress_bar = False
+        self.report = None  # quad_envs.agents.console.ConsoleReport
         self.base_env = None
         self.venv = None  # VecNormalize
         self.timer = None
@@ -190,24 +181,16 @@ class Session:
             "final": final,
             "saved_at": now(),
         }
-        write_checkpoint(self.out, lambda f: model.save(f), lambda f: pickle.dump(self.venv, f), info)
+        write_checkpoint(self.out, {"model": lambda f: model.save(f), "vecnormalize": lambda f: pickle.dump(self.venv, f)},
+                         info)
         every = self.opts.checkpoint_every
         self.next_checkpoint = (int(model.num_timesteps) // every + 1) * every
         self.write_run(model, status)
 
-    def print_status(self, model, last: dict) -> None:
-        import numpy as np
-
-        steps = int(model.num_timesteps)
+    def report_progress(self, model, last: dict) -> None:
+        """Progress to the console: the mean return of the latest episodes and the rollout's tracking error."""
         rew = [e["r"] for e in model.ep_info_buffer] if model.ep_info_buffer else []
-        err = last.get("tracking_error")
-        parts = [f"{steps:,}/{self.opts.total_steps:,} steps",
-                 f"{(steps - self.start_steps) / max(self.elapsed(), 1e-9):,.0f} steps/s"]
-        if rew:
-            parts.append(f"ep_rew_mean {np.mean(rew):.1f}")
-        if err is not None:
-            parts.append(f"tracking_error {100 * err:.1f} cm")
-        print(f"[{PROG}] " + " | ".join(parts), flush=True)
+        self.report.update(int(model.num_timesteps), sum(rew) / len(rew) if rew else None, last.get("tracking_error"))
 
 
 def _load_checkpoint(s: Session, ckpt: dict, device: str, seed: int):
@@ -314,11 +297,6 @@ def run_training(opts: TrainOptions, out: Path, resume: bool, t_invocation: floa
     model.set_logger(make_logger(out, s.segment["index"], opts.tensorboard))
     s.next_checkpoint = (s.start_steps // opts.checkpoint_every + 1) * opts.checkpoint_every
 
-    progress_bar = sys.stdout.isatty() if opts.progress_bar is None else opts.progress_bar
-    if progress_bar and not _progress_bar_usable():
-        print(f"{PROG}: warning: the progress bar needs tqdm and rich; continuing without", file=sys.stderr)
-        progress_bar = False
-    s.progress_bar = progress_bar
     callbacks = _callbacks(s)
 
     def on_signal(signum, _frame):
@@ -330,8 +308,11 @@ def run_training(opts: TrainOptions, out: Path, resume: bool, t_invocation: floa
         old_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     s.run["status"] = "starting"
     write_run_info(out, s.run)
-    print(f"[{PROG}] {'resuming' if resume else 'training'} in {out} | backend {opts.backend}, "
-          f"{opts.num_envs} envs, torch {device} | {s.start_steps:,} -> {opts.total_steps:,} steps", flush=True)
+    from quad_envs.agents.console import ConsoleReport
+
+    s.report = ConsoleReport(out, "sb3", f"torch {device}", s.start_steps, opts.total_steps, opts.time_budget,
+                             opts.progress_bar, resume, detail=f"backend {opts.backend}, {opts.num_envs} envs")
+    s.report.start()
 
     status = "finished"
     try:
@@ -339,7 +320,7 @@ def run_training(opts: TrainOptions, out: Path, resume: bool, t_invocation: floa
         s.t_learn0 = time.perf_counter()
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), reset_num_timesteps=not resume,
-                        progress_bar=progress_bar, tb_log_name="ppo")
+                        progress_bar=False, tb_log_name="ppo")
         if s.monitor.stop_reason == "time_budget":
             status = "stopped: time budget"
         elif s.monitor.stop_reason:
@@ -353,6 +334,7 @@ def run_training(opts: TrainOptions, out: Path, resume: bool, t_invocation: floa
     finally:
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
+        s.report.close()
         model.logger.close()
         s.venv.close()
     _print_summary(s, model, status)
@@ -367,13 +349,10 @@ def _print_summary(s: Session, model, status: str) -> None:
         v = t.get(key) or 0.0
         return f"{name} {v:.1f} s ({100 * v / wall:.0f}%)"
 
-    print(f"[{PROG}] {status}: {int(model.num_timesteps):,} steps in all, {t['steps']:,} in {t['wall_s']:.1f} s "
-          f"-> {t['steps_per_s'] or 0:,.0f} steps/s end to end ({t['steady_steps_per_s'] or 0:,.0f} excluding setup, "
-          f"first step and checkpoints)", flush=True)
     print(f"[{PROG}] time: " + ", ".join([
         part("setup", "setup_s"), part("env.step", "env_step_s"), part("policy inference", "policy_inference_s"),
         part("PPO updates", "learner_update_s"), part("checkpoints+export", "checkpoint_s")]), flush=True)
-    print(f"[{PROG}] wrote {s.out / CHECKPOINT}, {s.out / POLICY}, {s.out / RUN_INFO}", flush=True)
+    s.report.finish(status, int(model.num_timesteps), t["wall_s"], s.out / POLICY)
 
 
 __all__ = ["Session", "build_model", "build_vec_env", "env_options", "make_cpu_env", "run_training"]

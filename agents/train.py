@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import shutil
 import signal
 import sys
 import time
@@ -55,8 +56,9 @@ from quad_envs.agents.options import (CPU_MAX_DEFAULT_ENVS, CPU_ROLLOUT_SAMPLES,
                                       DEFAULT_INIT_OBS_COUNT, MJX_DEFAULT_ENVS, PRESETS, PROG, REFERENCE_N_STEPS,
                                       RUN_CONTROL, TrainOptions, build_train_parser, given_options,
                                       options_from_given, preset_options, trajectory_spec)
-from quad_envs.agents.run_folder import (CHECKPOINT, CHECKPOINT_INFO, PREVIOUS, RUN_INFO, VECNORMALIZE,  # noqa: E402
-                                         RunFolderError, default_out, has_checkpoint, read_json, resume_checkpoint)
+from quad_envs.agents.run_folder import (CHECKPOINTS, LOCK, RUN_INFO, RunFolderError,  # noqa: E402
+                                         default_out, has_checkpoint, lock_run_folder, new_run_problem, read_json,
+                                         resume_checkpoint)
 from quad_envs.agents.warm_start import init_policy_problem, load_init_policy  # noqa: E402,F401
 
 
@@ -145,6 +147,9 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
     if opts.num_envs * opts.n_steps < opts.mini_batches:
         parser.error(f"num_envs * n_steps = {opts.num_envs * opts.n_steps} is smaller than "
                      f"--mini-batches {opts.mini_batches}")
+    problem = _env_problem(opts)
+    if problem:
+        parser.error(problem)
     if warm:
         problem = init_policy_problem(opts.init_policy, opts)
         if problem:
@@ -152,15 +157,53 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
     return opts
 
 
+def _env_problem(opts: TrainOptions) -> str | None:
+    """What the env would refuse in the options (reward scales, capture radius, ...), checked
+    by the env's own config before anything is built or written."""
+    from quad_envs.agents.sb3_learner import env_options
+    from quad_envs.task.config import make_config
+
+    try:
+        make_config(**env_options(opts))
+    except (ValueError, TypeError) as exc:
+        return f"env options: {exc}"
+    return None
+
+
+def _jax_problem(opts: TrainOptions) -> str | None:
+    """What the JAX learner would refuse in the options: an uneven mini-batch split, more
+    devices than there are, an env batch that does not split over them."""
+    import jax
+
+    from quad_envs.agents.ppo_jax import PPOSettings
+
+    try:
+        PPOSettings.from_options(opts)
+    except ValueError as exc:
+        return f"--learner jax: {exc}"
+    n = len(jax.local_devices())
+    if opts.devices is not None and opts.devices > n:
+        return f"--devices {opts.devices}: JAX sees only {n} local device{'s' if n != 1 else ''}"
+    n_dev = opts.devices or n
+    if opts.num_envs % n_dev:
+        return f"--num-envs {opts.num_envs} must be divisible by the device count ({n_dev})"
+    return None
+
+
 def _resolve_resume(given: dict, parser: argparse.ArgumentParser) -> Resolved:
     if given.get("out") is None:
         parser.error("--resume needs --out DIR, the folder of the run to continue")
     out = Path(given["out"])
-    no_checkpoint = f"--resume: no checkpoint in {out} (needs {CHECKPOINT}, {VECNORMALIZE} and {CHECKPOINT_INFO})"
-    sb3_checkpoint = has_checkpoint(out) or has_checkpoint(out, PREVIOUS)
+    found = {learner: has_checkpoint(out, latest) or has_checkpoint(out, previous)
+             for learner, (latest, previous) in CHECKPOINTS.items()}
+
+    def no_checkpoint(learner: str) -> str:
+        names = ", ".join(p.name for p in CHECKPOINTS[learner][0].write_order(out))
+        return f"--resume: no checkpoint in {out} (the {learner} learner needs {names})"
+
     if not (out / RUN_INFO).is_file():
         parser.error(f"--resume: {out / RUN_INFO} is missing, so the run's options are unknown"
-                     if sb3_checkpoint else no_checkpoint)
+                     if any(found.values()) else no_checkpoint("sb3" if found["sb3"] or not out.is_dir() else "jax"))
     try:
         run = read_json(out / RUN_INFO)
         recorded = TrainOptions.from_record({"learner": run.get("learner", "sb3"), **run["options"]})
@@ -168,8 +211,8 @@ def _resolve_resume(given: dict, parser: argparse.ArgumentParser) -> Resolved:
         parser.error(f"--resume: {exc}")
     except (KeyError, TypeError, AttributeError) as exc:
         parser.error(f"--resume: cannot read the options in {out / RUN_INFO} ({type(exc).__name__}: {exc})")
-    if recorded.learner == "sb3" and not sb3_checkpoint:
-        parser.error(no_checkpoint)
+    if not found.get(recorded.learner):
+        parser.error(no_checkpoint(recorded.learner))
     control = {}
     for key, value in given.items():
         if key in ("out", "resume", "resume_previous", "trust_checkpoint") or key in RUN_CONTROL:
@@ -182,15 +225,13 @@ def _resolve_resume(given: dict, parser: argparse.ArgumentParser) -> Resolved:
     opts = dataclasses.replace(recorded, **control)
     if opts.trajectory_names is None:  # a run.json that records only the spec
         opts = dataclasses.replace(opts, trajectory_names=tuple(_trajectory_names(opts.trajectories, parser)))
-    checkpoint = None
-    if opts.learner == "sb3":
-        try:
-            checkpoint = resume_checkpoint(out, opts.resume_previous, opts.trust_checkpoint)
-        except RunFolderError as exc:
-            parser.error(f"--resume: {exc}")
-        if opts.resume_previous:
-            print(f"[{PROG}] resuming from the previous checkpoint ({checkpoint['num_timesteps']:,} steps); "
-                  "it replaced the damaged latest one", flush=True)
+    try:
+        checkpoint = resume_checkpoint(out, opts.resume_previous, opts.trust_checkpoint, opts.learner)
+    except RunFolderError as exc:
+        parser.error(f"--resume: {exc}")
+    if opts.resume_previous:
+        print(f"[{PROG}] resuming from the previous checkpoint ({checkpoint['num_timesteps']:,} steps); "
+              "it replaced the damaged latest one", flush=True)
     return Resolved(opts, out, checkpoint)
 
 
@@ -205,8 +246,9 @@ def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -
     else:
         opts = options_from_given(given)
         out = Path(opts.out) if opts.out is not None else default_out()
-        if (out / RUN_INFO).exists() or (out / CHECKPOINT_INFO).exists():
-            parser.error(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+        problem = new_run_problem(out)
+        if problem:
+            parser.error(problem)
         resolved = Resolved(_resolve_new(opts, parser), out)
     opts = resolved.options
     if opts.learner == "jax":
@@ -214,6 +256,9 @@ def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -
             jax_learner()
         except ImportError as exc:
             parser.error(f"--learner jax: the JAX learner is not installed ({exc})")
+        problem = _jax_problem(opts)
+        if problem:
+            parser.error(problem)
     elif opts.device == "cuda":
         import torch
 
@@ -236,10 +281,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     opts, out = resolved.options, resolved.out
     created = not out.exists()
     try:
+        lock = lock_run_folder(out)  # held until this process ends
+    except (RunFolderError, OSError) as exc:
+        parser.error(str(exc) if isinstance(exc, RunFolderError) else f"--out {out}: {exc}")
+    try:
+        problem = None if opts.resume else new_run_problem(out)  # another run may have started meanwhile
+        if problem:
+            parser.error(problem)
         if opts.learner == "jax":
             module = jax_learner()
             try:
-                run = module.train(opts, out, opts.resume, command=[PROG, *argv])
+                run = module.train(opts, out, opts.resume, command=[PROG, *argv], checkpoint=resolved.checkpoint)
             except getattr(module, "CheckpointError", ()) as exc:
                 parser.error(f"--resume: {exc}")
         else:
@@ -250,9 +302,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RunFolderError as exc:  # a trusted checkpoint that does not load
         parser.error(f"--resume: {exc}")
     except BaseException:
-        if created and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()  # leave no empty run folder behind
+        if created and out.is_dir() and all(p.name == LOCK for p in out.iterdir()):
+            shutil.rmtree(out, ignore_errors=True)  # leave no empty run folder behind
         raise
+    finally:
+        lock.close()
     status = str((run or {}).get("status", ""))
     if status.startswith("stopped: signal "):  # checkpointed, but report the interruption
         return 128 + signal.Signals[status.rsplit(" ", 1)[1]].value
