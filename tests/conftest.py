@@ -6,6 +6,10 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 TRAIN = REPO / "agents" / "train.py"
+TINY_JAX = ["--learner", "jax", "--physics", "rigid_body", "--trajectories", "line_x", "--domain-randomization", "off",
+            "--num-envs", "16", "--n-steps", "8", "--mini-batches", "4", "--n-epochs", "1", "--net-arch", "16,16",
+            "--no-tensorboard"]
+"""quadtrack-train options of a tiny JAX learner run: 128 env steps an update, seconds once compiled."""
 
 
 def train_module():

@@ -25,7 +25,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
-from conftest import TRAIN, train_module  # noqa: E402
+from conftest import TINY_JAX, TRAIN, train_module  # noqa: E402
 
 
 def _train_module():
@@ -195,6 +195,93 @@ def test_cpu_kill_and_resume(tmp_path):
     assert run["seeds"]["env_seeds"] == [5, 5 + killed]
     assert run["options"]["backend"] == "cpu" and run["options"]["num_envs"] == 2
     assert_export_matches(run_dir)
+
+
+# ------------------------------------------------------------------------------ JAX learner
+def _start(args, cwd: Path, cache: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, str(TRAIN), *map(str, args)], cwd=cwd, env=_env(cache),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def _wait_for_checkpoint(proc: subprocess.Popen, info: Path, past: int = -1, timeout: float = 240) -> None:
+    """Until ``info`` records more than ``past`` env steps."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            if read(info)["num_timesteps"] > past:
+                return
+        except (FileNotFoundError, ValueError, KeyError):
+            pass
+        if proc.poll() is not None:
+            pytest.fail(f"training exited early ({proc.returncode}):\n{proc.stdout.read()}")
+        if time.monotonic() > deadline:
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail(f"no checkpoint past {past} steps within {timeout} s")
+        time.sleep(0.05)
+
+
+def _progress_steps(run_dir: Path) -> list[int]:
+    import csv
+
+    with open(run_dir / "progress.csv", newline="") as f:
+        return [int(float(row["env_steps"])) for row in csv.DictReader(f)]
+
+
+def test_jax_sigterm_then_kill_9_then_resume(tmp_path):
+    """The default learner: SIGTERM writes a checkpoint and exits 143; the resumed run is killed
+    with SIGKILL after its next checkpoint; the second resume continues from that checkpoint's
+    update count to --total-steps, and progress.csv holds each update once (rows are logged every
+    3 updates, checkpoints every 2, so some rows were pending at each checkpoint and some were
+    logged past the one the run resumes from)."""
+    pytest.importorskip("jax")
+    run_dir = tmp_path / "run"  # the compilation cache is the session's (conftest.py)
+    cache = None
+    spu = 16 * 8  # env steps an update
+    args = [*TINY_JAX, "--total-steps", 10**7, "--checkpoint-every", 2 * spu, "--log-every", 3, "--out", run_dir,
+            "--no-progress-bar"]
+
+    proc = _start(args, tmp_path, None)
+    try:
+        _wait_for_checkpoint(proc, run_dir / "checkpoint.json")
+        assert read(run_dir / "run.json")["status"] == "running"  # written at the start, resumable from now on
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 128 + signal.SIGTERM, out
+    stopped = read(run_dir / "checkpoint.json")
+    run = read(run_dir / "run.json")
+    assert run["status"] == "stopped: signal SIGTERM" and run["env_steps"] == stopped["num_timesteps"]
+    assert (run_dir / "policy.npz").is_file() and "quadtrack-bench --policy" in out
+    assert _progress_steps(run_dir) == list(range(spu, stopped["num_timesteps"] + 1, spu))
+
+    proc = _start(["--resume", "--out", run_dir, "--total-steps", 10**7, "--no-progress-bar"], tmp_path, cache)
+    try:
+        _wait_for_checkpoint(proc, run_dir / "checkpoint.json", past=stopped["num_timesteps"])
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        proc.stdout.close()
+    killed = read(run_dir / "checkpoint.json")
+    assert killed["num_timesteps"] > stopped["num_timesteps"] and killed["num_timesteps"] == killed["update"] * spu
+
+    target = killed["num_timesteps"] + 3 * spu
+    res = run_train(["--resume", "--out", run_dir, "--total-steps", target, "--no-progress-bar"], tmp_path, cache)
+    final, run = read(run_dir / "checkpoint.json"), read(run_dir / "run.json")
+    assert final["num_timesteps"] == target and final["update"] == target // spu and final["final"]
+    assert run["status"] == "finished" and run["env_steps"] == target
+    assert [g["start_steps"] for g in run["segments"]] == [0, stopped["num_timesteps"], killed["num_timesteps"]]
+    assert _progress_steps(run_dir) == list(range(spu, target + 1, spu))  # each update once
+    assert f"resuming in {run_dir}" in res.stdout
+
+    exported = tmp_path / "exported.npz"
+    assert train.main(["export", str(run_dir), "--out", str(exported)]) == 0
+    from quad_envs.benchmark.policy_file import load_policy
+
+    a, b = load_policy(exported), load_policy(run_dir / "policy.npz")
+    obs = np.random.default_rng(0).normal(size=(8, a.meta["obs_size"]))
+    np.testing.assert_array_equal(a(obs), b(obs))  # the export of the final checkpoint is the run's policy
 
 
 def test_time_budget_stops_at_a_rollout_boundary(tmp_path, capsys):
