@@ -177,7 +177,8 @@ def verify_checkpoint(out: Path, files: CheckpointFiles = LATEST, trust: bool = 
     """The checkpoint info of ``files`` in ``out`` if its files are intact and the ones this
     program recorded (their SHA-256 equals the one in the info file). Otherwise RunFolderError
     naming the file and the problem, or None with ``quiet``. ``trust`` accepts files without a
-    recorded digest (run folders written before digests were recorded)."""
+    recorded digest (run folders written before digests were recorded) and, for files that are
+    not unpickled (the JAX state, whose values the learner checks), files that do not match it."""
     verb = "unpickle" if files.unpickled else "load"
     try:
         info_path = out / files.info
@@ -189,7 +190,7 @@ def verify_checkpoint(out: Path, files: CheckpointFiles = LATEST, trust: bool = 
             if not path.is_file():
                 raise RunFolderError(f"{path} is missing")
             if isinstance(digests, dict) and role in digests:
-                if sha256_file(path) != digests[role]:
+                if sha256_file(path) != digests[role] and not (trust and not files.unpickled):
                     raise RunFolderError(f"{path} does not match the SHA-256 recorded in {info_path} "
                                          f"(truncated, damaged or replaced); refusing to {verb} it")
             elif not trust:

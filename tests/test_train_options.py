@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
-from conftest import train_module  # noqa: E402
+from conftest import TINY_JAX, train_module  # noqa: E402
 
 train = train_module()
 from quad_envs.agents import options as options_module  # noqa: E402
@@ -111,6 +111,12 @@ def test_an_old_run_json_options_dict_is_read():
      "learner's batch; it needs --learner jax"),
     (["--timed-fraction", "0.0001", "--num-envs", "64"], "of 64 envs gives the timed reference no env"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
+    # issue 23 row 8: refused by the env's or the JAX learner's checks, now before anything is written
+    (["--reward-scales", "bogus=1"], "unknown reward terms ['bogus']"),
+    (["--preset", "reference", "--backend", "cpu", "--trajectories", "line_x", "--capture-radius", "0.6"],
+     "capture_radius must be a number in (0, corridor_radius"),
+    (["--devices", "99"], "--devices 99: JAX sees only"),
+    (["--num-envs", "17", "--n-steps", "1", "--mini-batches", "8"], "must be divisible by mini_batches (8)"),
 ])
 def test_parse_errors_exit_2_and_leave_no_out_folder(argv, message, tmp_path, capsys):
     out = tmp_path / "new_run"
@@ -133,7 +139,7 @@ def test_jax_learner_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):
 def test_jax_learner_gets_the_options(monkeypatch, tmp_path):
     calls = []
     fake = types.ModuleType("quad_envs.agents.jax_learner")
-    fake.train = lambda options, out, resume, command=None: calls.append((options, out, resume)) or {"status": "finished"}
+    fake.train = lambda options, out, resume, **kw: calls.append((options, out, resume)) or {"status": "finished"}
     monkeypatch.setitem(sys.modules, "quad_envs.agents.jax_learner", fake)
     import quad_envs.agents
 
@@ -156,7 +162,7 @@ def test_mixed_procedural_spec_resolves_to_a_flyable_pool_for_both_learners(monk
 
     calls = []
     fake = types.ModuleType("quad_envs.agents.jax_learner")
-    fake.train = lambda options, out, resume, command=None: calls.append(options) or {"status": "finished"}
+    fake.train = lambda options, out, resume, **kw: calls.append(options) or {"status": "finished"}
     monkeypatch.setitem(sys.modules, "quad_envs.agents.jax_learner", fake)
     import quad_envs.agents
 
@@ -276,3 +282,220 @@ def test_damaged_checkpoint_without_an_intact_previous_is_a_one_line_error(run_d
     assert "checkpoint.json is damaged" in last and "--resume-previous" not in last
     last = exit_2(["--resume", "--resume-previous", "--out", run], capsys)
     assert "checkpoint.prev.json is damaged" in last
+
+
+# ------------------------------------------------------------------------------ one-line errors, output paths
+@pytest.mark.parametrize("argv", [["--num-envs", "0"], ["--bogus"], ["train", "--backend", "gpu"],
+                                  ["export"], ["imitate", "--rounds", "x"]])
+def test_a_parse_error_is_one_line(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        train.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("quadtrack-train") and ": error: " in err[0], err
+
+
+def test_out_an_existing_file_is_refused_and_left_alone(tmp_path, capsys):
+    path = tmp_path / "notes.txt"
+    path.write_text("mine")
+    last = exit_2(["--trajectories", "line_x", "--out", path], capsys)
+    assert f"--out {path} is a file, not a folder" in last
+    assert path.read_text() == "mine"
+
+
+def test_a_non_empty_folder_that_is_no_run_is_refused(tmp_path, capsys):
+    """Debatable case of issue 23, decided: a new run goes into a new or empty folder only, so
+    that nothing of the user's is overwritten; --resume is for run folders."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "progress.csv").write_text("my data\n")
+    last = exit_2(["--trajectories", "line_x", "--out", out], capsys)
+    assert f"--out {out} is not empty and holds no quadtrack-train run" in last
+    assert [p.name for p in out.iterdir()] == ["progress.csv"] and (out / "progress.csv").read_text() == "my data\n"
+    assert "--resume: no checkpoint in" in exit_2(["--resume", "--out", out], capsys)
+
+
+def test_a_run_folder_in_use_is_refused_and_a_killed_holder_does_not_block(tmp_path, capsys):
+    import subprocess
+    import signal
+
+    from quad_envs.agents.run_folder import LOCK, lock_run_folder
+
+    out = tmp_path / "run"
+    held = lock_run_folder(out)  # another process's run, as far as the lock is concerned
+    try:
+        last = exit_2(["--preset", "reference", "--backend", "cpu", "--trajectories", "line_x", "--out", out], capsys)
+        assert f"{out} is in use by another quadtrack-train (pid " in last, last
+        assert [p.name for p in out.iterdir()] == [LOCK]  # nothing written
+    finally:
+        held.close()
+    code = ("import sys, time; from quad_envs.agents.run_folder import lock_run_folder; "
+            "h = lock_run_folder(__import__('pathlib').Path(sys.argv[1])); print('locked', flush=True); time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "locked"
+        with pytest.raises(Exception, match="in use by another quadtrack-train"):
+            lock_run_folder(out)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+        proc.stdout.close()
+    lock_run_folder(out).close()  # the kernel released the killed holder's lock
+
+
+def test_export_to_a_directory_is_refused_before_loading(tmp_path, capsys):
+    target = tmp_path / "somewhere"
+    target.mkdir()
+    last = exit_2(["export", tmp_path / "missing_run", "--out", target], capsys)
+    assert f"--out {target} is a directory" in last and str(target / "policy.npz") in last
+    assert not list(target.iterdir()) and not list(tmp_path.glob(".*.tmp"))
+
+
+# ------------------------------------------------------------------------------ the JAX learner's run folder
+@pytest.fixture(scope="module")
+def jax_run(tmp_path_factory):
+    """A finished 256-step JAX run with checkpoints at 128 (the previous one) and 256, its console
+    output (not a terminal, a progress line at every update) in console.txt beside it."""
+    import contextlib
+    import io
+
+    pytest.importorskip("jax")
+    from quad_envs.agents import console
+
+    out = tmp_path_factory.mktemp("jax") / "run"
+    text = io.StringIO()
+    every, console.PROGRESS_EVERY_S = console.PROGRESS_EVERY_S, 0.0
+    try:
+        with contextlib.redirect_stdout(text):
+            assert train.main([*TINY_JAX, "--total-steps", "256", "--checkpoint-every", "128", "--out", str(out)]) == 0
+    finally:
+        console.PROGRESS_EVERY_S = every
+    (out.parent / "console.txt").write_text(text.getvalue())
+    return out
+
+
+def _edit_state(run: Path, change) -> None:
+    import numpy as np
+
+    path = run / "jax_checkpoint.npz"
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    names = json.loads(arrays["paths"].tobytes())
+    change(arrays, names)
+    np.savez(path, **arrays)
+
+
+def _leaf(names, prefix):
+    return next(f"leaf_{i:04d}" for i, n in enumerate(names) if n.startswith(prefix))
+
+
+def test_the_jax_console_output_without_a_terminal(jax_run):
+    text = (jax_run.parent / "console.txt").read_text()
+    lines = text.splitlines()
+    assert lines[0].startswith(f"[quadtrack-train] training in {jax_run} | learner jax")
+    assert "device cpu" in lines[0] and "budget 0 -> 256 env steps" in lines[0]
+    progress = [line for line in lines if " env steps | " in line and "steps/s" in line and "s elapsed" in line]
+    assert progress and "tracking error" in text
+    assert "finished: 256 env steps in all" in text and "wall-clock" in text
+    assert lines[-1] == f"[quadtrack-train] evaluate it: quadtrack-bench --policy {jax_run / 'policy.npz'}"
+
+
+def test_the_sb3_console_output_is_the_same_report(tmp_path, capsys, monkeypatch):
+    from quad_envs.agents import console
+
+    monkeypatch.setattr(console, "PROGRESS_EVERY_S", 0.0)
+    out = tmp_path / "run"
+    assert train.main(["--preset", "reference", "--backend", "cpu", "--num-envs", "1", "--n-steps", "32",
+                       "--total-steps", "64", "--trajectories", "line_x", "--out", str(out), "--no-tensorboard"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"[quadtrack-train] training in {out} | learner sb3") and "budget 0 -> 64" in lines[0]
+    assert any(line.startswith("[quadtrack-train] 32/64 env steps | ") for line in lines)
+    assert "[quadtrack-train] finished: 64 env steps in all" in "\n".join(lines)
+    assert lines[-1] == f"[quadtrack-train] evaluate it: quadtrack-bench --policy {out / 'policy.npz'}"
+
+
+def test_the_bar_is_on_when_stdout_is_a_terminal(monkeypatch, tmp_path):
+    from quad_envs.agents.console import ConsoleReport
+
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True, raising=False)
+    report = ConsoleReport(tmp_path, "jax", "cpu x1", 0, 100, None, progress_bar=None)
+    assert report.bar is not None
+    report.close()
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: False, raising=False)
+    assert ConsoleReport(tmp_path, "jax", "cpu x1", 0, 100, None, progress_bar=None).bar is None
+
+
+def test_a_jax_run_folder_exports(jax_run, tmp_path):
+    from quad_envs.benchmark.policy_file import load_policy
+
+    out = tmp_path / "p.npz"
+    assert train.main(["export", str(jax_run), "--out", str(out)]) == 0
+    a, b = load_policy(out), load_policy(jax_run / "policy.npz")
+    import numpy as np
+
+    obs = np.random.default_rng(1).normal(size=(4, a.meta["obs_size"]))
+    np.testing.assert_array_equal(a(obs), b(obs))
+
+
+def test_tampered_jax_checkpoints_are_refused(jax_run, tmp_path, capsys):
+    import numpy as np
+
+    run = copy_run(jax_run, tmp_path)
+    good = (run / "jax_checkpoint.npz").read_bytes()
+
+    def nan_weights(arrays, names):
+        arrays[_leaf(names, ".params")] = np.full_like(arrays[_leaf(names, ".params")], np.nan)
+
+    _edit_state(run, nan_weights)
+    for argv in (["--resume", "--out", run, "--total-steps", "512"], ["export", run, "--out", tmp_path / "p.npz"]):
+        last = exit_2(argv, capsys)
+        assert "jax_checkpoint.npz does not match the SHA-256 recorded in" in last, last
+        last = exit_2([*argv, "--trust-checkpoint"], capsys)
+        assert "holds non-finite values (NaN or inf); refusing to load it" in last, last
+    assert not (tmp_path / "p.npz").exists()
+
+    (run / "jax_checkpoint.npz").write_bytes(good)
+
+    def rewind(arrays, names):
+        arrays[_leaf(names, ".update")] = np.asarray(-50, arrays[_leaf(names, ".update")].dtype)
+
+    _edit_state(run, rewind)
+    assert "does not match the SHA-256" in exit_2(["--resume", "--out", run, "--total-steps", "512"], capsys)
+    last = exit_2(["--resume", "--out", run, "--total-steps", "512", "--trust-checkpoint"], capsys)
+    assert "update count -50 is negative" in last, last
+
+    (run / "jax_checkpoint.npz").write_bytes(good)
+    info = json.loads((run / "checkpoint.json").read_text())
+    (run / "checkpoint.json").write_text(json.dumps(dict(info, num_timesteps=128)))  # an edited counter
+    last = exit_2(["--resume", "--out", run, "--total-steps", "512"], capsys)
+    assert "holds update 2 (256 env steps), but" in last and "records 128 steps" in last, last
+    assert json.loads((run / "run.json").read_text())["status"] == "finished"  # nothing was overwritten
+
+
+def test_a_jax_resume_never_trains_past_total_steps(jax_run, tmp_path):
+    run = copy_run(jax_run, tmp_path)
+    assert train.main(["--resume", "--out", str(run), "--total-steps", "128"]) == 0
+    assert json.loads((run / "checkpoint.json").read_text())["num_timesteps"] == 256
+    assert json.loads((run / "run.json").read_text())["segments"][-1]["env_steps"] == 256
+
+
+def test_a_jax_checkpoint_cut_by_a_kill_resumes_from_the_previous(jax_run, tmp_path, capsys):
+    """A kill between the new state file and its checkpoint.json: the previous checkpoint is the
+    one checkpoint.json still names, so resume takes it (nothing lost); a kill that left the
+    previous one older asks for --resume-previous."""
+    run = copy_run(jax_run, tmp_path)
+    prev = json.loads((run / "checkpoint.prev.json").read_text())
+    (run / "checkpoint.json").write_text(json.dumps(dict(prev, final=False)))  # names 128 steps, state holds 256
+    assert train.main(["--resume", "--out", str(run), "--total-steps", "256"]) == 0
+    run_json = json.loads((run / "run.json").read_text())
+    assert [g["start_steps"] for g in run_json["segments"]] == [0, 128]
+    assert json.loads((run / "checkpoint.json").read_text())["num_timesteps"] == 256
+    steps = [int(float(line.split(",")[0])) for line in (run / "progress.csv").read_text().splitlines()[1:]]
+    assert steps == [128, 256]  # the row logged past the resumed checkpoint was dropped, then logged again
+
+    run2 = copy_run(jax_run, tmp_path / "b")
+    (run2 / "jax_checkpoint.npz").write_bytes((run2 / "jax_checkpoint.npz").read_bytes()[:500])
+    last = exit_2(["--resume", "--out", run2], capsys)
+    assert "does not match the SHA-256" in last and "(128 steps, jax_checkpoint.prev.npz) is intact" in last
+    assert "--resume-previous" in last
