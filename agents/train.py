@@ -13,11 +13,13 @@ Every option and default is a field of :class:`quad_envs.agents.options.TrainOpt
 checks them (one-line errors, exit 2, before anything is written) and hands them to a learner:
 :mod:`quad_envs.agents.sb3_learner` (Stable-Baselines3) or :mod:`quad_envs.agents.jax_learner`.
 
-A run folder (``--out``) receives ``checkpoint.zip`` (SB3 model), ``vecnormalize.pkl``
-(running statistics), ``checkpoint.json`` (with the SHA-256 of both), the previous checkpoint
-(``*.prev.*``), ``run.json`` (options, versions, hardware, speed), ``progress*.csv``,
-``tensorboard/`` and, at the end, ``policy.npz`` (the weights-only policy of
-:mod:`quad_envs.benchmark.policy_file`). See docs/training.md and quad_envs.agents.run_folder.
+A run folder (``--out``, new or empty for a new run) receives ``checkpoint.zip`` (SB3 model) and
+``vecnormalize.pkl`` (running statistics), or ``jax_checkpoint.npz`` (the JAX learner's state),
+``checkpoint.json`` (with their SHA-256), the previous checkpoint (``*.prev.*``), ``run.json``
+(options, versions, hardware, speed; written at the start, so a killed run resumes),
+``progress*.csv``, ``tensorboard/`` and, at the end, ``policy.npz`` (the weights-only policy of
+:mod:`quad_envs.benchmark.policy_file`). The process holds a lock on the folder while it runs.
+See docs/training.md and quad_envs.agents.run_folder.
 
 From a source checkout without installing, ``python agents/train.py ...`` works the same.
 """
