@@ -199,13 +199,13 @@ def _resolve_resume(given: dict, parser: argparse.ArgumentParser) -> Resolved:
     found = {learner: has_checkpoint(out, latest) or has_checkpoint(out, previous)
              for learner, (latest, previous) in CHECKPOINTS.items()}
 
-    def no_checkpoint(learner: str) -> str:
-        names = ", ".join(p.name for p in CHECKPOINTS[learner][0].write_order(out))
-        return f"--resume: no checkpoint in {out} (the {learner} learner needs {names})"
+    def no_checkpoint(*learners: str) -> str:
+        needs = " or ".join(f"{', '.join(p.name for p in CHECKPOINTS[k][0].write_order(out))} ({k})" for k in learners)
+        return f"--resume: no checkpoint in {out} (needs {needs})"
 
     if not (out / RUN_INFO).is_file():
         parser.error(f"--resume: {out / RUN_INFO} is missing, so the run's options are unknown"
-                     if any(found.values()) else no_checkpoint("sb3" if found["sb3"] or not out.is_dir() else "jax"))
+                     if any(found.values()) else no_checkpoint(*CHECKPOINTS))
     try:
         run = read_json(out / RUN_INFO)
         recorded = TrainOptions.from_record({"learner": run.get("learner", "sb3"), **run["options"]})
