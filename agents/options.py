@@ -315,7 +315,7 @@ class TrainOptions:
                                      default_text="min(4, CPU count // 2), at least 1")
     """torch CPU threads (tiny MLP updates slow down with more threads on a busy machine)"""
     progress_bar: bool | None = _opt(None, "run", flag="bool", default_text="on when stdout is a terminal")
-    """SB3's progress bar"""
+    """a tqdm progress bar (either learner); without it, a progress line about every 30 s"""
     tensorboard: bool = _opt(True, "run", flag="bool")
     """TensorBoard logs in DIR/tensorboard"""
 
