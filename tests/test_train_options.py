@@ -319,7 +319,7 @@ def test_a_run_folder_in_use_is_refused_and_a_killed_holder_does_not_block(tmp_p
     import subprocess
     import signal
 
-    from quad_envs.agents.run_folder import LOCK, lock_run_folder
+    from quad_envs.agents.run_folder import LOCK, RunFolderError, lock_run_folder
 
     out = tmp_path / "run"
     held = lock_run_folder(out)  # another process's run, as far as the lock is concerned
@@ -334,7 +334,7 @@ def test_a_run_folder_in_use_is_refused_and_a_killed_holder_does_not_block(tmp_p
     proc = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "locked"
-        with pytest.raises(Exception, match="in use by another quadtrack-train"):
+        with pytest.raises(RunFolderError, match="in use by another quadtrack-train"):
             lock_run_folder(out)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
