@@ -269,6 +269,16 @@ def resolve_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -
     return resolved
 
 
+def _lock(out: Path, parser: argparse.ArgumentParser):
+    """The run folder's lock, held until the returned file is closed or this process ends."""
+    try:
+        return lock_run_folder(out)
+    except RunFolderError as exc:
+        parser.error(str(exc))
+    except OSError as exc:
+        parser.error(f"--out {out}: {exc.strerror or exc}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     t_invocation = time.perf_counter()
@@ -279,13 +289,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0] == "train":
         argv = argv[1:]
     parser = build_train_parser()
-    resolved = resolve_options(parser.parse_args(argv), parser)
+    args = parser.parse_args(argv)
+    given = given_options(args)
+    lock = None
+    if given.get("resume") and given.get("out") is not None and Path(given["out"]).is_dir():
+        lock = _lock(Path(given["out"]), parser)  # before resuming may copy the previous checkpoint back
+    resolved = resolve_options(args, parser)
     opts, out = resolved.options, resolved.out
     created = not out.exists()
-    try:
-        lock = lock_run_folder(out)  # held until this process ends
-    except (RunFolderError, OSError) as exc:
-        parser.error(str(exc) if isinstance(exc, RunFolderError) else f"--out {out}: {exc}")
+    if lock is None:
+        lock = _lock(out, parser)
     try:
         problem = None if opts.resume else new_run_problem(out)  # another run may have started meanwhile
         if problem:

@@ -326,6 +326,7 @@ def test_a_run_folder_in_use_is_refused_and_a_killed_holder_does_not_block(tmp_p
     try:
         last = exit_2(["--preset", "reference", "--backend", "cpu", "--trajectories", "line_x", "--out", out], capsys)
         assert f"{out} is in use by another quadtrack-train (pid " in last, last
+        assert "is in use by another quadtrack-train" in exit_2(["--resume", "--out", out], capsys)
         assert [p.name for p in out.iterdir()] == [LOCK]  # nothing written
     finally:
         held.close()
