@@ -279,6 +279,31 @@ def _lock(out: Path, parser: argparse.ArgumentParser):
         parser.error(f"--out {out}: {exc.strerror or exc}")
 
 
+def _train(resolved: Resolved, parser: argparse.ArgumentParser, t_invocation: float, command: list[str],
+           created: bool) -> dict:
+    """Run the resolved training in its (locked) run folder; returns its run.json content."""
+    opts, out = resolved.options, resolved.out
+    try:
+        problem = None if opts.resume else new_run_problem(out)  # another run may have started meanwhile
+        if problem:
+            parser.error(problem)
+        if opts.learner == "jax":
+            module = jax_learner()
+            try:
+                return module.train(opts, out, opts.resume, command=command, checkpoint=resolved.checkpoint)
+            except getattr(module, "CheckpointError", ()) as exc:
+                parser.error(f"--resume: {exc}")
+        from quad_envs.agents.sb3_learner import run_training
+
+        return run_training(opts, out, opts.resume, t_invocation, command=command, checkpoint=resolved.checkpoint)
+    except RunFolderError as exc:  # a trusted checkpoint that does not load
+        parser.error(f"--resume: {exc}")
+    except BaseException:
+        if created and out.is_dir() and all(p.name == LOCK for p in out.iterdir()):
+            shutil.rmtree(out, ignore_errors=True)  # leave no empty run folder behind
+        raise
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     t_invocation = time.perf_counter()
@@ -292,36 +317,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     given = given_options(args)
     lock = None
-    if given.get("resume") and given.get("out") is not None and Path(given["out"]).is_dir():
-        lock = _lock(Path(given["out"]), parser)  # before resuming may copy the previous checkpoint back
-    resolved = resolve_options(args, parser)
-    opts, out = resolved.options, resolved.out
-    created = not out.exists()
-    if lock is None:
-        lock = _lock(out, parser)
     try:
-        problem = None if opts.resume else new_run_problem(out)  # another run may have started meanwhile
-        if problem:
-            parser.error(problem)
-        if opts.learner == "jax":
-            module = jax_learner()
-            try:
-                run = module.train(opts, out, opts.resume, command=[PROG, *argv], checkpoint=resolved.checkpoint)
-            except getattr(module, "CheckpointError", ()) as exc:
-                parser.error(f"--resume: {exc}")
-        else:
-            from quad_envs.agents.sb3_learner import run_training
-
-            run = run_training(opts, out, opts.resume, t_invocation, command=[PROG, *argv],
-                               checkpoint=resolved.checkpoint)
-    except RunFolderError as exc:  # a trusted checkpoint that does not load
-        parser.error(f"--resume: {exc}")
-    except BaseException:
-        if created and out.is_dir() and all(p.name == LOCK for p in out.iterdir()):
-            shutil.rmtree(out, ignore_errors=True)  # leave no empty run folder behind
-        raise
+        if given.get("resume") and given.get("out") is not None and Path(given["out"]).is_dir():
+            lock = _lock(Path(given["out"]), parser)  # before resuming may copy the previous checkpoint back
+        resolved = resolve_options(args, parser)
+        out = resolved.out
+        created = not out.exists()
+        if lock is None:
+            lock = _lock(out, parser)
+        run = _train(resolved, parser, t_invocation, [PROG, *argv], created)
     finally:
-        lock.close()
+        if lock is not None:
+            lock.close()
     status = str((run or {}).get("status", ""))
     if status.startswith("stopped: signal "):  # checkpointed, but report the interruption
         return 128 + signal.Signals[status.rsplit(" ", 1)[1]].value
