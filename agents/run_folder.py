@@ -92,6 +92,9 @@ def new_run_problem(out: Path) -> str | None:
     (a lock file alone counts as empty), so that nothing of the user's is overwritten."""
     if out.exists() and not out.is_dir():
         return f"--out {out} is a file, not a folder"
+    busy = in_use(out)
+    if busy:
+        return busy
     if (out / RUN_INFO).exists() or (out / CHECKPOINT_INFO).exists():
         return f"{out} already holds a run; pass --resume to continue it or choose another --out"
     try:
@@ -101,6 +104,26 @@ def new_run_problem(out: Path) -> str | None:
     if foreign:
         return (f"--out {out} is not empty and holds no quadtrack-train run; choose a new or empty folder "
                 "(files there would be overwritten)")
+    return None
+
+
+def _in_use_message(out: Path, holder: str) -> str:
+    return (f"{out} is in use by another quadtrack-train{f' (pid {holder})' if holder.isdigit() else ''}; "
+            "wait for it to end or choose another --out")
+
+
+def in_use(out: Path) -> str | None:
+    """Why ``out`` is in use (another process holds its lock), or None; creates nothing."""
+    try:
+        import fcntl
+
+        with open(out / LOCK) as f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except OSError:
+                return _in_use_message(out, f.read().strip())
+    except (ImportError, OSError):  # not POSIX, no lock file, unreadable
+        return None
     return None
 
 
@@ -120,8 +143,7 @@ def lock_run_folder(out: Path):
         handle.seek(0)
         holder = handle.read().strip()
         handle.close()
-        raise RunFolderError(f"{out} is in use by another quadtrack-train{f' (pid {holder})' if holder.isdigit() else ''}; "
-                             "wait for it to end or choose another --out") from None
+        raise RunFolderError(_in_use_message(out, holder)) from None
     handle.seek(0)
     handle.truncate()
     handle.write(f"{os.getpid()}\n")

@@ -328,6 +328,8 @@ def test_a_run_folder_in_use_is_refused_and_a_killed_holder_does_not_block(tmp_p
         assert f"{out} is in use by another quadtrack-train (pid " in last, last
         assert "is in use by another quadtrack-train" in exit_2(["--resume", "--out", out], capsys)
         assert [p.name for p in out.iterdir()] == [LOCK]  # nothing written
+        (out / "run.json").write_text("{}")  # the other run has started: still "in use", not "pass --resume"
+        assert "is in use by another quadtrack-train" in exit_2(["--trajectories", "line_x", "--out", out], capsys)
     finally:
         held.close()
     code = ("import sys, time; from quad_envs.agents.run_folder import lock_run_folder; "
