@@ -87,12 +87,13 @@ def default_out() -> Path:
     return out
 
 
-def new_run_problem(out: Path) -> str | None:
+def new_run_problem(out: Path, locked: bool = False) -> str | None:
     """Why ``out`` cannot receive a new run, or None. A new run goes into a new or empty folder
-    (a lock file alone counts as empty), so that nothing of the user's is overwritten."""
+    (a lock file alone counts as empty), so that nothing of the user's is overwritten.
+    ``locked``: this process holds the folder's lock (so it is not asked)."""
     if out.exists() and not out.is_dir():
         return f"--out {out} is a file, not a folder"
-    busy = in_use(out)
+    busy = None if locked else in_use(out)
     if busy:
         return busy
     if (out / RUN_INFO).exists() or (out / CHECKPOINT_INFO).exists():

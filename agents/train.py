@@ -284,7 +284,7 @@ def _train(resolved: Resolved, parser: argparse.ArgumentParser, t_invocation: fl
     """Run the resolved training in its (locked) run folder; returns its run.json content."""
     opts, out = resolved.options, resolved.out
     try:
-        problem = None if opts.resume else new_run_problem(out)  # another run may have started meanwhile
+        problem = None if opts.resume else new_run_problem(out, locked=True)  # another run may have started meanwhile
         if problem:
             parser.error(problem)
         if opts.learner == "jax":
