@@ -20,6 +20,7 @@ import textwrap
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Mapping, Sequence
 
+from quad_envs._cli import OneLineParser
 from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
 from quad_envs.task.config import TaskConfig
 from quad_envs.task.randomization import DR_PRESETS
@@ -333,7 +334,7 @@ class TrainOptions:
                                      default_text="min(4, CPU count // 2), at least 1")
     """torch CPU threads (tiny MLP updates slow down with more threads on a busy machine)"""
     progress_bar: bool | None = _opt(None, "run", flag="bool", default_text="on when stdout is a terminal")
-    """SB3's progress bar"""
+    """a tqdm progress bar (either learner); without it, a progress line about every 30 s"""
     tensorboard: bool = _opt(True, "run", flag="bool")
     """TensorBoard logs in DIR/tensorboard"""
 
@@ -459,8 +460,8 @@ def add_field_arguments(parser: argparse.ArgumentParser, cls=TrainOptions) -> No
 
 
 def build_train_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=f"{PROG} [train]",
+    p = OneLineParser(
+        prog=PROG, usage=f"{PROG} [train] [OPTIONS]  (every option: {PROG} --help)",
         description="Train a PPO policy on QuadTrack. Without options: QuadTrack's from-scratch recipe "
         "(--preset recipe: the JAX learner on 1024 envs, 25 min). --preset reference: the report's "
         "Table I hyper-parameters on 1000 MJX envs, with Stable-Baselines3.",

@@ -173,12 +173,17 @@ def main(argv=None) -> int:
     stages = _stages(args.small, out, args.ttq_budget, warp=warp_problem is None)
     if args.only:
         wanted = set(args.only.split(","))
-        unknown = {w for w in wanted if not any(s[0].startswith(w) for s in stages)}
+        names = {s[0] for s in stages}
+
+        def picks(w, name):  # an exact stage name, or the prefix of several (train -> train_*)
+            return name == w or (w not in names and name.startswith(w))
+
+        unknown = {w for w in wanted if not any(picks(w, s[0]) for s in stages)}
         if unknown:
             p.error(f"unknown stages {sorted(unknown)}; known: {[s[0] for s in stages]}")
         order = args.only.split(",")  # in the order given
-        stages = sorted((s for s in stages if any(s[0].startswith(w) for w in wanted)),
-                        key=lambda s: min(i for i, w in enumerate(order) if s[0].startswith(w)))
+        stages = sorted((s for s in stages if any(picks(w, s[0]) for w in wanted)),
+                        key=lambda s: min(i for i, w in enumerate(order) if picks(w, s[0])))
     suite = {"machine": dict(machine(), mjx_warp=warp_problem or "available"), "stages": {}}
     (out / "suite.json").write_text(json.dumps(suite, indent=2))
     print(json.dumps(suite["machine"], indent=2), flush=True)

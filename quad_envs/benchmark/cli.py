@@ -6,7 +6,7 @@ import sys
 import warnings
 from typing import Sequence
 from quad_envs import dataset as trajectory_data
-from quad_envs.dataset.cli import OneLineParser
+from quad_envs._cli import OneLineParser
 from quad_envs.benchmark.results import PROG
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs, policy_vehicle
 from quad_envs.benchmark.evaluate import evaluate, expand_procedural

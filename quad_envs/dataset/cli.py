@@ -10,12 +10,7 @@ from typing import Sequence
 from quad_envs.dataset.records import _INDEX_FILE, _SOURCE_FOLDER
 from quad_envs.dataset.generate import generate, write_dataset
 from quad_envs.dataset.plots import plot_complexity, plot_gallery
-
-class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line (no usage block), exit status 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+from quad_envs._cli import OneLineParser
 
 
 def _default_out() -> Path | None:
