@@ -136,9 +136,16 @@ def test_a_tag_pool_leaves_out_unflyable_dataset_entries_with_a_warning(monkeypa
         QuadTrackEnv(trajectory="cross")
 
 
-def test_a_name_in_a_plus_mix_is_as_explicit_as_one_in_a_list():
+def test_a_name_in_a_plus_mix_is_as_explicit_as_one_in_a_list(monkeypatch):
     """Issue 23: "cross+circle" warned while ["circle", "cross"] (and `--trajectories
-    circle,cross`) refused. A name is refused wherever it is named; only a tag leaves it out."""
+    circle,cross`) refused. A name is refused wherever it is named; only a tag leaves it out.
+    (Every dataset trajectory is flyable since the v0 freeze; a stricter test rule refuses cross.)"""
+    from quad_envs import trajectories
+    from quad_envs.runtimes import pools
+
+    cross = trajectories.load("cross").points
+    monkeypatch.setattr(pools, "unflyable_reason",
+                        lambda points, task: "a test rule" if np.array_equal(points, cross) else None)
     for spec in ("cross+circle", ["circle", "cross"], "circle+cross+procedural"):
         with pytest.raises(ValueError, match="'cross' cannot be flown"):
             QuadTrackEnv(trajectories=spec)
