@@ -17,6 +17,7 @@ from quad_envs._files import write_json as write_json_file
 from quad_envs.benchmark.variants import (agility_markdown, agility_rows, agility_summary, parse_speeds, plot_agility,
                                          robustness_markdown)
 from quad_envs.benchmark.provenance import benchmark_meta
+from quad_envs.benchmark.leaderboard import main as tables_main
 
 def _int_at_least(lo: int):
     """An argparse type: an integer >= lo, refused at parse time with a one-line message."""
@@ -35,11 +36,8 @@ DEFAULT_SPEEDS = "1,2,3,4,5,6"
 """``--speeds`` of the timed mode when not given (m/s)."""
 
 
-_Parser = OneLineParser  # errors in one line, no usage block
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(  # errors in one line, no usage block
         prog=PROG,
         description="Evaluate a policy on QuadTrack trajectories (CPU MuJoCo env) and compare with the "
                     "reference report's Table II. Prints a markdown table.",
@@ -127,8 +125,6 @@ SUBCOMMANDS = ("compare", "leaderboard")
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in SUBCOMMANDS:
-        from quad_envs.benchmark.leaderboard import main as tables_main
-
         return tables_main(argv)
     parser = build_parser()
     try:

@@ -7,7 +7,7 @@ from typing import Any, Iterator, Mapping, NamedTuple
 import numpy as np
 from quad_envs import dataset as trajectory_data
 from quad_envs.benchmark.results import EpisodeResult, TrajectoryResult, polyline_distance
-from quad_envs.benchmark.policies import _check_action, load_policy_spec, policy_env_kwargs, vehicle_mismatch
+from quad_envs.benchmark.policies import check_policy_action, load_policy_spec, policy_env_kwargs, vehicle_mismatch
 from quad_envs.benchmark.procedural_set import member as procedural_member, member_index, member_specs, parse_set_spec
 from quad_envs.benchmark.provenance import config_dict
 from quad_envs.dataset.procedural import PROCEDURAL
@@ -111,7 +111,7 @@ def episode_steps(env, policy, obs, name: str = "the trajectory", validate: bool
     first action; every action must have shape (4,)."""
     steps = 0
     while True:
-        action = _check_action(policy(obs.copy()), name)
+        action = check_policy_action(policy(obs.copy()), name)
         if validate and steps == 0 and not np.isfinite(action).all():
             raise ValueError(f"policy returned a non-finite action {action.tolist()} on {name}")
         obs, reward, terminated, truncated, info = env.step(action)

@@ -19,6 +19,7 @@ from quad_envs import dataset as trajectory_data
 from quad_envs._files import atomic_write_text, sha256_file
 from quad_envs.benchmark.provenance import result_vehicle, result_version
 from quad_envs.benchmark.results import PROG
+from quad_envs.dataset.cli import OneLineParser
 from quad_envs.task.model import DEFAULT_VEHICLE
 
 ENTRY_FILE = "entry.json"
@@ -355,10 +356,8 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
 
 # ------------------------------------------------------------------ command line
 def _parser() -> argparse.ArgumentParser:
-    from quad_envs.benchmark.cli import _Parser
-
-    p = _Parser(prog=PROG, description="Comparison tables of result JSON files (docs/benchmark.md).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = OneLineParser(prog=PROG, description="Comparison tables of result JSON files (docs/benchmark.md).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     c = sub.add_parser("compare", help="one markdown table of several result JSON files")
     c.add_argument("results", nargs="+", metavar="RESULT.json")
     c.add_argument("--markdown", metavar="OUT", help="also write the table here")

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Sequence
 import numpy as np
 from quad_envs import dataset as trajectory_data
-from quad_envs.benchmark.report import _fmt
+from quad_envs.benchmark.report import format_number
 from quad_envs.benchmark.results import TrajectoryResult, summarize
 
 def _safe_name(name: str) -> str:
@@ -42,7 +42,7 @@ def plot_results(results: Sequence[TrajectoryResult], out_dir) -> list[Path]:
         ax.set_zlabel("z (m)")
         _equal_3d(ax, np.vstack([r.points, pos]))
         error_name = "schedule error" if r.timed else "tracking error"  # timed: distance to the scheduled point
-        ax.set_title(f"{r.name}: mean {error_name} {_fmt(r.mean_cm)} cm")
+        ax.set_title(f"{r.name}: mean {error_name} {format_number(r.mean_cm)} cm")
         ax.legend(loc="upper left", fontsize=7)
         fig.tight_layout()
         written.append(_save(fig, out / f"{stem}_path.png", plt))
@@ -80,7 +80,7 @@ def plot_results(results: Sequence[TrajectoryResult], out_dir) -> list[Path]:
                             textcoords="offset points")
         ax.set_xlabel(f"complexity ({method})")
         ax.set_ylabel("mean tracking error (cm)")
-        ax.set_title(f"{method}: Spearman ρ = {_fmt(rho[method])}")
+        ax.set_title(f"{method}: Spearman ρ = {format_number(rho[method])}")
         ax.grid(alpha=0.3)
     fig.tight_layout()
     written.append(_save(fig, out / "error_vs_complexity.png", plt))

@@ -157,7 +157,8 @@ def vehicle_mismatch(policy, vehicle: str) -> str | None:
             "records both)")
 
 
-def _check_action(action, name: str) -> np.ndarray:
+def check_policy_action(action, name: str) -> np.ndarray:
+    """A policy's action as a float64 array of shape (4,); a one-line ValueError naming trajectory ``name`` else."""
     arr = np.asarray(action, dtype=np.float64)
     if arr.shape != (ACTION_SIZE,):
         raise ValueError(f"policy returned an action of shape {arr.shape} on {name}; expected shape ({ACTION_SIZE},) "

@@ -34,7 +34,8 @@ def write_json(results: Sequence[TrajectoryResult], path, meta: Mapping[str, Any
     return _files.write_json(path, to_json(results, meta))
 
 
-def _fmt(value, digits: int = 2) -> str:
+def format_number(value, digits: int = 2) -> str:
+    """``value`` with ``digits`` decimals; a dash for None or a non-finite number."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "—"
     return f"{value:.{digits}f}"
@@ -58,30 +59,30 @@ def to_markdown(results: Sequence[TrajectoryResult], title: str | None = None) -
     for r in results:
         ref = r.table_ii
         beat = r.beats_table_ii
-        mean = _fmt(r.mean_cm)
-        ours = f"**{mean}** ± {_fmt(r.std_cm)}" if beat else f"{mean} ± {_fmt(r.std_cm)}"
+        mean = format_number(r.mean_cm)
+        ours = f"**{mean}** ± {format_number(r.std_cm)}" if beat else f"{mean} ± {format_number(r.std_cm)}"
         crashes = sum(e.crashed for e in r.episodes)
         if crashes:  # a crash cuts the flight short: its error is never shown as low on its own
             ours += f" (crashed {crashes}/{r.n_episodes})"
         ref_cells = [f"{ref[0]:.2f} ± {ref[1]:.2f}", f"{ref[2]:.2f}", f"{ref[3]:.2f}"] if ref else ["—", "—", "—"]
         done = f"{r.completion_rate:.0%}" if r.n_episodes > 1 else ("yes" if r.completed else "no")
         lines.append(
-            f"| {r.name} | {ours} | {_fmt(r.max_cm)} | {_fmt(r.min_cm)} | {_fmt(r.rmse_cm)} | "
+            f"| {r.name} | {ours} | {format_number(r.max_cm)} | {format_number(r.min_cm)} | {format_number(r.rmse_cm)} | "
             + " | ".join(ref_cells)
-            + f" | {'—' if beat is None else ('✓' if beat else '✗')} | {done} | {_fmt(r.time_s)} | "
-            f"{_fmt(r.mean_speed)} / {_fmt(r.peak_speed)} | {r.crash_rate:.0%} |"
+            + f" | {'—' if beat is None else ('✓' if beat else '✗')} | {done} | {format_number(r.time_s)} | "
+            f"{format_number(r.mean_speed)} / {format_number(r.peak_speed)} | {r.crash_rate:.0%} |"
         )
     s = summarize(results)
     lines.append("")
-    error = (f"mean schedule error {_fmt(s['schedule_error_mean_cm'])} cm, mean path error "
-             f"{_fmt(s['path_error_mean_cm'])} cm" if timed else f"mean tracking error {_fmt(s['mean_cm'])} cm")
+    error = (f"mean schedule error {format_number(s['schedule_error_mean_cm'])} cm, mean path error "
+             f"{format_number(s['path_error_mean_cm'])} cm" if timed else f"mean tracking error {format_number(s['mean_cm'])} cm")
     lines.append(
         f"{s['n_trajectories']} trajectories, {results[0].n_episodes if results else 0} episode(s) each; "
-        f"{error}; completion {_fmt(100 * s['completion_rate'] if results else None, 0)}%"
+        f"{error}; completion {format_number(100 * s['completion_rate'] if results else None, 0)}%"
         + (f"; beats Table II's mean on {s['beats_table_ii']}" if s.get("beats_table_ii") else "")
         + "."
     )
-    rho = ", ".join(f"{m} {_fmt(v)}" for m, v in s["spearman"].items())
+    rho = ", ".join(f"{m} {format_number(v)}" for m, v in s["spearman"].items())
     lines.append(f"Spearman correlation of complexity with mean {'schedule' if timed else 'tracking'} error: {rho}.")
     return "\n".join(lines) + "\n"
 

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 from typing import Sequence
-from quad_envs.dataset.records import _INDEX_FILE, _SOURCE_FOLDER
+from quad_envs.dataset.records import INDEX_FILE, SOURCE_FOLDER
 from quad_envs.dataset.generate import generate, write_dataset
 from quad_envs.dataset.plots import plot_complexity, plot_gallery
 
@@ -19,7 +19,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def _default_out() -> Path | None:
-    return _SOURCE_FOLDER if (_SOURCE_FOLDER.parent / "pyproject.toml").is_file() else None
+    return SOURCE_FOLDER if (SOURCE_FOLDER.parent / "pyproject.toml").is_file() else None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -50,7 +50,7 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         if out is None:
             parser.error("no source checkout found: pass --out DIR")
         folder = write_dataset(out)
-        print(f"wrote {len(names_in(folder))} trajectories and {_INDEX_FILE} to {folder}")
+        print(f"wrote {len(names_in(folder))} trajectories and {INDEX_FILE} to {folder}")
         return 0
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out {args.out} is a file; the PNGs go into a folder")
@@ -90,7 +90,7 @@ def plot_procedural(n: int, path, dpi: int = 80) -> Path:
 
 def names_in(folder: str | os.PathLike) -> list[str]:
     """The names listed by ``index.json`` in ``folder``."""
-    return [e["name"] for e in json.loads((Path(folder) / _INDEX_FILE).read_text(encoding="utf-8"))]
+    return [e["name"] for e in json.loads((Path(folder) / INDEX_FILE).read_text(encoding="utf-8"))]
 
 
 if __name__ == "__main__":

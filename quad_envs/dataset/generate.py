@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Mapping
 import numpy as np
 from quad_envs.dataset import shapes as _shapes
-from quad_envs.dataset.records import COMMON_NAMES, COMPLEXITY_METHODS, Trajectory, _INDEX_FILE, _index, _load_named
+from quad_envs.dataset.records import COMMON_NAMES, COMPLEXITY_METHODS, Trajectory, INDEX_FILE, clear_caches
 from quad_envs.dataset.complexity import complexity, complexity_levels
 
 def generate() -> dict[str, Trajectory]:
@@ -76,7 +76,7 @@ def _csv_path(folder: Path, name: object) -> Path:
     """``folder/<name>.csv``, refusing a name that is not a plain file name (separators, ``..``,
     an absolute path) or a file that resolves outside ``folder`` (a symbolic link)."""
     if not isinstance(name, str) or not _PLAIN_NAME.fullmatch(name) or ".." in name:
-        raise DatasetFolderError(f"{folder / _INDEX_FILE}: trajectory name {name!r} is not a plain file name; "
+        raise DatasetFolderError(f"{folder / INDEX_FILE}: trajectory name {name!r} is not a plain file name; "
                                  "refusing to touch a path outside the folder")
     path = folder / f"{name}.csv"
     if path.resolve().parent != folder.resolve():
@@ -92,10 +92,10 @@ def _names_written_here(folder: Path) -> list[str]:
         return []
     if not folder.is_dir():
         raise DatasetFolderError(f"--out {folder} is a file, not a folder")
-    index = folder / _INDEX_FILE
+    index = folder / INDEX_FILE
     if not index.is_file():
         if any(folder.iterdir()):
-            raise DatasetFolderError(f"{folder} is not empty and holds no {_INDEX_FILE} written by quadtrack-dataset; "
+            raise DatasetFolderError(f"{folder} is not empty and holds no {INDEX_FILE} written by quadtrack-dataset; "
                                      "pass --out a new or empty folder")
         return []
     if index.is_symlink():
@@ -131,7 +131,6 @@ def write_dataset(folder: str | os.PathLike, dataset: Mapping[str, Trajectory] |
         path.unlink(missing_ok=True)
     for name, traj in dataset.items():
         targets[name].write_text(format_csv(traj.points), encoding="utf-8", newline="\n")
-    (folder / _INDEX_FILE).write_text(format_index(build_index(dataset)), encoding="utf-8", newline="\n")
-    _index.cache_clear()
-    _load_named.cache_clear()
+    (folder / INDEX_FILE).write_text(format_index(build_index(dataset)), encoding="utf-8", newline="\n")
+    clear_caches()
     return folder

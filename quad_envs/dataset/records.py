@@ -37,8 +37,8 @@ MAX_WAYPOINTS = 100_000
 
 _HEADER = ("x", "y", "z")
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-_INDEX_FILE = "index.json"
-_SOURCE_FOLDER = Path(__file__).resolve().parents[2] / "trajectories"
+INDEX_FILE = "index.json"
+SOURCE_FOLDER = Path(__file__).resolve().parents[2] / "trajectories"
 
 
 
@@ -104,13 +104,13 @@ class Trajectory:
 def _data_dir():
     """The dataset folder: the installed package ``quad_envs.trajectory_data``, else the checkout's
     ``trajectories/`` folder next to ``quad_envs/``. Returns a Traversable (a Path in a checkout)."""
-    return data_root("quad_envs.trajectory_data", "trajectories", _INDEX_FILE)
+    return data_root("quad_envs.trajectory_data", "trajectories", INDEX_FILE)
 
 
 @functools.lru_cache(maxsize=None)
 def _index() -> tuple[dict, ...]:
     folder = _data_dir()
-    index_file = folder.joinpath(_INDEX_FILE)
+    index_file = folder.joinpath(INDEX_FILE)
     try:
         text = index_file.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -197,7 +197,7 @@ def looks_like_path(text: str) -> bool:
 def dataset_files() -> dict[str, Path]:
     """The dataset's files by name (``index.json`` and each ``<name>.csv``), as real paths."""
     folder = _data_dir()
-    files = {_INDEX_FILE: folder.joinpath(_INDEX_FILE)}
+    files = {INDEX_FILE: folder.joinpath(INDEX_FILE)}
     files.update({f"{n}.csv": folder.joinpath(f"{n}.csv") for n in names()})
     return {k: Path(str(v)) for k, v in files.items()}
 
@@ -207,6 +207,12 @@ def _load_named(name: str) -> Trajectory:
     file = _data_dir().joinpath(f"{name}.csv")
     points = parse_csv(file.read_text(encoding="utf-8"), source=str(file))
     return Trajectory(name, points, tags(name))
+
+
+def clear_caches() -> None:
+    """Forget the index and the trajectories read so far (after the dataset folder is rewritten)."""
+    _index.cache_clear()
+    _load_named.cache_clear()
 
 
 def read_csv(path: str | os.PathLike) -> Trajectory:

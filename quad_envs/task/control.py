@@ -23,7 +23,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from quad_envs.task.config import ControllerConfig, EnvConfig
-from quad_envs.task.model import N_ROTORS, QuadState, VehicleParams
+from quad_envs.task.model import N_ROTORS, QuadState, VehicleParams, default_vehicle, load_model
 from quad_envs.task.xp import namespace, parts
 
 ACTION_SIZE = 4
@@ -168,8 +168,6 @@ class CTBRController:
 
     @classmethod
     def from_model(cls, model=None, config: ControllerConfig | None = None) -> "CTBRController":
-        from quad_envs.task.model import load_model
-
         return cls(VehicleParams.from_model(model or load_model()), config or ControllerConfig())
 
     def __post_init__(self):
@@ -222,8 +220,6 @@ def body_wrench_limits(config: EnvConfig, vehicle: VehicleParams) -> tuple[float
     """The ``body_torque`` mode's (torque N m, thrust N) at an action of 1: the config's limits,
     given for the default vehicle (the reference code's Crazyflie), times the vehicle's mean
     principal inertia and mass over the default's (exactly the config's on the default)."""
-    from quad_envs.task.model import default_vehicle
-
     ref = default_vehicle()
     tau, thrust = float(config.controller.body_torque_limit), float(config.controller.body_thrust_limit)
     j_ratio = float(np.mean(vehicle.inertia)) / float(np.mean(ref.inertia))

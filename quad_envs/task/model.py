@@ -20,6 +20,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from quad_envs._files import sha256_file
 from quad_envs._resources import data_file
 
 MODEL_FILE = "quadrotor.xml"
@@ -62,8 +63,6 @@ def vehicle_name(vehicle: str = DEFAULT_VEHICLE) -> str:
 def vehicle_record(vehicle: str = DEFAULT_VEHICLE) -> dict:
     """``{"name", "sha256"}`` of a vehicle: its name and the SHA-256 of its MJCF file (equal
     digests mean the same vehicle, whatever the path)."""
-    from quad_envs._files import sha256_file
-
     return {"name": vehicle_name(vehicle), "sha256": sha256_file(model_path(vehicle))}
 
 

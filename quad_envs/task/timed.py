@@ -25,8 +25,10 @@ from typing import Callable
 
 import numpy as np
 
+from quad_envs.task.config import speed_range
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import ObsLayout
+from quad_envs.task.step_records import StepResult, TaskState, state_parts
 from quad_envs.task.xp import parts, scalar
 
 SCHEDULE_DT = 0.1
@@ -39,21 +41,6 @@ def timed_scales(config) -> dict[str, float]:
     """The timed mode's weights: ``TIMED_SCALES``, with the ones ``config.reward.scales`` names."""
     given = config.reward.scales or {}
     return {k: float(given[k]) if k in given else v for k, v in TIMED_SCALES.items()}
-
-
-def speed_range(reference_speed) -> tuple[float, float]:
-    """(lo, hi) of a speed or a range; clear errors for bad values."""
-    value = reference_speed
-    pair = tuple(value) if not isinstance(value, str) and np.ndim(value) == 1 else (value, value)
-    if len(pair) != 2 or not all(isinstance(v, (int, float, np.integer, np.floating))
-                                 and not isinstance(v, (bool, np.bool_)) for v in pair):
-        raise ValueError(f"reference_speed must be a number (m/s) or a (lo, hi) pair of numbers, got {value!r}")
-    lo, hi = pair
-    if not (np.isfinite(lo) and np.isfinite(hi)) or lo <= 0 or hi <= 0:
-        raise ValueError(f"reference_speed must be positive m/s, got {reference_speed!r}")
-    if lo > hi:
-        raise ValueError(f"reference_speed range is inverted: ({lo}, {hi})")
-    return float(lo), float(hi)
 
 
 def schedule_arc(t, speed, accel, *, xp):
@@ -118,8 +105,6 @@ def point_at(points, n_points, arc, *, xp):
 
 def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     """``task_step`` of the timed mode, same signature as the waypoint mode's."""
-    from quad_envs.task.tracking import StepResult, TaskState, state_parts
-
     t = config.task
     max_steps = config.timing.max_steps
     offsets_s = [SCHEDULE_DT * k for k in range(1, t.n_targets + 1)]

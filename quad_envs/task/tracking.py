@@ -18,27 +18,9 @@ from quad_envs.task.config import REWARD_SCALES, EnvConfig
 from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
+from quad_envs.task.step_records import StepResult, TaskState, state_parts
 from quad_envs.task.timed import TIMED_SCALES, make_timed_task_step, timed_reset_targets
 from quad_envs.task.xp import clamped_rows, parts
-
-
-class TaskState(NamedTuple):
-    target_idx: object  # index of the first target point (starts at 1)
-    prev_pos: object  # (3,) position at the previous policy step
-    step: object  # policy steps taken this episode
-    completed: object  # the last waypoint has been reached
-    speed: object = 0.0  # timed mode: the reference's speed along the path (m/s)
-    last_advance: object = 0  # the step at which the targets last advanced (0 at the start)
-
-
-class StepResult(NamedTuple):
-    task: TaskState
-    obs: object
-    reward: object
-    terms: dict  # weighted reward terms, reward == sum(terms.values())
-    terminated: object
-    truncated: object
-    metrics: dict
 
 
 STEP_METRICS = ("tracking_error", "distance_to_target", "speed", "captured", "below_floor", "out_of_corridor",
@@ -151,13 +133,6 @@ def tracking_error(pos, previous_target, first_target, *, xp):
     """Table II's metric: perpendicular distance to the line previous -> first target (m)."""
     pos, a, b = (xp.asarray(v, dtype=float) for v in (pos, previous_target, first_target))
     return line_and_segment_distance(pos, a, b, xp=xp)[0]
-
-
-def state_parts(state: QuadState) -> QuadState:
-    """The state with each field as components (a no-op for a state of lists)."""
-    if isinstance(state.pos, list):
-        return state
-    return QuadState(*(parts(v) for v in state))
 
 
 def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, finite=None):
