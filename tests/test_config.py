@@ -185,3 +185,22 @@ def test_reference_speed_must_be_a_number_or_a_pair_of_numbers(value):
             make_config(reference_mode="timed", reference_speed=value)
     assert make_config(reference_mode="timed", reference_speed=np.float32(2.0)).task.reference_speed == 2.0
     assert make_config(reference_mode="timed", reference_speed=[1, 3]).task.reference_speed == (1, 3)
+
+
+def test_every_make_config_shortcut_sets_the_field_of_its_name_and_an_unknown_one_is_refused():
+    from quad_envs.task.config import CONFIG_SHORTCUTS
+
+    other = {"action_mode": "rotor_thrust", "max_steps": 77, "n_targets": 4, "reset_noise": 0.1,
+             "observe_previous_target": True, "end_on_completion": True, "random_start": 0.5,
+             "random_start_speed": 2.0, "stall_steps": 5, "capture_radius": 0.1, "corridor_mode": "first_target",
+             "reference_mode": "timed", "reference_speed": 2.0, "reference_accel": 3.0,
+             "observe_reference_mode": True, "vehicle": "racer"}
+    assert set(other) == set(CONFIG_SHORTCUTS)
+    default = EnvConfig()
+    for name, value in other.items():
+        part = CONFIG_SHORTCUTS[name][0]
+        cfg = make_config(**{name: value})
+        assert getattr(getattr(cfg, part) if part else cfg, name) == value, name
+        assert make_config(default, **{name: None}) == default, name  # None keeps the base's value
+    with pytest.raises(TypeError, match="unexpected keyword argument 'n_target'"):
+        make_config(n_target=4)

@@ -243,14 +243,9 @@ class QuadTrackEnv(gym.Env):
             q, v = qpos.tolist(), qvel.tolist()
             state = state_from_qpos_qvel(q, v)
         self._dr_state = dr_state
-        w0, w1, w2, w3 = self._warnings  # as _mujoco_warned(), inline
+        w0, w1, w2, w3 = self._warnings  # MuJoCo flagged a bad state this episode (mj_resetData clears them)
         # A sum is finite only if every entry is (MuJoCo resets past 1e10, far from overflow).
         return state, math.isfinite(sum(q) + sum(v)) and not (w0.number or w1.number or w2.number or w3.number)
-
-    def _mujoco_warned(self) -> bool:
-        """MuJoCo flagged the state as bad this episode (mj_resetData clears the counters)."""
-        w0, w1, w2, w3 = self._warnings
-        return bool(w0.number or w1.number or w2.number or w3.number)
 
     def state(self) -> QuadState:
         """A copy of the rigid-body state (never a view into MjData)."""

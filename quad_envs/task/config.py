@@ -388,75 +388,75 @@ class EnvConfig:
             raise ValueError(f"reset_noise must be a number in [0, {MAX_RESET_NOISE}] (m), got {noise!r}")
 
 
-def make_config(
-    config: EnvConfig | None = None,
-    *,
-    action_mode: str | None = None,
-    reward_variant: str | None = None,
-    reward_scales: Mapping[str, float] | None = None,
-    corridor_mode: str | None = None,
-    max_steps: int | None = None,
-    n_targets: int | None = None,
-    reset_noise: float | None = None,
-    observe_previous_target: bool | None = None,
-    end_on_completion: bool | None = None,
-    random_start: float | None = None,
-    random_start_speed: float | None = None,
-    stall_steps: int | None = None,
-    capture_radius: float | None = None,
-    domain_randomization=False,
-    reference_mode: str | None = None,
-    reference_speed=None,
-    reference_accel: float | None = None,
-    observe_reference_mode: bool | None = None,
-    vehicle=None,
-) -> EnvConfig:
-    """An EnvConfig from a base config and the env constructors' keyword shortcuts.
+def _keep(name, value):
+    return value
+
+
+def _at_least(lo: int):
+    return lambda name, value: check_int(name, value, lo)
+
+
+def _speed(name, value):
+    return tuple(value) if np.ndim(value) == 1 else value  # speed_range refuses what is neither a number nor a pair
+
+
+CONFIG_SHORTCUTS = {
+    # keyword: (the part of EnvConfig it sets, None for EnvConfig itself; its check / conversion)
+    "action_mode": (None, _keep),
+    "max_steps": ("timing", _at_least(1)),
+    "n_targets": ("task", _at_least(1)),
+    "reset_noise": ("task", lambda name, value: float(value)),
+    "observe_previous_target": ("task", check_bool),
+    "end_on_completion": ("task", check_bool),
+    "random_start": ("task", _keep),
+    "random_start_speed": ("task", _keep),
+    "stall_steps": ("task", _at_least(0)),
+    "capture_radius": ("task", _keep),
+    "corridor_mode": ("task", _keep),
+    "reference_mode": ("task", _keep),
+    "reference_speed": ("task", _speed),
+    "reference_accel": ("task", _keep),
+    "observe_reference_mode": ("task", check_bool),
+    "vehicle": (None, lambda name, value: str(value)),  # a pathlib.Path becomes its text
+}
+"""The keyword shortcuts of :func:`make_config` (and of the env constructors): each sets the
+field of its name; None keeps the base config's value."""
+
+
+def make_config(config: EnvConfig | None = None, *, reward_variant: str | None = None,
+                reward_scales: Mapping[str, float] | None = None, domain_randomization=False,
+                **shortcuts) -> EnvConfig:
+    """An EnvConfig from a base config and the env constructors' keyword shortcuts
+    (:data:`CONFIG_SHORTCUTS`; None keeps the base's value).
 
     ``reward_variant`` keeps the base config's custom scales (refused if the new variant lacks
     one of their terms); ``reward_scales`` overrides weights term by term (see RewardConfig).
+    ``domain_randomization`` None switches it off; left out, the base's is kept.
     """
+    unknown = next((k for k in shortcuts if k not in CONFIG_SHORTCUTS), None)
+    if unknown is not None:
+        raise TypeError(f"make_config() got an unexpected keyword argument {unknown!r}")
+
+    def changes(part) -> dict:
+        return {k: check(k, shortcuts[k]) for k, (where, check) in CONFIG_SHORTCUTS.items()
+                if where == part and shortcuts.get(k) is not None}
+
     cfg = config or EnvConfig()
-    if action_mode is not None:
-        cfg = dataclasses.replace(cfg, action_mode=action_mode)
+    own = changes(None)
+    if "action_mode" in own:
+        cfg = dataclasses.replace(cfg, action_mode=own["action_mode"])
     if reward_variant is not None or reward_scales is not None:
         variant = cfg.reward.variant if reward_variant is None else reward_variant
         scales = {**(cfg.reward.scales or {}), **(reward_scales or {})} or None
         cfg = dataclasses.replace(cfg, reward=RewardConfig(variant=variant, scales=scales))
-    if max_steps is not None:
-        cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, max_steps=check_int("max_steps", max_steps, 1)))
-    task_changes = {}
-    if n_targets is not None:
-        task_changes["n_targets"] = check_int("n_targets", n_targets, 1)
-    if reset_noise is not None:
-        task_changes["reset_noise"] = float(reset_noise)
-    if observe_previous_target is not None:
-        task_changes["observe_previous_target"] = check_bool("observe_previous_target", observe_previous_target)
-    if end_on_completion is not None:
-        task_changes["end_on_completion"] = check_bool("end_on_completion", end_on_completion)
-    if random_start is not None:
-        task_changes["random_start"] = random_start
-    if random_start_speed is not None:
-        task_changes["random_start_speed"] = random_start_speed
-    if stall_steps is not None:
-        task_changes["stall_steps"] = check_int("stall_steps", stall_steps, 0)
-    if capture_radius is not None:
-        task_changes["capture_radius"] = capture_radius
-    if corridor_mode is not None:
-        task_changes["corridor_mode"] = corridor_mode
-    if reference_mode is not None:
-        task_changes["reference_mode"] = reference_mode
-    if reference_speed is not None:
-        task_changes["reference_speed"] = tuple(reference_speed) if np.ndim(reference_speed) == 1 \
-            else reference_speed  # speed_range refuses what is neither a number nor a pair
-    if reference_accel is not None:
-        task_changes["reference_accel"] = reference_accel
-    if observe_reference_mode is not None:
-        task_changes["observe_reference_mode"] = check_bool("observe_reference_mode", observe_reference_mode)
-    if vehicle is not None:
-        cfg = dataclasses.replace(cfg, vehicle=str(vehicle))  # a pathlib.Path becomes its text
-    if domain_randomization is not False:  # None switches it off
+    timing = changes("timing")
+    if timing:
+        cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, **timing))
+    task = changes("task")
+    if "vehicle" in own:
+        cfg = dataclasses.replace(cfg, vehicle=own["vehicle"])
+    if domain_randomization is not False:
         cfg = dataclasses.replace(cfg, domain_randomization=domain_randomization)
-    if task_changes:
-        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task_changes))
+    if task:
+        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task))
     return cfg

@@ -195,15 +195,6 @@ class CTBRController:
         torque = rate_control_parts(rate_des, ang_vel, self._inertia, self._kp, self._gyro)
         return mix_airmode_parts(torque, thrust, self._mixer_inv, self._f_max, xp=xp)
 
-    def command(self, action):
-        """Array form of :meth:`command_parts`: (..., 4) -> ((..., 3) rates, (...) thrust)."""
-        rate_des, thrust = self.command_parts(parts(action))
-        return namespace(action).stack(rate_des, axis=-1), thrust
-
-    def thrusts_for(self, rate_des, thrust, ang_vel, *, xp):
-        """Array form of :meth:`thrusts_for_parts`."""
-        return xp.stack(self.thrusts_for_parts(parts(rate_des), thrust, parts(ang_vel), xp=xp), axis=-1)
-
     def rotor_thrusts(self, action, ang_vel):
         """Convenience for outside callers: the namespace is taken from the inputs."""
         xp = namespace(action, ang_vel)

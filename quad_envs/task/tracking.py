@@ -40,10 +40,6 @@ PATH_WIDTH = 0.02
 """Tracking error (m) at which ``path_progress`` pays half of ``progress``."""
 
 
-def obs_size(n_targets: int, observe_previous_target: bool = False) -> int:
-    return ObsLayout(n_targets, observe_previous_target).size
-
-
 def start_state(start_pos, noise: float, draws, *, xp) -> QuadState:
     """At the first waypoint, level, at rest; with ``noise`` > 0 perturbed by it times
     ``draws`` (START_NOISE_DRAWS uniform numbers in [-1, 1]): position, velocity and body
@@ -102,12 +98,6 @@ def target_rows(points, n_points, target_idx, n_targets, *, xp) -> list:
     """The ``n_targets`` future target points as components, from ``points`` (an array, or for
     one env on the CPU a list of [x, y, z]); indices clamp at the last point."""
     return clamped_rows(points, target_idx, n_targets, n_points - 1, xp=xp)
-
-
-def target_points(points, n_points, target_idx, n_targets, *, xp):
-    """(n_targets, 3) array form of :func:`target_rows`."""
-    rows = target_rows(points, n_points, target_idx, n_targets, xp=xp)
-    return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def line_and_segment_distance_parts(pos, a, b, *, xp):
