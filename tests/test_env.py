@@ -279,3 +279,23 @@ def test_stepping_after_the_end_without_a_reset_is_refused():
     assert short.step(np.zeros(4))[3]  # truncated
     with pytest.raises(RuntimeError, match="has ended"):
         short.step(np.zeros(4))
+
+
+def test_the_runtimes_take_their_arguments_in_one_order():
+    """trajectories, trajectory, config, then the rest; keywords but for what callers pass by position
+    (num_envs of a batch, MjxQuadTrack's trajectories). QuadTrackEnv's positional order used to be
+    (trajectory, trajectories): a positional call now fails instead of meaning something else."""
+    import inspect
+
+    pytest.importorskip("jax")
+    from quad_envs.runtimes.mjx_batch import MjxBatch
+    from quad_envs.runtimes.mjx_env import MjxQuadTrack
+
+    order = ("trajectories", "trajectory", "config")
+    for cls, positional in ((QuadTrackEnv, ()), (MjxBatch, ("num_envs",)), (MjxQuadTrack, ("trajectories",))):
+        params = list(inspect.signature(cls).parameters.values())
+        assert tuple(p.name for p in params if p.kind is p.POSITIONAL_OR_KEYWORD) == positional, cls
+        names = [p.name for p in params if p.name in order]
+        assert names == [n for n in order if n in names] and "config" in names, cls
+    with pytest.raises(TypeError):
+        QuadTrackEnv("line_x")

@@ -43,11 +43,12 @@ _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, m
 class QuadTrackEnv(gym.Env):
     """Follow a 3D waypoint trajectory with a quadrotor (the Crazyflie by default).
 
-    Args:
-        trajectory: fix one trajectory (dataset name or CSV path) for every episode.
-        trajectories: otherwise the pool to draw from at each reset: a tag ("all",
+    Args (keywords only; the runtimes take them in one order: ``trajectories``, ``trajectory``,
+    ``config``, then the rest):
+        trajectories: the pool to draw from at each reset: a tag ("all",
             "common", "train", "held_out", a family), a name, a path, ``"procedural"`` (a new
             random path each reset), a mix such as ``"train+procedural"``, or a list.
+        trajectory: instead, fix one trajectory (dataset name or CSV path) for every episode.
         config: an :class:`EnvConfig`; keyword overrides (see
             :func:`quad_envs.task.config.make_config`) change parts of it: ``action_mode`` ("ctbr",
             "rotor_thrust", "body_torque"), ``reward_variant`` ("report", "reference_code",
@@ -63,10 +64,10 @@ class QuadTrackEnv(gym.Env):
 
     def __init__(
         self,
-        trajectory: str | None = None,
-        trajectories: str | Sequence[str] | None = "all",
-        config: EnvConfig | None = None,
         *,
+        trajectories: str | Sequence[str] | None = "all",
+        trajectory: str | None = None,
+        config: EnvConfig | None = None,
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,

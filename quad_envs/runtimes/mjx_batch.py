@@ -35,6 +35,7 @@ class MjxBatch:
     def __init__(
         self,
         num_envs: int,
+        *,
         trajectories: str | Sequence[str] | None = "all",
         trajectory: str | None = None,
         config: EnvConfig | None = None,
@@ -42,7 +43,7 @@ class MjxBatch:
         **overrides,
     ):
         self.num_envs = check_int("num_envs", num_envs, 1)
-        self.env = MjxQuadTrack([trajectory] if trajectory is not None else trajectories, config, **overrides)
+        self.env = MjxQuadTrack([trajectory] if trajectory is not None else trajectories, config=config, **overrides)
         self.config = self.env.config
         self.term_names = tuple(sorted(term_names(self.config)))
         self._pool_env = self.env
@@ -63,7 +64,7 @@ class MjxBatch:
                 if trajectory in self._pool_env.entries:
                     env, fixed = self._pool_env, self._pool_env.entries.index(trajectory)
                 else:  # a trajectory outside the pool: its own table (compiles once more)
-                    env, fixed = MjxQuadTrack([trajectory], self.config), 0
+                    env, fixed = MjxQuadTrack([trajectory], config=self.config), 0
             reset, step = batched(env, fixed)
             self._compiled[trajectory] = (env, reset, jax.jit(lambda b, a: self._pack(step(b, a), b.env.random_start)))
         env, reset, packed = self._compiled[trajectory]

@@ -120,11 +120,13 @@ class TrajectoryTable(NamedTuple):
 
 
 class MjxQuadTrack:
-    """One QuadTrack env in MJX. Args mirror :class:`quad_envs.runtimes.cpu_env.QuadTrackEnv`."""
+    """One QuadTrack env in MJX. Args mirror :class:`quad_envs.runtimes.cpu_env.QuadTrackEnv`
+    (``trajectories`` may come first by position; the rest are keywords)."""
 
     def __init__(
         self,
         trajectories: str | Sequence[str] | None = "all",
+        *,
         config: EnvConfig | None = None,
         physics: str = "mjx",
         mjx_impl: str = "jax",
