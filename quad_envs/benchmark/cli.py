@@ -5,7 +5,7 @@ import argparse
 import sys
 import warnings
 from typing import Sequence
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.dataset.cli import OneLineParser
 from quad_envs.benchmark.results import PROG
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs, policy_vehicle
@@ -110,8 +110,8 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
             for name, reason in skipped.items():
                 print(f"{PROG}: note: left out {name}: {reason}", file=sys.stderr)
     for f in files:
-        trajectory_data.read_csv(f)  # FileNotFoundError / ValueError with the line at fault
-        specs.append(trajectory_data.path_spec(f))  # a file, whatever its name
+        dataset.read_csv(f)  # FileNotFoundError / ValueError with the line at fault
+        specs.append(dataset.path_spec(f))  # a file, whatever its name
     if not specs:
         raise ValueError("no trajectories selected (--trajectories none and no --trajectory-file)")
     return specs

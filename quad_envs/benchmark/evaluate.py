@@ -5,7 +5,7 @@ import math
 import os
 from typing import Any, Iterator, Mapping, NamedTuple
 import numpy as np
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.benchmark.results import EpisodeResult, TrajectoryResult, polyline_distance
 from quad_envs.benchmark.policies import check_policy_action, load_policy_spec, policy_env_kwargs, vehicle_mismatch
 from quad_envs.benchmark.procedural_set import member as procedural_member, member_index, member_specs, parse_set_spec
@@ -26,15 +26,15 @@ def _resolve_specs(trajectories, task) -> list[str]:
     def resolve_trajectories(item):
         return expand_procedural(item) or flyable_pool(item, task)[0]
 
-    if isinstance(trajectories, (trajectory_data.Trajectory, os.PathLike)):
+    if isinstance(trajectories, (dataset.Trajectory, os.PathLike)):
         trajectories = [trajectories]
     if isinstance(trajectories, str) or trajectories is None:
         return resolve_trajectories(trajectories)
     specs: list = []
     for item in trajectories:
         if isinstance(item, os.PathLike):
-            specs.append(trajectory_data.path_spec(item))
-        elif isinstance(item, trajectory_data.Trajectory):
+            specs.append(dataset.path_spec(item))
+        elif isinstance(item, dataset.Trajectory):
             raise TypeError("pass trajectories by dataset name or CSV path, not Trajectory objects")
         else:
             specs.extend(resolve_trajectories(item))
@@ -56,10 +56,10 @@ def expand_procedural(item) -> list[str] | None:
     return None if n is None else member_specs(n)
 
 
-def load_spec(spec) -> trajectory_data.Trajectory:
+def load_spec(spec) -> dataset.Trajectory:
     """The trajectory of a resolved spec: a procedural test-set member, a dataset name or a CSV."""
     k = member_index(spec)
-    return procedural_member(k) if k is not None else trajectory_data.load(spec)
+    return procedural_member(k) if k is not None else dataset.load(spec)
 
 
 def _make_env(spec: str, reset_noise: float, env_kwargs: Mapping[str, Any]):
@@ -69,7 +69,7 @@ def _make_env(spec: str, reset_noise: float, env_kwargs: Mapping[str, Any]):
     env's random stream, so both give identical episodes."""
     from quad_envs.runtimes.cpu_env import QuadTrackEnv
 
-    if spec in trajectory_data.names():
+    if spec in dataset.names():
         return QuadTrackEnv(trajectory=spec, reset_noise=reset_noise, **env_kwargs)
     if member_index(spec) is not None:  # a procedural test path: flown as the Trajectory itself
         return QuadTrackEnv(trajectory=load_spec(spec), reset_noise=reset_noise, **env_kwargs)
@@ -220,7 +220,7 @@ def evaluate(policy, trajectories="common", episodes: int = 1, seed: int = 0, re
                 name = f"{name}_{used[name]}"
             flown = traj if member_index(spec) is not None else spec  # reset options take either
             eps = tuple(_run_episode(env, act, flown, seed + k, name, validate=True) for k in range(episodes))
-            complexity = {m: trajectory_data.complexity(traj.points, m) for m in trajectory_data.COMPLEXITY_METHODS}
+            complexity = {m: dataset.complexity(traj.points, m) for m in dataset.COMPLEXITY_METHODS}
             options = config_dict({"reset_noise": reset_noise, **env_kwargs})
             results.append(TrajectoryResult(name=name, spec=str(spec), points=np.array(traj.points), tags=traj.tags,
                                             ctrl_dt=env.ctrl_dt, episodes=eps, complexity=complexity,

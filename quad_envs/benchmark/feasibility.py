@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.task.model import VehicleParams, load_model
 
 WITHIN_CM = 3.0
@@ -34,7 +34,7 @@ def sideways_accel_limit(vehicle: VehicleParams | None = None) -> float:
 def path_feasibility(points, speed: float, a_max: float) -> dict[str, Any]:
     """At ``speed`` (m/s): the largest sideways acceleration the path takes (m/s^2), the share of
     its length within ``a_max``, and ``feasible`` (within the limit along its whole length)."""
-    s, kappa = trajectory_data.curvature_profile(points)
+    s, kappa = dataset.curvature_profile(points)
     weights = np.gradient(s) if len(s) > 1 else np.ones_like(s)
     accel = float(speed) ** 2 * kappa
     over = float(weights[accel > a_max].sum() / weights.sum()) if weights.sum() > 0 else 0.0

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs._files import atomic_write_text, sha256_file
 from quad_envs.benchmark.provenance import result_vehicle, result_version
 from quad_envs.benchmark.results import PROG
@@ -103,7 +103,7 @@ def check_dataset_trajectories(data: Mapping, where: str) -> None:
     records must be a dataset CSV whose SHA-256 is the shipped one (or a path of the procedural
     test set with the digest this version draws), and every row one of them.
     A user's own CSVs (even named like dataset trajectories) are not a leaderboard set."""
-    shipped = {Path(k).stem: sha256_file(p) for k, p in trajectory_data.dataset_files().items() if k.endswith(".csv")}
+    shipped = {Path(k).stem: sha256_file(p) for k, p in dataset.dataset_files().items() if k.endswith(".csv")}
     files = ((data.get("meta") or {}).get("trajectory_set") or {}).get("files")
     if not isinstance(files, list) or not files:
         raise ValueError(f"{where} records no trajectory files with digests (meta.trajectory_set); "
@@ -155,7 +155,7 @@ def _timed_rows(timed: Mapping) -> dict[str, list[dict]]:
             if "feasible" not in r:
                 a_max = sideways_accel_limit()
                 r = dict(r, speed=float(speed), sideways_accel_limit=a_max,
-                         **path_feasibility(trajectory_data.load(r["name"]).points, float(speed), a_max))
+                         **path_feasibility(dataset.load(r["name"]).points, float(speed), a_max))
                 error = schedule_error(r)
                 r["completed_within_3cm"] = bool(r["completed"] and error is not None and error <= WITHIN_CM)
             filled.append(r)
@@ -259,7 +259,7 @@ def load_entries(folder) -> list[dict[str, Any]]:
         common = entry["loaded"].get("common")
         if common is not None:
             flown = [r["name"] for r in common["rows"]]
-            if sorted(flown) != sorted(trajectory_data.names("common")):
+            if sorted(flown) != sorted(dataset.names("common")):
                 raise ValueError(f"{file}: results.common must cover the 14 common trajectories, got {flown}")
         for set_name, data in entry["loaded"].items():
             check_dataset_trajectories(data, f"{file}: results.{set_name} ({results[set_name]})")
@@ -323,7 +323,7 @@ def leaderboard_markdown(folder=DEFAULT_ENTRIES, allow_mixed: bool = False) -> s
         "grouped by vehicle (the default crazyflie first; `quadtrack-bench --vehicle`, docs/env.md) and ranked "
         "within it by completion on them, then mean tracking error. `n/m` = not measured. How each entry was "
         "made (commands, budget, hardware, wall-clock) is in its `entry.json`; how to add one: docs/benchmark.md. "
-        f"Held-out = the {len(trajectory_data.names('held_out'))} trajectories of the held-out split. Timed: of the "
+        f"Held-out = the {len(dataset.names('held_out'))} trajectories of the held-out split. Timed: of the "
         "(trajectory, speed) pairs within the vehicle's sideways acceleration limit along the whole path (from its "
         "model), those completed with a mean schedule error of at most 3 cm. "
         f"Procedural-{PROCEDURAL_PATHS} = `quadtrack-bench --trajectories procedural:{PROCEDURAL_PATHS}`, paths no "

@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 from typing import Sequence
 import numpy as np
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.benchmark.report import format_number
 from quad_envs.benchmark.results import TrajectoryResult, summarize
 
@@ -62,7 +62,7 @@ def plot_results(results: Sequence[TrajectoryResult], out_dir) -> list[Path]:
         fig.tight_layout()
         written.append(_save(fig, out / f"{stem}_error.png", plt))
 
-    methods = trajectory_data.COMPLEXITY_METHODS
+    methods = dataset.COMPLEXITY_METHODS
     rho = summarize(results)["spearman"]
     fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.8), squeeze=False)
     for ax, method in zip(axes[0], methods):

@@ -20,7 +20,7 @@ import hashlib
 
 import numpy as np
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.dataset.procedural import PROCEDURAL, draw
 from quad_envs.task.version import BENCHMARK_VERSION
 
@@ -66,11 +66,11 @@ def member_rng(k: int) -> np.random.Generator:
 
 
 @functools.lru_cache(maxsize=None)
-def member(k: int) -> trajectory_data.Trajectory:
+def member(k: int) -> dataset.Trajectory:
     """Path k of the set: tags ``("procedural", <generator family>, "held_out")``."""
     points, family = draw(member_rng(k))
     points = np.round(points, 3) + 0.0  # as its CSV holds it: the digest and the flight agree
-    return trajectory_data.Trajectory(f"procedural_{k:04d}", points, (PROCEDURAL, family, "held_out"))
+    return dataset.Trajectory(f"procedural_{k:04d}", points, (PROCEDURAL, family, "held_out"))
 
 
 def member_specs(n: int) -> list[str]:
@@ -80,7 +80,7 @@ def member_specs(n: int) -> list[str]:
 
 def member_csv(k: int) -> str:
     """Path k as CSV text (what its digest is taken over)."""
-    return trajectory_data.format_csv(member(k).points)
+    return dataset.format_csv(member(k).points)
 
 
 def member_sha256(k: int) -> str:

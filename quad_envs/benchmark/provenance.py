@@ -12,7 +12,7 @@ import platform
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs._files import json_safe, sha256_file
 from quad_envs.task.version import BENCHMARK_VERSION
 
@@ -29,7 +29,7 @@ def trajectory_set(specs: Sequence[str]) -> dict[str, Any]:
     (over the ``name sha256`` lines in order): equal digests mean the same waypoints."""
     from quad_envs.benchmark import procedural_set
 
-    dataset = trajectory_data.dataset_files()
+    shipped = dataset.dataset_files()
     files = []
     for spec in specs:
         spec = str(spec)
@@ -38,8 +38,8 @@ def trajectory_set(specs: Sequence[str]) -> dict[str, Any]:
             files.append({"name": procedural_set.member(k).name, "source": "procedural", "path": spec,
                           "sha256": procedural_set.member_sha256(k)})
             continue
-        if spec in trajectory_data.names():
-            path, source = dataset[f"{spec}.csv"], "dataset"
+        if spec in dataset.names():
+            path, source = shipped[f"{spec}.csv"], "dataset"
         else:
             path, source = Path(spec), "file"
         files.append({"name": Path(spec).stem if source == "file" else spec, "source": source,
@@ -50,7 +50,7 @@ def trajectory_set(specs: Sequence[str]) -> dict[str, Any]:
 
 def dataset_sha256() -> str:
     """One digest of the whole shipped dataset (``index.json`` and every CSV, by file name)."""
-    files = trajectory_data.dataset_files()
+    files = dataset.dataset_files()
     return _digest_lines([f"{name} {sha256_file(path)}" for name, path in sorted(files.items())])
 
 

@@ -5,7 +5,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 import numpy as np
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 
 PROG = "quadtrack-bench"
 
@@ -305,7 +305,7 @@ def summarize(results: Sequence[TrajectoryResult]) -> dict[str, Any]:
     reasons: dict[str, str] = {}
     rho: dict[str, float | None] = {}
     means = [r.mean_cm for r in results]
-    for method in trajectory_data.COMPLEXITY_METHODS:
+    for method in dataset.COMPLEXITY_METHODS:
         xs = [r.complexity.get(method, math.nan) for r in results]
         value = spearman(xs, means) if results else None
         rho[method] = value

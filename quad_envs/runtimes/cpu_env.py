@@ -20,7 +20,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.runtimes.pools import DR_RESET_OPTIONS, RESET_OPTIONS, check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
@@ -102,11 +102,11 @@ class QuadTrackEnv(gym.Env):
         self._warnings = tuple(self.data.warning[w] for w in _BAD_STATE_WARNINGS)  # live views
 
         task = self.config.task
-        self._fixed = check_flyable(trajectory_data.load(trajectory), task) if trajectory is not None else None
+        self._fixed = check_flyable(dataset.load(trajectory), task) if trajectory is not None else None
         # Fails at construction on a bad name or file, or an unflyable trajectory named on its own.
         self._pool, self.skipped_trajectories = ([trajectory], {}) if self._fixed is not None else \
             flyable_pool(trajectories, task)
-        self._pool, self._procedural_fraction = trajectory_data.split_pool(self._pool)
+        self._pool, self._procedural_fraction = dataset.split_pool(self._pool)
         self._layout = ObsLayout.from_task(task)
 
         self.observation_space, self.action_space = spaces(self.config)
@@ -125,7 +125,7 @@ class QuadTrackEnv(gym.Env):
         super().reset(seed=seed)
         options = check_reset_options(options, RESET_OPTIONS + (DR_RESET_OPTIONS if self._dr is not None else ()))
         if "trajectory" in options and options["trajectory"] is not None:
-            self.trajectory = check_flyable(trajectory_data.load(options["trajectory"]), self.config.task)
+            self.trajectory = check_flyable(dataset.load(options["trajectory"]), self.config.task)
         elif self._fixed is not None:
             self.trajectory = self._fixed
         else:
@@ -178,12 +178,12 @@ class QuadTrackEnv(gym.Env):
         self._point_list = self._points.tolist()
         self._n_points = len(self._point_list)
 
-    def _draw_trajectory(self) -> "trajectory_data.Trajectory":
+    def _draw_trajectory(self) -> "dataset.Trajectory":
         rng = self.np_random
         if self._procedural_fraction and (not self._pool or rng.uniform() < self._procedural_fraction):
             points, family = draw_procedural(rng)
-            return trajectory_data.Trajectory(PROCEDURAL, points, ("procedural", family))
-        return trajectory_data.load(self._pool[rng.integers(len(self._pool))])
+            return dataset.Trajectory(PROCEDURAL, points, ("procedural", family))
+        return dataset.load(self._pool[rng.integers(len(self._pool))])
 
     def _noisy(self, obs: list) -> list:
         normals = self.np_random.standard_normal(dr.N_DR_NORMALS).tolist()

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.runtimes.mjx_env import BatchState, MjxQuadTrack, batched
 from quad_envs.runtimes.pools import check_flyable, check_reset_options, check_seed
 from quad_envs.task.config import EnvConfig, check_int
@@ -60,7 +60,7 @@ class MjxBatch:
             if trajectory is None:
                 env, fixed = self._pool_env, None
             else:
-                check_flyable(trajectory_data.load(trajectory), self.config.task)  # a bad name or file says so
+                check_flyable(dataset.load(trajectory), self.config.task)  # a bad name or file says so
                 if trajectory in self._pool_env.entries:
                     env, fixed = self._pool_env, self._pool_env.entries.index(trajectory)
                 else:  # a trajectory outside the pool: its own table (compiles once more)

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.task.config import EnvConfig, make_config
 from quad_envs.task.control import ACTION_SIZE, make_actuation, make_actuation_parts, sanitize_action
 from quad_envs.runtimes.pools import flyable_pool
@@ -109,9 +109,9 @@ class TrajectoryTable(NamedTuple):
 
     @classmethod
     def from_entries(cls, entries: Sequence[str], min_width: int = 0) -> "TrajectoryTable":
-        trajs = [trajectory_data.load(e) for e in entries]
+        trajs = [dataset.load(e) for e in entries]
         if not trajs:  # procedural only: one placeholder row
-            trajs = [trajectory_data.Trajectory(PROCEDURAL, np.zeros((2, 3)))]
+            trajs = [dataset.Trajectory(PROCEDURAL, np.zeros((2, 3)))]
         width = max([len(t.points) for t in trajs] + [min_width])
         pts = np.stack([np.concatenate([t.points, np.repeat(t.points[-1:], width - len(t.points), 0)]) for t in trajs])
         arc = np.stack([path_table(p, xp=np)[1] for p in pts])
@@ -148,7 +148,7 @@ class MjxQuadTrack:
         self.mjx_model, self._data0 = put_physics_model(self.model, mjx_impl, mjx_jacobian)
         pool, self.skipped_trajectories = flyable_pool(trajectories, self.config.task)
         # entries: the dataset rows of the table; procedural paths get the id after them.
-        self.entries, self._procedural_fraction = trajectory_data.split_pool(pool)
+        self.entries, self._procedural_fraction = dataset.split_pool(pool)
         self.table = TrajectoryTable.from_entries(self.entries, max_points() if self._procedural_fraction else 0)
         if self._procedural_fraction:
             self.table = self.table._replace(names=(self.table.names if self.entries else ()) + (PROCEDURAL,))

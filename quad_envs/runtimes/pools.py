@@ -6,7 +6,7 @@ import os
 import warnings
 from typing import Sequence
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.task.config import TaskConfig
 from quad_envs.task.tracking import unflyable_reason
 
@@ -40,7 +40,7 @@ def check_seed(seed) -> int | None:
     return seed
 
 
-def check_flyable(trajectory: trajectory_data.Trajectory, task: TaskConfig) -> trajectory_data.Trajectory:
+def check_flyable(trajectory: dataset.Trajectory, task: TaskConfig) -> dataset.Trajectory:
     """The trajectory, or a ValueError saying why the task's rules make it unflyable."""
     reason = unflyable_reason(trajectory.points, task)
     if reason is not None:
@@ -57,18 +57,18 @@ def flyable_pool(spec: str | Sequence[str] | None, task: TaskConfig) -> tuple[li
     with a warning. An empty pool is refused.
     """
     items = [spec] if spec is None or isinstance(spec, (str, os.PathLike)) else list(spec)
-    items = [trajectory_data.path_spec(i) if isinstance(i, os.PathLike) else i for i in items]
-    items = [part for item in items for part in (trajectory_data.mix_parts(item) if isinstance(item, str) else [item])]
+    items = [dataset.path_spec(i) if isinstance(i, os.PathLike) else i for i in items]
+    items = [part for item in items for part in (dataset.mix_parts(item) if isinstance(item, str) else [item])]
     entries: list[str] = []
     skipped: dict[str, str] = {}
     for item in items:
-        resolved = trajectory_data.resolve_trajectories(item)
+        resolved = dataset.resolve_trajectories(item)
         explicit = len(resolved) == 1 and resolved[0] == item
         for entry in resolved:
-            if entry == trajectory_data.PROCEDURAL:  # drawn at reset, flyable by construction
+            if entry == dataset.PROCEDURAL:  # drawn at reset, flyable by construction
                 entries.append(entry)
                 continue
-            trajectory = trajectory_data.load(entry)
+            trajectory = dataset.load(entry)
             reason = unflyable_reason(trajectory.points, task)
             if reason is None:
                 entries.append(entry)
