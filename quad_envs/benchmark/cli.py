@@ -5,7 +5,7 @@ import argparse
 import sys
 import warnings
 from typing import Sequence
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs._cli import OneLineParser
 from quad_envs.benchmark.results import PROG
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs, policy_vehicle
@@ -17,6 +17,7 @@ from quad_envs._files import write_json as write_json_file
 from quad_envs.benchmark.variants import (agility_markdown, agility_rows, agility_summary, parse_speeds, plot_agility,
                                          robustness_markdown)
 from quad_envs.benchmark.provenance import benchmark_meta
+from quad_envs.benchmark.leaderboard import main as tables_main
 
 def _int_at_least(lo: int):
     """An argparse type: an integer >= lo, refused at parse time with a one-line message."""
@@ -35,11 +36,8 @@ DEFAULT_SPEEDS = "1,2,3,4,5,6"
 """``--speeds`` of the timed mode when not given (m/s)."""
 
 
-_Parser = OneLineParser  # errors in one line, no usage block
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(  # errors in one line, no usage block
         prog=PROG,
         description="Evaluate a policy on QuadTrack trajectories (CPU MuJoCo env) and compare with the "
                     "reference report's Table II. Prints a markdown table.",
@@ -112,8 +110,8 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
             for name, reason in skipped.items():
                 print(f"{PROG}: note: left out {name}: {reason}", file=sys.stderr)
     for f in files:
-        trajectory_data.read_csv(f)  # FileNotFoundError / ValueError with the line at fault
-        specs.append(trajectory_data.path_spec(f))  # a file, whatever its name
+        dataset.read_csv(f)  # FileNotFoundError / ValueError with the line at fault
+        specs.append(dataset.path_spec(f))  # a file, whatever its name
     if not specs:
         raise ValueError("no trajectories selected (--trajectories none and no --trajectory-file)")
     return specs
@@ -127,8 +125,6 @@ SUBCOMMANDS = ("compare", "leaderboard")
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in SUBCOMMANDS:
-        from quad_envs.benchmark.leaderboard import main as tables_main
-
         return tables_main(argv)
     parser = build_parser()
     try:

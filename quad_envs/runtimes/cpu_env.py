@@ -20,7 +20,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.runtimes.pools import DR_RESET_OPTIONS, RESET_OPTIONS, check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
@@ -43,11 +43,12 @@ _BAD_STATE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, m
 class QuadTrackEnv(gym.Env):
     """Follow a 3D waypoint trajectory with a quadrotor (the Crazyflie by default).
 
-    Args:
-        trajectory: fix one trajectory (dataset name or CSV path) for every episode.
-        trajectories: otherwise the pool to draw from at each reset: a tag ("all",
+    Args (keywords only; the runtimes take them in one order: ``trajectories``, ``trajectory``,
+    ``config``, then the rest):
+        trajectories: the pool to draw from at each reset: a tag ("all",
             "common", "train", "held_out", a family), a name, a path, ``"procedural"`` (a new
             random path each reset), a mix such as ``"train+procedural"``, or a list.
+        trajectory: instead, fix one trajectory (dataset name or CSV path) for every episode.
         config: an :class:`EnvConfig`; keyword overrides (see
             :func:`quad_envs.task.config.make_config`) change parts of it: ``action_mode`` ("ctbr",
             "rotor_thrust", "body_torque"), ``reward_variant`` ("report", "reference_code",
@@ -63,10 +64,10 @@ class QuadTrackEnv(gym.Env):
 
     def __init__(
         self,
-        trajectory: str | None = None,
-        trajectories: str | Sequence[str] | None = "all",
-        config: EnvConfig | None = None,
         *,
+        trajectories: str | Sequence[str] | None = "all",
+        trajectory: str | None = None,
+        config: EnvConfig | None = None,
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -101,11 +102,11 @@ class QuadTrackEnv(gym.Env):
         self._warnings = tuple(self.data.warning[w] for w in _BAD_STATE_WARNINGS)  # live views
 
         task = self.config.task
-        self._fixed = check_flyable(trajectory_data.load(trajectory), task) if trajectory is not None else None
+        self._fixed = check_flyable(dataset.load(trajectory), task) if trajectory is not None else None
         # Fails at construction on a bad name or file, or an unflyable trajectory named on its own.
         self._pool, self.skipped_trajectories = ([trajectory], {}) if self._fixed is not None else \
             flyable_pool(trajectories, task)
-        self._pool, self._procedural_fraction = trajectory_data.split_pool(self._pool)
+        self._pool, self._procedural_fraction = dataset.split_pool(self._pool)
         self._layout = ObsLayout.from_task(task)
 
         self.observation_space, self.action_space = spaces(self.config)
@@ -124,7 +125,7 @@ class QuadTrackEnv(gym.Env):
         super().reset(seed=seed)
         options = check_reset_options(options, RESET_OPTIONS + (DR_RESET_OPTIONS if self._dr is not None else ()))
         if "trajectory" in options and options["trajectory"] is not None:
-            self.trajectory = check_flyable(trajectory_data.load(options["trajectory"]), self.config.task)
+            self.trajectory = check_flyable(dataset.load(options["trajectory"]), self.config.task)
         elif self._fixed is not None:
             self.trajectory = self._fixed
         else:
@@ -177,12 +178,12 @@ class QuadTrackEnv(gym.Env):
         self._point_list = self._points.tolist()
         self._n_points = len(self._point_list)
 
-    def _draw_trajectory(self) -> "trajectory_data.Trajectory":
+    def _draw_trajectory(self) -> "dataset.Trajectory":
         rng = self.np_random
         if self._procedural_fraction and (not self._pool or rng.uniform() < self._procedural_fraction):
             points, family = draw_procedural(rng)
-            return trajectory_data.Trajectory(PROCEDURAL, points, ("procedural", family))
-        return trajectory_data.load(self._pool[rng.integers(len(self._pool))])
+            return dataset.Trajectory(PROCEDURAL, points, ("procedural", family))
+        return dataset.load(self._pool[rng.integers(len(self._pool))])
 
     def _noisy(self, obs: list) -> list:
         normals = self.np_random.standard_normal(dr.N_DR_NORMALS).tolist()
@@ -243,14 +244,9 @@ class QuadTrackEnv(gym.Env):
             q, v = qpos.tolist(), qvel.tolist()
             state = state_from_qpos_qvel(q, v)
         self._dr_state = dr_state
-        w0, w1, w2, w3 = self._warnings  # as _mujoco_warned(), inline
+        w0, w1, w2, w3 = self._warnings  # MuJoCo flagged a bad state this episode (mj_resetData clears them)
         # A sum is finite only if every entry is (MuJoCo resets past 1e10, far from overflow).
         return state, math.isfinite(sum(q) + sum(v)) and not (w0.number or w1.number or w2.number or w3.number)
-
-    def _mujoco_warned(self) -> bool:
-        """MuJoCo flagged the state as bad this episode (mj_resetData clears the counters)."""
-        w0, w1, w2, w3 = self._warnings
-        return bool(w0.number or w1.number or w2.number or w3.number)
 
     def state(self) -> QuadState:
         """A copy of the rigid-body state (never a view into MjData)."""

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quad_envs import dataset as trajectory_data
+from quad_envs import dataset
 from quad_envs.runtimes.mjx_env import BatchState, MjxQuadTrack, batched
 from quad_envs.runtimes.pools import check_flyable, check_reset_options, check_seed
 from quad_envs.task.config import EnvConfig, check_int
@@ -35,6 +35,7 @@ class MjxBatch:
     def __init__(
         self,
         num_envs: int,
+        *,
         trajectories: str | Sequence[str] | None = "all",
         trajectory: str | None = None,
         config: EnvConfig | None = None,
@@ -42,7 +43,7 @@ class MjxBatch:
         **overrides,
     ):
         self.num_envs = check_int("num_envs", num_envs, 1)
-        self.env = MjxQuadTrack([trajectory] if trajectory is not None else trajectories, config, **overrides)
+        self.env = MjxQuadTrack([trajectory] if trajectory is not None else trajectories, config=config, **overrides)
         self.config = self.env.config
         self.term_names = tuple(sorted(term_names(self.config)))
         self._pool_env = self.env
@@ -59,11 +60,11 @@ class MjxBatch:
             if trajectory is None:
                 env, fixed = self._pool_env, None
             else:
-                check_flyable(trajectory_data.load(trajectory), self.config.task)  # a bad name or file says so
+                check_flyable(dataset.load(trajectory), self.config.task)  # a bad name or file says so
                 if trajectory in self._pool_env.entries:
                     env, fixed = self._pool_env, self._pool_env.entries.index(trajectory)
                 else:  # a trajectory outside the pool: its own table (compiles once more)
-                    env, fixed = MjxQuadTrack([trajectory], self.config), 0
+                    env, fixed = MjxQuadTrack([trajectory], config=self.config), 0
             reset, step = batched(env, fixed)
             self._compiled[trajectory] = (env, reset, jax.jit(lambda b, a: self._pack(step(b, a), b.env.random_start)))
         env, reset, packed = self._compiled[trajectory]

@@ -202,6 +202,136 @@ class RewardConfig:
         return FrozenScales({**REWARD_SCALES[self.variant], **(self.scales or {})})
 
 
+def speed_range(reference_speed) -> tuple[float, float]:
+    """(lo, hi) of a speed or a range; clear errors for bad values."""
+    value = reference_speed
+    pair = tuple(value) if not isinstance(value, str) and np.ndim(value) == 1 else (value, value)
+    if len(pair) != 2 or not all(isinstance(v, (int, float, np.integer, np.floating))
+                                 and not isinstance(v, (bool, np.bool_)) for v in pair):
+        raise ValueError(f"reference_speed must be a number (m/s) or a (lo, hi) pair of numbers, got {value!r}")
+    lo, hi = pair
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo <= 0 or hi <= 0:
+        raise ValueError(f"reference_speed must be positive m/s, got {reference_speed!r}")
+    if lo > hi:
+        raise ValueError(f"reference_speed range is inverted: ({lo}, {hi})")
+    return float(lo), float(hi)
+
+
+# ------------------------------------------------------------------ domain randomisation
+# (its physics: quad_envs.task.randomization)
+MIN_SCALE = 1e-3
+"""Smallest mass, inertia and thrust scale (a scale of 0 divides by zero in the physics)."""
+MAX_ACTION_DELAY = 100
+"""Largest action delay, in policy steps (1 s at the 100 Hz policy rate): the queue is allocated
+per env (N x delay x 4 numbers in the MJX batch); a real link delays by a few steps."""
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _range(name, value, lo_bound=0.0):
+    if isinstance(value, (str, bytes)) or np.ndim(value) != 1 or len(value) != 2 or not all(map(_is_number, value)):
+        raise ValueError(f"domain randomisation {name} must be a (lo, hi) pair of numbers, got {value!r}")
+    lo, hi = value
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"domain randomisation {name} must be finite, got {value}")
+    if lo > hi:
+        raise ValueError(f"domain randomisation {name} range is inverted: ({lo}, {hi})")
+    if lo < lo_bound:
+        raise ValueError(f"domain randomisation {name} must be >= {lo_bound}, got {value}")
+
+
+@dataclass(frozen=True)
+class DRConfig:
+    """Ranges (lo, hi) drawn uniformly once per episode; the defaults are nominal (no effect)."""
+
+    mass_scale: tuple[float, float] = (1.0, 1.0)
+    inertia_scale: tuple[float, float] = (1.0, 1.0)
+    thrust_scale: tuple[float, float] = (1.0, 1.0)
+    """Scale on the thrust every rotor delivers (so on the 0.15 N maximum)."""
+    drag_scale: tuple[float, float] = (1.0, 1.0)
+    motor_tau: tuple[float, float] = (0.0, 0.0)
+    """First-order motor time constant (s); 0 is the instant rotor of the reference."""
+    action_delay: tuple[int, int] = (0, 0)
+    """Policy steps between an action and its effect (integers)."""
+    obs_noise_pos: float = 0.0
+    obs_noise_vel: float = 0.0
+    obs_noise_att: float = 0.0
+    obs_noise_rate: float = 0.0
+    """Std of Gaussian noise on the observed position (m), velocity (m/s), quaternion entries
+    and body rates (rad/s), drawn at every step."""
+    wind_force: tuple[float, float] = (0.0, 0.0)
+    """Magnitude (N) of a constant external force of random direction."""
+    push_force: tuple[float, float] = (0.0, 0.0)
+    """Magnitude (N) of a push of random direction at a random step."""
+    push_steps: int = 20
+    """Duration of the push (policy steps)."""
+    push_window: tuple[int, int] = (100, 800)
+    """Policy steps between which the push starts."""
+
+    def __post_init__(self):
+        for name in ("mass_scale", "inertia_scale", "thrust_scale"):
+            _range(name, getattr(self, name), MIN_SCALE)
+        for name in ("drag_scale", "motor_tau", "action_delay", "wind_force", "push_force", "push_window"):
+            _range(name, getattr(self, name))
+        for name in ("obs_noise_pos", "obs_noise_vel", "obs_noise_att", "obs_noise_rate", "push_steps"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"domain randomisation {name} must be >= 0, got {getattr(self, name)}")
+        if any(int(v) != v for v in self.action_delay):
+            raise ValueError(f"domain randomisation action_delay must be whole steps, got {self.action_delay}")
+        if self.action_delay[1] > MAX_ACTION_DELAY:
+            raise ValueError(f"domain randomisation action_delay must be at most {MAX_ACTION_DELAY} policy steps "
+                             f"(1 s), got {self.action_delay}")
+
+    def check_episode(self, max_steps: int) -> None:
+        """Refuse a draw that cannot act within an episode of ``max_steps`` policy steps: a delay
+        of max_steps or more (no action would ever act), or a push window reaching beyond the
+        episode (a push drawn there never happens). The env applies it to a DRConfig given as
+        such; the presets' push window (100-800) is kept for shorter episodes, which see no push
+        when the drawn start lies beyond them (``info["dr_push_start"]``)."""
+        if self.action_delay[1] >= max_steps:
+            raise ValueError(f"domain randomisation action_delay {self.action_delay} must stay below max_steps = "
+                             f"{max_steps}: no action would ever act")
+        if self.push_force[1] > 0 and self.push_window[1] > max_steps:
+            raise ValueError(f"domain randomisation push_window {self.push_window} reaches beyond the episode "
+                             f"(max_steps = {max_steps}): a push drawn there never happens")
+
+    def is_nominal(self) -> bool:
+        return self == DRConfig(push_steps=self.push_steps, push_window=self.push_window)
+
+    @property
+    def max_delay(self) -> int:
+        return int(self.action_delay[1])
+
+
+DR_PRESETS = {
+    # What a universal policy trains on: moderate spread around the Crazyflie.
+    "train": DRConfig(mass_scale=(0.9, 1.1), inertia_scale=(0.9, 1.1), thrust_scale=(0.95, 1.05),
+                      drag_scale=(0.5, 2.0), motor_tau=(0.0, 0.02), action_delay=(0, 1),
+                      obs_noise_pos=0.002, obs_noise_vel=0.01, obs_noise_att=0.005, obs_noise_rate=0.02,
+                      wind_force=(0.0, 0.03), push_force=(0.0, 0.1)),
+    # Wider on purpose: robustness beyond what was trained.
+    "eval": DRConfig(mass_scale=(0.8, 1.2), inertia_scale=(0.8, 1.2), thrust_scale=(0.9, 1.1),
+                     drag_scale=(0.0, 3.0), motor_tau=(0.0, 0.03), action_delay=(0, 2),
+                     obs_noise_pos=0.005, obs_noise_vel=0.02, obs_noise_att=0.01, obs_noise_rate=0.05,
+                     wind_force=(0.0, 0.06), push_force=(0.0, 0.3)),
+}
+
+
+def resolve_dr(value) -> DRConfig | None:
+    """None, "train", "eval" or a DRConfig -> a DRConfig (None when off or nominal)."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value not in DR_PRESETS:
+            raise ValueError(f"domain_randomization must be None, {sorted(DR_PRESETS)} or a DRConfig, got {value!r}")
+        value = DR_PRESETS[value]
+    if not isinstance(value, DRConfig):
+        raise ValueError(f"domain_randomization must be None, {sorted(DR_PRESETS)} or a DRConfig, got {value!r}")
+    return None if value.is_nominal() else value
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     action_mode: str = "ctbr"
@@ -210,7 +340,7 @@ class EnvConfig:
     task: TaskConfig = field(default_factory=TaskConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     domain_randomization: object = None
-    """None, "train", "eval" or a :class:`quad_envs.task.randomization.DRConfig`."""
+    """None, "train", "eval" or a :class:`DRConfig`."""
     vehicle: str = "crazyflie"
     """The quadrotor flown: a built-in name ("crazyflie", "hummingbird", "racer"; see
     :data:`quad_envs.task.model.VEHICLES`) or the path of a user's MJCF in the convention of
@@ -218,9 +348,6 @@ class EnvConfig:
     an env loads it."""
 
     def __post_init__(self):
-        from quad_envs.task.randomization import DRConfig, resolve_dr
-        from quad_envs.task.timed import speed_range
-
         if not isinstance(self.vehicle, str) or not self.vehicle:
             raise ValueError(f"vehicle must be a built-in name or the path of an MJCF file, got {self.vehicle!r}")
 
@@ -261,75 +388,75 @@ class EnvConfig:
             raise ValueError(f"reset_noise must be a number in [0, {MAX_RESET_NOISE}] (m), got {noise!r}")
 
 
-def make_config(
-    config: EnvConfig | None = None,
-    *,
-    action_mode: str | None = None,
-    reward_variant: str | None = None,
-    reward_scales: Mapping[str, float] | None = None,
-    corridor_mode: str | None = None,
-    max_steps: int | None = None,
-    n_targets: int | None = None,
-    reset_noise: float | None = None,
-    observe_previous_target: bool | None = None,
-    end_on_completion: bool | None = None,
-    random_start: float | None = None,
-    random_start_speed: float | None = None,
-    stall_steps: int | None = None,
-    capture_radius: float | None = None,
-    domain_randomization=False,
-    reference_mode: str | None = None,
-    reference_speed=None,
-    reference_accel: float | None = None,
-    observe_reference_mode: bool | None = None,
-    vehicle=None,
-) -> EnvConfig:
-    """An EnvConfig from a base config and the env constructors' keyword shortcuts.
+def _keep(name, value):
+    return value
+
+
+def _at_least(lo: int):
+    return lambda name, value: check_int(name, value, lo)
+
+
+def _speed(name, value):
+    return tuple(value) if np.ndim(value) == 1 else value  # speed_range refuses what is neither a number nor a pair
+
+
+CONFIG_SHORTCUTS = {
+    # keyword: (the part of EnvConfig it sets, None for EnvConfig itself; its check / conversion)
+    "action_mode": (None, _keep),
+    "max_steps": ("timing", _at_least(1)),
+    "n_targets": ("task", _at_least(1)),
+    "reset_noise": ("task", lambda name, value: float(value)),
+    "observe_previous_target": ("task", check_bool),
+    "end_on_completion": ("task", check_bool),
+    "random_start": ("task", _keep),
+    "random_start_speed": ("task", _keep),
+    "stall_steps": ("task", _at_least(0)),
+    "capture_radius": ("task", _keep),
+    "corridor_mode": ("task", _keep),
+    "reference_mode": ("task", _keep),
+    "reference_speed": ("task", _speed),
+    "reference_accel": ("task", _keep),
+    "observe_reference_mode": ("task", check_bool),
+    "vehicle": (None, lambda name, value: str(value)),  # a pathlib.Path becomes its text
+}
+"""The keyword shortcuts of :func:`make_config` (and of the env constructors): each sets the
+field of its name; None keeps the base config's value."""
+
+
+def make_config(config: EnvConfig | None = None, *, reward_variant: str | None = None,
+                reward_scales: Mapping[str, float] | None = None, domain_randomization=False,
+                **shortcuts) -> EnvConfig:
+    """An EnvConfig from a base config and the env constructors' keyword shortcuts
+    (:data:`CONFIG_SHORTCUTS`; None keeps the base's value).
 
     ``reward_variant`` keeps the base config's custom scales (refused if the new variant lacks
     one of their terms); ``reward_scales`` overrides weights term by term (see RewardConfig).
+    ``domain_randomization`` None switches it off; left out, the base's is kept.
     """
+    unknown = next((k for k in shortcuts if k not in CONFIG_SHORTCUTS), None)
+    if unknown is not None:
+        raise TypeError(f"make_config() got an unexpected keyword argument {unknown!r}")
+
+    def changes(part) -> dict:
+        return {k: check(k, shortcuts[k]) for k, (where, check) in CONFIG_SHORTCUTS.items()
+                if where == part and shortcuts.get(k) is not None}
+
     cfg = config or EnvConfig()
-    if action_mode is not None:
-        cfg = dataclasses.replace(cfg, action_mode=action_mode)
+    own = changes(None)
+    if "action_mode" in own:
+        cfg = dataclasses.replace(cfg, action_mode=own["action_mode"])
     if reward_variant is not None or reward_scales is not None:
         variant = cfg.reward.variant if reward_variant is None else reward_variant
         scales = {**(cfg.reward.scales or {}), **(reward_scales or {})} or None
         cfg = dataclasses.replace(cfg, reward=RewardConfig(variant=variant, scales=scales))
-    if max_steps is not None:
-        cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, max_steps=check_int("max_steps", max_steps, 1)))
-    task_changes = {}
-    if n_targets is not None:
-        task_changes["n_targets"] = check_int("n_targets", n_targets, 1)
-    if reset_noise is not None:
-        task_changes["reset_noise"] = float(reset_noise)
-    if observe_previous_target is not None:
-        task_changes["observe_previous_target"] = check_bool("observe_previous_target", observe_previous_target)
-    if end_on_completion is not None:
-        task_changes["end_on_completion"] = check_bool("end_on_completion", end_on_completion)
-    if random_start is not None:
-        task_changes["random_start"] = random_start
-    if random_start_speed is not None:
-        task_changes["random_start_speed"] = random_start_speed
-    if stall_steps is not None:
-        task_changes["stall_steps"] = check_int("stall_steps", stall_steps, 0)
-    if capture_radius is not None:
-        task_changes["capture_radius"] = capture_radius
-    if corridor_mode is not None:
-        task_changes["corridor_mode"] = corridor_mode
-    if reference_mode is not None:
-        task_changes["reference_mode"] = reference_mode
-    if reference_speed is not None:
-        task_changes["reference_speed"] = tuple(reference_speed) if np.ndim(reference_speed) == 1 \
-            else reference_speed  # speed_range refuses what is neither a number nor a pair
-    if reference_accel is not None:
-        task_changes["reference_accel"] = reference_accel
-    if observe_reference_mode is not None:
-        task_changes["observe_reference_mode"] = check_bool("observe_reference_mode", observe_reference_mode)
-    if vehicle is not None:
-        cfg = dataclasses.replace(cfg, vehicle=str(vehicle))  # a pathlib.Path becomes its text
-    if domain_randomization is not False:  # None switches it off
+    timing = changes("timing")
+    if timing:
+        cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, **timing))
+    task = changes("task")
+    if "vehicle" in own:
+        cfg = dataclasses.replace(cfg, vehicle=own["vehicle"])
+    if domain_randomization is not False:
         cfg = dataclasses.replace(cfg, domain_randomization=domain_randomization)
-    if task_changes:
-        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task_changes))
+    if task:
+        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **task))
     return cfg

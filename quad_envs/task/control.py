@@ -23,7 +23,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from quad_envs.task.config import ControllerConfig, EnvConfig
-from quad_envs.task.model import N_ROTORS, QuadState, VehicleParams
+from quad_envs.task.model import N_ROTORS, QuadState, VehicleParams, default_vehicle, load_model
 from quad_envs.task.xp import namespace, parts
 
 ACTION_SIZE = 4
@@ -168,8 +168,6 @@ class CTBRController:
 
     @classmethod
     def from_model(cls, model=None, config: ControllerConfig | None = None) -> "CTBRController":
-        from quad_envs.task.model import load_model
-
         return cls(VehicleParams.from_model(model or load_model()), config or ControllerConfig())
 
     def __post_init__(self):
@@ -197,15 +195,6 @@ class CTBRController:
         torque = rate_control_parts(rate_des, ang_vel, self._inertia, self._kp, self._gyro)
         return mix_airmode_parts(torque, thrust, self._mixer_inv, self._f_max, xp=xp)
 
-    def command(self, action):
-        """Array form of :meth:`command_parts`: (..., 4) -> ((..., 3) rates, (...) thrust)."""
-        rate_des, thrust = self.command_parts(parts(action))
-        return namespace(action).stack(rate_des, axis=-1), thrust
-
-    def thrusts_for(self, rate_des, thrust, ang_vel, *, xp):
-        """Array form of :meth:`thrusts_for_parts`."""
-        return xp.stack(self.thrusts_for_parts(parts(rate_des), thrust, parts(ang_vel), xp=xp), axis=-1)
-
     def rotor_thrusts(self, action, ang_vel):
         """Convenience for outside callers: the namespace is taken from the inputs."""
         xp = namespace(action, ang_vel)
@@ -222,8 +211,6 @@ def body_wrench_limits(config: EnvConfig, vehicle: VehicleParams) -> tuple[float
     """The ``body_torque`` mode's (torque N m, thrust N) at an action of 1: the config's limits,
     given for the default vehicle (the reference code's Crazyflie), times the vehicle's mean
     principal inertia and mass over the default's (exactly the config's on the default)."""
-    from quad_envs.task.model import default_vehicle
-
     ref = default_vehicle()
     tau, thrust = float(config.controller.body_torque_limit), float(config.controller.body_thrust_limit)
     j_ratio = float(np.mean(vehicle.inertia)) / float(np.mean(ref.inertia))
