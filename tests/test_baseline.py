@@ -280,7 +280,7 @@ def test_bench_flies_baseline_timed_in_both_modes(tmp_path):
     assert main(["--policy", "baseline_timed", "--trajectories", "line_x", "--reference-mode", "timed",
                  "--speeds", "1", "--json", str(tmp_path / "t.json"), "--quiet"]) == 0
     row = json.loads((tmp_path / "t.json").read_text())["results_by_speed"]["1"][0]
-    assert row["completed"] and row["mean_cm"] < 3.0
+    assert row["completed"] and row["schedule_error_mean_cm"] < 3.0
     for policy in ("baseline", "baseline_timed"):
         assert main(["--policy", policy, "--trajectories", "line_x", "--json", str(tmp_path / f"{policy}.json"),
                      "--quiet"]) == 0
@@ -313,7 +313,9 @@ def test_tilt_is_capped_by_the_thrust_limit():
     env.reset(seed=0)
     tilts = []
     for _ in range(60):
-        obs, *_ = env.step(weak(far))
+        obs, _, terminated, truncated, _ = env.step(weak(far))
+        if terminated or truncated:  # it races off the corridor: the tilt so far is what counts
+            break
         z = quat_to_rotmat(np.asarray(env.state().quat), xp=np)[:, 2]
         tilts.append(np.degrees(np.arccos(z[2])))
         far = make_obs([[3.0, 0, 0], [6.0, 0, 0], [9.0, 0, 0]], quat=env.state().quat, vel=(0, 0, 0),

@@ -157,9 +157,13 @@ def test_a_valid_user_mjcf_flies_like_the_built_in_it_copies(tmp_path):
     for vehicle in ("racer", str(mine)):
         env = QuadTrackEnv(trajectory="line_x", vehicle=vehicle)
         obs, _ = env.reset(seed=1)
+        flown = []
         for _ in range(30):
-            obs, *_ = env.step(np.array([0.1, -0.1, 0.0, 0.0]))
-        runs.append(obs)
+            obs, _, terminated, truncated, _ = env.step(np.array([0.1, -0.1, 0.0, 0.0]))
+            flown.append(obs)
+            if terminated or truncated:
+                break
+        runs.append(np.array(flown))
     np.testing.assert_array_equal(*runs)
 
 
@@ -378,6 +382,7 @@ def test_the_agility_table_marks_what_is_beyond_each_vehicles_limit(capsys):
                            "--max-steps", "30", "--vehicle", vehicle]) == 0
         tables[vehicle] = capsys.readouterr().out
     sin = {v: next(line for line in t.splitlines() if line.startswith("| sin |")) for v, t in tables.items()}
-    assert sin["crazyflie"].endswith(" * |") and not sin["racer"].endswith(" * |")  # sin 8t at 2 m/s: 14 % over
-    assert "| within the limit | 1/2 |" in tables["crazyflie"] and "| within the limit | 2/2 |" in tables["racer"]
+    # each cell ends with the share of the path within the vehicle's limit; sin 8t at 2 m/s: 14 % over on the Crazyflie
+    assert sin["crazyflie"].endswith("; 86%) |") and sin["racer"].endswith("; 100%) |")
+    assert "of the 1 feasible pairs" in tables["crazyflie"] and "of the 2 feasible pairs" in tables["racer"]
     assert "19.1 m/s^2" in tables["crazyflie"] and "44.2 m/s^2" in tables["racer"]

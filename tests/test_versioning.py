@@ -239,7 +239,7 @@ def test_compare_tabulates_a_timed_result_per_speed(capsys):
     data = json.loads(timed.read_text())
     assert [r.split(" | ")[0] for r in rows] == [f"| {timed} at {s} m/s" for s in data["results_by_speed"]]
     for row, (speed, speed_rows) in zip(rows, data["results_by_speed"].items()):
-        mean = sum(r["mean_cm"] for r in speed_rows) / len(speed_rows)
+        mean = sum(r["schedule_error_mean_cm"] for r in speed_rows) / len(speed_rows)  # the schedule error
         assert f"| {len(speed_rows)} (" in row and f"| {mean:.2f} | n/m |" in row
 
 
@@ -297,8 +297,9 @@ def test_leaderboard_procedural_column_reads_an_optional_procedural_json(tmp_pat
     column = header.split(" | ").index("procedural-100 (completion, error cm)")
     if not (entries / "baseline" / "procedural.json").exists():
         assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "n/m"
-    fake = json.loads((entries / "baseline" / "common.json").read_text())
-    fake["rows"] = [dict(fake["rows"][0], name=f"procedural_{k:04d}") for k in range(100)]
+    (entries / "baseline" / "procedural.json").unlink(missing_ok=True)
+    assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "n/m"
+    fake = json.loads((ENTRIES / "baseline" / "procedural.json").read_text())  # the measured one, summary edited
     fake["summary"] = dict(fake["summary"], completion_rate=0.37, mean_cm=1.234)
     (entries / "baseline" / "procedural.json").write_text(json.dumps(fake))
     assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "37%, 1.23"

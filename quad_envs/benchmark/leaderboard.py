@@ -84,12 +84,15 @@ def load_result(path) -> dict[str, Any]:
 
 def _summaries(label: str, data: Mapping) -> list[tuple[str, Mapping, list]]:
     """(row label, summary, rows): the file's, or one per speed of a timed file (its summary the
-    means of the speed's rows; a timed result is not compared with Table II)."""
+    means of the speed's rows, its error the schedule error; a timed result is not compared with
+    Table II)."""
+    from quad_envs.benchmark.variants import schedule_error
+
     if not is_timed(data):
         return [(label, data["summary"], data["rows"])]
     out = []
     for speed, rows in data["results_by_speed"].items():
-        errors = [r.get("mean_cm") for r in rows]
+        errors = [schedule_error(r) for r in rows]
         out.append((f"{label} at {speed} m/s", {
             "n_trajectories": len(rows),
             "mean_cm": None if None in errors else sum(errors) / len(errors),
