@@ -297,6 +297,10 @@ def test_leaderboard_procedural_column_reads_an_optional_procedural_json(tmp_pat
     column = header.split(" | ").index("procedural-100 (completion, error cm)")
     if not (entries / "baseline" / "procedural.json").exists():
         assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "n/m"
+    entry_file = entries / "baseline" / "entry.json"
+    entry = json.loads(entry_file.read_text())
+    entry["results"].pop("procedural", None)  # the optional file is then read when present
+    entry_file.write_text(json.dumps(entry))
     (entries / "baseline" / "procedural.json").unlink(missing_ok=True)
     assert row(leaderboard.leaderboard_markdown(entries)).split(" | ")[column] == "n/m"
     fake = json.loads((ENTRIES / "baseline" / "procedural.json").read_text())  # the measured one, summary edited
