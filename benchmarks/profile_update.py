@@ -25,18 +25,9 @@ import numpy as np  # noqa: E402
 from quad_envs.agents.jax_learner import make_learner  # noqa: E402
 from quad_envs.agents.ppo_jax import gae  # noqa: E402
 from quad_envs.benchmark.provenance import hardware as host_hardware  # noqa: E402
+from profile_mjx import timed as best_time  # noqa: E402  (this folder: the best of repeated timed calls)
 
 PRECISIONS = ("default", "tensorfloat32", "bfloat16", "float32")
-
-
-def best_time(fn, *args, repeats: int) -> float:
-    jax.block_until_ready(fn(*args))
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def flat_params(params) -> np.ndarray:
