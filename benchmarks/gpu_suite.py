@@ -62,8 +62,8 @@ def _stages(small: bool, out: Path, ttq_budget: float = 120.0, warp: bool = Fals
     stages.append(("update", [py, str(BENCH / "profile_update.py"), "--num-envs", "64" if small else "65536",
                               "--repeats", "1" if small else "3", "--json", str(out / "update.json")]
                    + (["--mini-batches", "8", "--precisions", "default", "bfloat16"] if small else []), 240))
-    train_sizes = [("sb3", "64", "mjx"), ("jax", "64", "mjx")] if small else [
-        ("sb3", "4096", "mjx"), ("jax", "4096", "mjx"), ("jax", "16384", "mjx"), ("jax", "65536", "mjx")]
+    train_sizes = [("sb3", "64", "jax"), ("jax", "64", "jax")] if small else [  # (learner, envs, MJX implementation)
+        ("sb3", "4096", "jax"), ("jax", "4096", "jax"), ("jax", "16384", "jax"), ("jax", "65536", "jax")]
     if warp and not small:
         train_sizes.append(("jax", "65536", "warp"))
     for learner, n, impl in train_sizes:
