@@ -138,8 +138,11 @@ def test_mjx_physics_matches_cpu_mujoco_after_one_step(impl):
         np.testing.assert_allclose(np.asarray(dx.qvel), data.qvel, atol=1e-4)
 
 
-def test_hand_written_rigid_body_matches_mujoco():
-    model = load_model()
+@pytest.mark.parametrize("vehicle_name, max_force, max_torque",
+                         [("crazyflie", 0.01, 1e-3), ("hummingbird", 0.3, 0.3), ("racer", 0.3, 0.3)])
+def test_hand_written_rigid_body_matches_mujoco(vehicle_name, max_force, max_torque):
+    """The recipe's physics="rigid_body" (quad_envs.task.rigid_body) against mj_step, on each built-in vehicle."""
+    model = load_model(vehicle=vehicle_name)
     vehicle = VehicleParams.from_model(model)
     rng = np.random.default_rng(1)
     for _ in range(5):
@@ -147,7 +150,8 @@ def test_hand_written_rigid_body_matches_mujoco():
         q = rng.normal(size=4)
         data.qpos[:] = np.concatenate([rng.uniform(-1, 1, 3), q / np.linalg.norm(q)])
         data.qvel[:] = rng.uniform(-3, 3, 6)
-        ctrl, force, torque = rng.uniform(0, vehicle.f_max, 4), rng.uniform(-0.01, 0.01, 3), rng.uniform(-1e-3, 1e-3, 3)
+        ctrl = rng.uniform(0, vehicle.f_max, 4)
+        force, torque = rng.uniform(-max_force, max_force, 3), rng.uniform(-max_torque, max_torque, 3)
         data.ctrl[:] = ctrl
         data.xfrc_applied[1] = np.concatenate([force, torque])
         qpos, qvel = rigid_body_step(data.qpos.copy(), data.qvel.copy(), ctrl, np.concatenate([force, torque]), vehicle,

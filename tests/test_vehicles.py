@@ -241,29 +241,6 @@ def test_cpu_and_mjx_agree_on_each_built_in_vehicle(vehicle):
 
 
 @pytest.mark.parametrize("vehicle", BUILT_IN[1:])
-def test_the_hand_written_rigid_body_step_matches_mujoco_on_each_vehicle(vehicle):
-    """The recipe's physics="rigid_body" (quad_envs.task.rigid_body) against mj_step, as tests/test_mjx.py."""
-    import mujoco
-
-    from quad_envs.task.rigid_body import rigid_body_step
-
-    model = load_model(vehicle=vehicle)
-    v = VehicleParams.from_model(model)
-    rng = np.random.default_rng(1)
-    for _ in range(5):
-        data = mujoco.MjData(model)
-        q = rng.normal(size=4)
-        data.qpos[:] = np.concatenate([rng.uniform(-1, 1, 3), q / np.linalg.norm(q)])
-        data.qvel[:] = rng.uniform(-3, 3, 6)
-        ctrl, xfrc = rng.uniform(0, v.f_max, 4), rng.uniform(-0.3, 0.3, 6)
-        data.ctrl[:], data.xfrc_applied[1] = ctrl, xfrc
-        qpos, qvel = rigid_body_step(data.qpos.copy(), data.qvel.copy(), ctrl, xfrc, v, model.opt.timestep, xp=np)
-        mujoco.mj_step(model, data)
-        np.testing.assert_allclose(qvel, data.qvel, atol=1e-9)
-        np.testing.assert_allclose(qpos, data.qpos, atol=1e-9)
-
-
-@pytest.mark.parametrize("vehicle", BUILT_IN[1:])
 def test_gymnasium_and_sb3_checkers_are_clean_on_each_vehicle(vehicle):
     from gymnasium.utils.env_checker import check_env
 
