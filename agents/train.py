@@ -147,8 +147,9 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
             parser.error("--mjx-impl warp steps the MJX batch; it needs --backend mjx")
         from quad_envs.runtimes.mjx_env import warp_problem
 
-        if warp_problem():
-            parser.error(f"--mjx-impl warp: {warp_problem()}")
+        problem = warp_problem()
+        if problem:
+            parser.error(f"--mjx-impl warp: {problem}")
     if opts.timed_fraction > 0 and opts.learner != "jax":
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
     if 0 < opts.timed_fraction and round(opts.timed_fraction * opts.num_envs) < 1:  # 1: timed only

@@ -99,8 +99,9 @@ def main(argv=None):
     args = p.parse_args(argv)
     if any(n < 1 for n in args.num_envs) or args.steps < 1:
         p.error("--num-envs and --steps must be positive")
-    if "warp" in args.mjx_impl and warp_problem():
-        p.error(f"--mjx-impl warp: {warp_problem()}")
+    problem = warp_problem() if "warp" in args.mjx_impl else None
+    if problem:
+        p.error(f"--mjx-impl warp: {problem}")
 
     dev = jax.devices()[0]
     result = {"device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}", "jax": jax.__version__,

@@ -25,6 +25,8 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from quad_envs.runtimes.mjx_env import MJX_IMPLS  # noqa: E402
+
 
 SB3_SPLIT = ("setup_s", "first_env_step_s", "env_step_s", "policy_inference_s", "learner_update_s", "checkpoint_s",
              "wall_s")
@@ -79,7 +81,7 @@ def main(argv=None) -> int:
     p.add_argument("--n-steps", type=int, default=16, help="rollout length per env (default: 16, Table I)")
     p.add_argument("--preset", choices=("reference", "reference_script", "recipe"), default="reference",
                    help="quadtrack-train preset for both learners (default: reference, Table I)")
-    p.add_argument("--mjx-impl", choices=("jax", "warp"), default="jax", help="MJX implementation (default: jax)")
+    p.add_argument("--mjx-impl", choices=MJX_IMPLS, default="jax", help="MJX implementation (default: jax)")
     p.add_argument("--devices", type=int, default=None, help="JAX devices for the JAX learner (default: all)")
     p.add_argument("--trajectories", default="train", help="trajectory spec (default: train)")
     p.add_argument("--json", type=Path, default=None, help="write the results here as JSON")

@@ -59,11 +59,11 @@ def batch_breakdown(env: MjxQuadTrack, n: int, inner: int) -> dict:
     b = reset(jax.random.PRNGKey(0), n)
     hover = jnp.asarray(CTBRController(env.vehicle, env.config.controller).hover_action(), jnp.float32)
     acts = hover + 0.05 * jax.random.normal(jax.random.PRNGKey(1), (n, 4))
-    m, d0, body = env.mjx_model, env._data0, env.vehicle.body_id
-    ctrl0 = jnp.broadcast_to(jnp.full(4, env.vehicle.hover_thrust / 4, jnp.float32), (n, 4))
+    m, d0 = env.mjx_model, env._data0
+    ctrl = jnp.full(4, env.vehicle.hover_thrust / 4, jnp.float32)
     n_sub = env.config.timing.n_substeps
 
-    def scan(f, x):
+    def scan(f):
         return jax.jit(lambda x: jax.lax.scan(lambda c, _: (f(c), None), x, None, length=inner)[0])
 
     def task_only(s):
@@ -76,7 +76,7 @@ def batch_breakdown(env: MjxQuadTrack, n: int, inner: int) -> dict:
         qpos, qvel = qv
         for _ in range(n_sub):
             xfrc = jnp.zeros((env.model.nbody, 6))
-            d = mjx.step(m, d0.replace(qpos=qpos, qvel=qvel, ctrl=ctrl0[0], xfrc_applied=xfrc))
+            d = mjx.step(m, d0.replace(qpos=qpos, qvel=qvel, ctrl=ctrl, xfrc_applied=xfrc))
             qpos, qvel = d.qpos, d.qvel
         return qpos, qvel
 
@@ -85,20 +85,17 @@ def batch_breakdown(env: MjxQuadTrack, n: int, inner: int) -> dict:
             d = mjx.step(m, d)
         return d
 
-    a = acts
-    parts = {
-        "batch step": scan(lambda b: step(b, a), b),
-        "env step (no auto-reset)": scan(lambda s: jax.vmap(env.step)(s, a), b.env),
-        "physics (CTBR, wrench, mjx.step)": scan(lambda qv: jax.vmap(env.physics)(*qv, a), (b.env.qpos, b.env.qvel)),
-        "mjx.step, Data rebuilt per substep": scan(jax.vmap(rebuild_step), (b.env.qpos, b.env.qvel)),
-        "mjx.step, Data carried": scan(jax.vmap(carry_step), jax.vmap(lambda q, v: d0.replace(qpos=q, qvel=v, ctrl=ctrl0[0]))(
-            b.env.qpos, b.env.qvel)),
-        "task step alone (targets, reward, observation)": scan(jax.vmap(task_only), b.env),
+    qv = (b.env.qpos, b.env.qvel)
+    carried0 = jax.vmap(lambda q, v: d0.replace(qpos=q, qvel=v, ctrl=ctrl))(*qv)
+    parts = {  # name: (function scanned over `inner` steps, its starting value)
+        "batch step": (lambda b: step(b, acts), b),
+        "env step (no auto-reset)": (lambda s: jax.vmap(env.step)(s, acts), b.env),
+        "physics (CTBR, wrench, mjx.step)": (lambda qv: jax.vmap(env.physics)(*qv, acts), qv),
+        "mjx.step, Data rebuilt per substep": (jax.vmap(rebuild_step), qv),
+        "mjx.step, Data carried": (jax.vmap(carry_step), carried0),
+        "task step alone (targets, reward, observation)": (jax.vmap(task_only), b.env),
     }
-    x0 = {"batch step": b, "env step (no auto-reset)": b.env, "task step alone (targets, reward, observation)": b.env,
-          "physics (CTBR, wrench, mjx.step)": (b.env.qpos, b.env.qvel), "mjx.step, Data rebuilt per substep": (b.env.qpos, b.env.qvel)}
-    x0["mjx.step, Data carried"] = jax.vmap(lambda q, v: d0.replace(qpos=q, qvel=v, ctrl=ctrl0[0]))(b.env.qpos, b.env.qvel)
-    ns = {k: 1e9 * timed(f, x0[k], repeats=3) / (n * inner) for k, f in parts.items()}
+    ns = {k: 1e9 * timed(scan(f), x0, repeats=3) / (n * inner) for k, (f, x0) in parts.items()}
     rebuilt, carried = ns["mjx.step, Data rebuilt per substep"], ns["mjx.step, Data carried"]
     costs = {
         "auto-reset": ns["batch step"] - ns["env step (no auto-reset)"],

@@ -22,7 +22,7 @@ import mujoco  # noqa: E402
 import quad_envs  # noqa: E402, F401
 from quad_envs.task.control import CTBRController  # noqa: E402
 from quad_envs.runtimes.cpu_env import QuadTrackEnv  # noqa: E402
-from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched, mjx, put_physics_model, warp_problem  # noqa: E402
+from quad_envs.runtimes.mjx_env import MJX_IMPLS, MjxQuadTrack, batched, mjx, put_physics_model, warp_problem  # noqa: E402
 from quad_envs.task.model import VehicleParams, load_model  # noqa: E402
 from quad_envs.task.rigid_body import rigid_body_step  # noqa: E402
 from quad_envs.task.tracking import APPROACH_EPS  # noqa: E402
@@ -41,7 +41,8 @@ GATE_RESOLUTION = 1e-5
 MAX_STEPS = 100  # short episodes: 300 steps cross two episode boundaries
 
 
-WARP_SKIP = pytest.mark.skipif(warp_problem() is not None, reason=f"MJX Warp cannot run here: {warp_problem()}")
+WARP_PROBLEM = warp_problem()
+WARP_SKIP = pytest.mark.skipif(WARP_PROBLEM is not None, reason=f"MJX Warp cannot run here: {WARP_PROBLEM}")
 IMPLS = [pytest.param(("jax", "sparse"), id="jax-sparse"), pytest.param(("jax", "dense"), id="jax-dense"),
          pytest.param(("warp", "sparse"), id="warp", marks=WARP_SKIP)]
 
@@ -54,6 +55,14 @@ def mjx_env():
 @pytest.fixture(scope="module")
 def warp_env():
     return MjxQuadTrack(["circle"], max_steps=MAX_STEPS, mjx_impl="warp")
+
+
+def test_quadtrack_train_offers_every_mjx_implementation():
+    """agents/options.py spells the choices out (it imports no JAX); they must be the env's."""
+    from quad_envs.agents.options import build_train_parser
+
+    (action,) = [a for a in build_train_parser()._actions if "--mjx-impl" in a.option_strings]
+    assert tuple(action.choices) == MJX_IMPLS
 
 
 @WARP_SKIP
