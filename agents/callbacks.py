@@ -123,6 +123,22 @@ class KLAdaptiveLR(BaseCallback):
         return True
 
 
+class LinearLR(BaseCallback):
+    """Before each PPO update, the ``linear`` schedule's rate (:meth:`TrainOptions.learning_rate_at`)."""
+
+    def __init__(self, opts):
+        super().__init__()
+        self.opts = opts
+        self.t_start = time.perf_counter()
+
+    def _on_rollout_end(self) -> None:
+        set_learning_rate(self.model, self.opts.learning_rate_at(self.model.num_timesteps,
+                                                                 time.perf_counter() - self.t_start))
+
+    def _on_step(self) -> bool:
+        return True
+
+
 class CriticWarmup(BaseCallback):
     """Keep the actor frozen for the PPO updates that follow rollouts ending at or before
     ``steps`` env steps in all; only the value network learns from them."""

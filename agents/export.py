@@ -31,7 +31,7 @@ from typing import Any, Sequence
 from quad_envs._cli import OneLineParser
 from quad_envs.agents.nets import activation_name
 from quad_envs.agents.options import PROG, TrainOptions
-from quad_envs.agents.run_folder import (CHECKPOINT, JAX_CHECKPOINT, POLICY, RUN_INFO, RunFolderError, read_json, read_verified,
+from quad_envs.agents.run_folder import (SB3_CHECKPOINT, JAX_CHECKPOINT, POLICY, RUN_INFO, RunFolderError, read_json, read_verified,
                                          trusted_model_files)
 from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON
 from quad_envs.task.model import DEFAULT_VEHICLE, vehicle_record
@@ -181,7 +181,7 @@ def policy_of_checkpoint(checkpoint: Path, vecnormalize: Path | None = None, tru
     from stable_baselines3 import PPO
 
     checkpoint = Path(checkpoint)
-    zip_path = checkpoint / CHECKPOINT if checkpoint.is_dir() else checkpoint
+    zip_path = checkpoint / SB3_CHECKPOINT if checkpoint.is_dir() else checkpoint
     folder = zip_path.parent
     info, vn_path = trusted_model_files(zip_path, vecnormalize, trust_checkpoint)
     digests = (info or {}).get("sha256") or {}
@@ -250,14 +250,14 @@ def _run_onnx_export(args, parser) -> int:
     source = args.checkpoint
     folder = source if source.is_dir() else source.parent
     try:
-        if source.suffix == ".npz" or (source.is_dir() and not (source / CHECKPOINT).is_file()
+        if source.suffix == ".npz" or (source.is_dir() and not (source / SB3_CHECKPOINT).is_file()
                                        and (source / POLICY).is_file()):
             path = source / POLICY if source.is_dir() else source
             if not path.is_file():
                 parser.error(f"policy file not found: {path}")
             policy = load_policy(path)
         else:
-            zip_path = source / CHECKPOINT if source.is_dir() else source
+            zip_path = source / SB3_CHECKPOINT if source.is_dir() else source
             if not zip_path.is_file():
                 parser.error(f"checkpoint not found: {zip_path} (nor a {POLICY} beside it)")
             policy = policy_of_checkpoint(zip_path, args.vecnormalize, args.trust_checkpoint)
@@ -278,7 +278,7 @@ def run_export(argv: Sequence[str]) -> int:
     if args.out is not None and args.out.suffix != ".npz":
         parser.error(f"--out must end in .npz, got {args.out}")
     jax_folder = args.checkpoint if args.checkpoint.name == JAX_CHECKPOINT else args.checkpoint / JAX_CHECKPOINT
-    if jax_folder.is_file() and not (jax_folder.parent / CHECKPOINT).is_file():  # a JAX learner's run folder
+    if jax_folder.is_file() and not (jax_folder.parent / SB3_CHECKPOINT).is_file():  # a JAX learner's run folder
         if args.vecnormalize is not None:
             parser.error("--vecnormalize is for SB3 checkpoints; a JAX checkpoint holds its statistics")
         from quad_envs.agents.jax_learner import CheckpointError, export_run
@@ -294,7 +294,7 @@ def run_export(argv: Sequence[str]) -> int:
 
 
 def _export_sb3(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Path:
-    zip_path = args.checkpoint / CHECKPOINT if args.checkpoint.is_dir() else args.checkpoint
+    zip_path = args.checkpoint / SB3_CHECKPOINT if args.checkpoint.is_dir() else args.checkpoint
     if not zip_path.is_file():
         parser.error(f"checkpoint not found: {zip_path}")
     if args.vecnormalize is not None and not args.vecnormalize.is_file():

@@ -9,8 +9,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from quad_envs._cli import OneLineParser
-from quad_envs.agents.options import (PROG, comma_list, layer_sizes, nonneg_float, nonneg_int, positive_float,
+from quad_envs._cli import OneLineParser, comma_items
+from quad_envs.agents.options import (PROG, layer_sizes, nonneg_float, nonneg_int, positive_float,
                                       positive_int, trajectory_spec)
 from quad_envs.benchmark.policy_file import ACTIVATIONS
 
@@ -84,7 +84,7 @@ def run_imitate(argv: Sequence[str]) -> int:
     except (ValueError, FileNotFoundError, OSError, KeyError) as exc:
         parser.error(f"--trajectories {args.trajectories!r}: {exc}".splitlines()[0])
     try:
-        betas = [float(b) for b in comma_list(args.betas)]
+        betas = [float(b) for b in comma_items(args.betas)]
     except ValueError:
         betas = []
     if not betas or not all(0.0 <= b <= 1.0 for b in betas):

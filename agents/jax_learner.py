@@ -13,12 +13,10 @@ and its parameters are finite.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import json
 import math
 import os
-import platform
 import signal
 import sys
 import threading
@@ -30,40 +28,26 @@ import jax.numpy as jnp
 import numpy as np
 
 from quad_envs._files import atomic_write, sha256_file, write_json
-from quad_envs.agents.ppo_jax import PPO, PPOSettings, Runner, to_policy
-from quad_envs.agents.options import DEFAULT_TIMED_SPEEDS
-from quad_envs.agents.run_folder import (JAX_CHECKPOINT, JAX_LATEST, POLICY, RUN_INFO, RunFolderError, now, read_json,
-                                         read_verified, resume_checkpoint, verify_checkpoint, versions,
+from quad_envs.agents.options import TrainOptions
+from quad_envs.agents.ppo_jax import PPO, Runner, check_settings, to_policy, with_learning_rate
+from quad_envs.agents.run_folder import (JAX_CHECKPOINT, JAX_LATEST, POLICY, RUN_INFO, RunFolderError, hardware, now,
+                                         read_json, read_verified, resume_checkpoint, verify_checkpoint, versions,
                                          write_checkpoint)
 from quad_envs.task.model import vehicle_record
 
-CHECKPOINT = JAX_CHECKPOINT
 PROGRESS = "progress.csv"
-ENV_KEYS = ("action_mode", "reward_variant", "reset_noise", "random_start", "random_start_speed", "stall_steps",
-            "capture_radius",
-            "observe_previous_target", "end_on_completion",
-            "n_targets", "max_steps", "domain_randomization", "vehicle")
-"""Options passed to the env when present (None keeps the env default)."""
 
 
 class CheckpointError(ValueError):
     """A checkpoint that is missing, damaged or does not fit the run's settings."""
 
 
-def _get(options, name, default=None):
-    if isinstance(options, dict):
-        v = options.get(name, default)
-    else:
-        v = getattr(options, name, default)
-    return default if v is None else v
-
-
-def options_dict(options) -> dict:
-    if hasattr(options, "record"):  # TrainOptions
-        return options.record()
-    if dataclasses.is_dataclass(options):
-        return dataclasses.asdict(options)
-    return dict(options) if isinstance(options, dict) else dict(vars(options))
+def _options(options) -> TrainOptions:
+    """The training options, which must be a :class:`TrainOptions` (``preset_options(...)`` builds them)."""
+    if not isinstance(options, TrainOptions):
+        raise TypeError(f"the JAX learner takes TrainOptions (see quad_envs.agents.options.preset_options), "
+                        f"got {type(options).__name__}")
+    return options
 
 
 # ------------------------------------------------------------------ building
@@ -72,36 +56,34 @@ def make_learner(options, devices: int | None = None):
     device mesh over ``devices`` local devices (all by default)."""
     from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched, mixed_batched
 
-    settings = PPOSettings.from_options(options)
-    env_kwargs = {k: _get(options, k) for k in ENV_KEYS if _get(options, k) is not None}
-    if _get(options, "reward_scales"):  # ((term, weight), ...) or a mapping
-        env_kwargs["reward_scales"] = dict(_get(options, "reward_scales"))
-    trajectories = _get(options, "trajectory_names") or _get(options, "trajectories", "train")
-    physics = dict(physics=_get(options, "physics", "mjx"), mjx_impl=_get(options, "mjx_impl", "jax"))
-    timed_fraction = float(_get(options, "timed_fraction", 0.0))
-    if timed_fraction > 0:  # a share of the batch flies the timed reference; the observation says which
-        n_timed = round(timed_fraction * settings.num_envs)
+    s = _options(options)
+    check_settings(s)
+    env_kwargs = {k: v for k, v in s.env_kwargs().items() if v is not None}
+    physics = dict(physics=s.physics, mjx_impl=s.mjx_impl)
+    trajectories = s.trajectory_names or s.trajectories
+    if s.timed_fraction > 0:  # a share of the batch flies the timed reference; the observation says which
+        n_timed = round(s.timed_fraction * s.num_envs)
         env = MjxQuadTrack(trajectories, **physics, observe_reference_mode=True, **env_kwargs)
         timed_kwargs = dict(env_kwargs, random_start=0.0, stall_steps=0)
         timed = MjxQuadTrack(trajectories, **physics, observe_reference_mode=True, reference_mode="timed",
-                             reference_speed=tuple(_get(options, "timed_speeds", DEFAULT_TIMED_SPEEDS)), **timed_kwargs)
-        reset_fn, step_fn = mixed_batched([(env, settings.num_envs - n_timed), (timed, n_timed)])
-        if n_timed == settings.num_envs:
+                             reference_speed=tuple(s.timed_speeds), **timed_kwargs)
+        reset_fn, step_fn = mixed_batched([(env, s.num_envs - n_timed), (timed, n_timed)])
+        if n_timed == s.num_envs:
             env = timed
     else:
         env = MjxQuadTrack(trajectories, **physics, **env_kwargs)
         reset_fn, step_fn = batched(env)
-    n_dev = devices or _get(options, "devices") or len(jax.local_devices())
+    n_dev = devices or s.devices or len(jax.local_devices())
     if n_dev > len(jax.local_devices()):
         raise ValueError(f"--devices {n_dev}: only {len(jax.local_devices())} local JAX devices")
-    if settings.num_envs % n_dev:
-        raise ValueError(f"num_envs ({settings.num_envs}) must be divisible by the device count ({n_dev})")
+    if s.num_envs % n_dev:
+        raise ValueError(f"num_envs ({s.num_envs}) must be divisible by the device count ({n_dev})")
     mesh = None
     if n_dev > 1:
         from jax.sharding import Mesh
 
         mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("data",))
-    return PPO(env, settings, step_fn, reset_fn, mesh), env
+    return PPO(env, s, step_fn, reset_fn, mesh), env
 
 
 # ------------------------------------------------------------------ checkpoints
@@ -177,24 +159,15 @@ def verified_checkpoint(out: Path, trust: bool = False, previous: bool = False) 
 def load_verified(out: Path, info: dict, template, trust: bool, steps_per_update: int) -> Runner:
     """The runner of the verified checkpoint ``info``, whose update count must be the one the info records."""
     digest = None if trust else (info.get("sha256") or {}).get("state")
-    runner = load_checkpoint(out / CHECKPOINT, template, digest)
+    runner = load_checkpoint(out / JAX_CHECKPOINT, template, digest)
     update = int(runner.update)
     if update * steps_per_update != info["num_timesteps"]:
-        raise CheckpointError(f"{out / CHECKPOINT} holds update {update} ({update * steps_per_update:,} env steps), "
+        raise CheckpointError(f"{out / JAX_CHECKPOINT} holds update {update} ({update * steps_per_update:,} env steps), "
                               f"but {out / JAX_LATEST.info} records {info['num_timesteps']:,} steps; refusing to load it")
     return runner
 
 
 # ------------------------------------------------------------------ run bookkeeping
-def hardware() -> dict:
-    """The JAX devices and the host (the SB3 learner's record asks torch; this one does not)."""
-    devs = jax.local_devices()
-    from quad_envs.benchmark.provenance import hardware as host
-
-    return {"platform": devs[0].platform, "devices": [getattr(d, "device_kind", str(d)) for d in devs],
-            "cpu_count": os.cpu_count(), "machine": platform.machine(), "node": platform.node(), "host": host()}
-
-
 class _Logger:
     """progress.csv and TensorBoard scalars (TensorBoard when torch's writer is importable)."""
 
@@ -234,17 +207,15 @@ class _Logger:
 
 
 # ------------------------------------------------------------------ the policy file
-def policy_meta(options, env, env_steps: int, out: Path) -> dict:
-    meta = {"env": {k: _get(options, k) for k in ENV_KEYS + ("trajectories",)},
+def policy_meta(options: TrainOptions, env, env_steps: int, out: Path) -> dict:
+    """The policy file's ``meta``: the env it flies (as built) and where it came from."""
+    config = env.config
+    meta = {"env": dict(options.env_kwargs(), trajectories=options.trajectories, n_targets=config.task.n_targets,
+                        action_mode=config.action_mode, observe_previous_target=config.task.observe_previous_target,
+                        observe_reference_mode=config.task.observe_reference_mode, vehicle=config.vehicle,
+                        vehicle_sha256=vehicle_record(config.vehicle)["sha256"],
+                        timed_fraction=float(options.timed_fraction), timed_speeds=list(options.timed_speeds)),
             "source": {"learner": "jax", "run": str(out), "env_steps": int(env_steps)}}
-    meta["env"]["n_targets"] = env.config.task.n_targets
-    meta["env"]["action_mode"] = env.config.action_mode
-    meta["env"]["observe_previous_target"] = env.config.task.observe_previous_target
-    meta["env"]["observe_reference_mode"] = env.config.task.observe_reference_mode
-    meta["env"]["vehicle"] = env.config.vehicle
-    meta["env"]["vehicle_sha256"] = vehicle_record(env.config.vehicle)["sha256"]
-    meta["env"]["timed_fraction"] = float(_get(options, "timed_fraction", 0.0))
-    meta["env"]["timed_speeds"] = list(_get(options, "timed_speeds", DEFAULT_TIMED_SPEEDS))
     return meta
 
 
@@ -252,8 +223,6 @@ def export_run(folder: str | os.PathLike, out: str | os.PathLike | None = None, 
     """Write the weights-only policy of the JAX run folder's latest checkpoint (verified as
     :func:`load_verified` does) to ``out`` (default: the folder's policy.npz); returns the file.
     CheckpointError if the folder's run.json or checkpoint does not serve."""
-    from quad_envs.agents.options import TrainOptions
-
     folder = Path(folder)
     try:
         run = read_json(folder / RUN_INFO)
@@ -301,22 +270,21 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
     from quad_envs.agents.console import ConsoleReport
 
     t_start = time.perf_counter()
+    options = _options(options)
     out = Path(out)
-    trust = bool(_get(options, "trust_checkpoint", False))
+    trust = options.trust_checkpoint
     if resume and checkpoint is None:
         checkpoint = verified_checkpoint(out, trust)
     ppo, env = make_learner(options)
     s = ppo.s
-    seed = int(_get(options, "seed", 0))
     steps_per_update = s.num_envs * s.n_steps
-    total_steps = int(_get(options, "total_steps", 2_000_000))
-    n_updates = max(1, math.ceil(total_steps / steps_per_update))
-    budget = _get(options, "time_budget")
-    ckpt_every = max(1, int(_get(options, "checkpoint_every", 200_000)) // steps_per_update)
-    log_every = max(1, int(_get(options, "log_every", 10)))
+    n_updates = max(1, math.ceil(s.total_steps / steps_per_update))
+    budget = s.time_budget
+    ckpt_every = max(1, s.checkpoint_every // steps_per_update)
+    log_every = s.log_every
 
     out.mkdir(parents=True, exist_ok=True)
-    runner = ppo.init(jax.random.PRNGKey(seed))
+    runner = ppo.init(jax.random.PRNGKey(s.seed))
     if resume:
         runner = load_verified(out, checkpoint, runner, trust, steps_per_update)
         trim_progress(out / PROGRESS, int(runner.update) * steps_per_update)
@@ -335,17 +303,17 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
     run["segments"] = segments + [segment]
     n_dev = 1 if ppo.mesh is None else int(ppo.mesh.devices.size)
     devs = jax.local_devices()
-    run.update(learner="jax", status="running", command=segment["command"], options=options_dict(options),
-               settings=dataclasses.asdict(s), versions=versions(), hardware=hardware(),
+    run.update(learner="jax", status="running", command=segment["command"], options=options.record(),
+               versions=versions(), hardware=hardware(),
                env_steps=start_update * steps_per_update)
     write_json(out / RUN_INFO, run)  # from now on the folder resumes (once a checkpoint is written)
 
     rollout = jax.jit(ppo.rollout, donate_argnums=0)
     update = jax.jit(ppo.update, donate_argnums=0)
-    logger = _Logger(out, bool(_get(options, "tensorboard", True)))
+    logger = _Logger(out, s.tensorboard)
     report = ConsoleReport(out, "jax", f"{devs[0].platform} x{n_dev}", start_update * steps_per_update,
-                           n_updates * steps_per_update, budget, _get(options, "progress_bar"), resume,
-                           detail=f"physics {_get(options, 'physics', 'mjx')}, {s.num_envs} envs")
+                           n_updates * steps_per_update, budget, s.progress_bar, resume,
+                           detail=f"physics {s.physics}, {s.num_envs} envs")
     report.start()
     split = {"setup_s": time.perf_counter() - t_start, "compile_s": 0.0, "rollout_s": 0.0, "update_s": 0.0,
              "checkpoint_s": 0.0, "log_s": 0.0}
@@ -406,6 +374,9 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
             runner, traj, last_value, roll = rollout(runner)
             jax.block_until_ready(last_value)
             t1 = time.perf_counter()
+            if s.lr_schedule == "linear":
+                runner = with_learning_rate(runner, s.learning_rate_at(int(runner.update) * steps_per_update,
+                                                                       t1 - t_start))
             runner, upd = update(runner, traj, last_value)
             jax.block_until_ready(runner.params)
             t2 = time.perf_counter()

@@ -7,6 +7,15 @@ help from the field itself, and the presets are the field values that :data:`PRE
 
 Fields whose default is ``None`` are resolved when a run starts (see their docstrings and
 :func:`quad_envs.agents.train.resolve_options`); the resolved options are what run.json records.
+Both learners read the resolved ``TrainOptions`` itself (no copy of its fields), and
+:meth:`TrainOptions.env_kwargs` is the one map from options to env keywords.
+
+Why the field defaults are Table I (``--preset reference``) and not the recipe that
+``quadtrack-train`` runs: a field added later must default to "off" (the behaviour before it
+existed), so that :meth:`TrainOptions.from_record` reads an older run.json as it ran; the recipe
+is the named set of changes :data:`PRESETS` holds. Why not tyro: the presets and ``--resume``
+need to know which options were given (argparse's ``SUPPRESS`` defaults give exactly that), and
+every parse error must be one line (``OneLineParser``).
 """
 
 from __future__ import annotations
@@ -20,9 +29,9 @@ import textwrap
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Mapping, Sequence
 
-from quad_envs._cli import OneLineParser
+from quad_envs._cli import OneLineParser, comma_items
 from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
-from quad_envs.task.config import TaskConfig
+from quad_envs.task.config import CONFIG_SHORTCUTS, TaskConfig
 from quad_envs.task.randomization import DR_PRESETS
 
 PROG = "quadtrack-train"
@@ -87,8 +96,12 @@ def unit_float(text: str) -> float:
 
 
 def comma_list(text: str) -> list[str]:
-    """The non-empty, stripped items of a comma-separated list (the one parser of comma specs)."""
-    return [item.strip() for item in str(text).split(",") if item.strip()]
+    """The items of a comma-separated option (:func:`quad_envs._cli.comma_items`: an empty item is
+    refused)."""
+    try:
+        return comma_items(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 DEFAULT_TIMED_SPEEDS = (0.5, 4.0)
@@ -110,7 +123,7 @@ def speed_range_text(text: str) -> tuple[float, float]:
 
 def layer_sizes(text: str) -> tuple[int, ...]:
     try:
-        sizes = tuple(int(s) for s in comma_list(text))
+        sizes = tuple(int(s) for s in comma_items(text))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated layer widths like 128,256,128, got {text!r}") from None
     if not sizes or min(sizes) < 1:
@@ -137,7 +150,7 @@ def reward_scales(text: str) -> tuple[tuple[str, float], ...]:
 
 def trajectory_spec(text: str) -> str | list[str]:
     """A ``--trajectories`` text as :func:`quad_envs.dataset.resolve_trajectories` takes it."""
-    return comma_list(text) if "," in text else text
+    return comma_items(text) if "," in text else text
 
 
 def _opt(default, group: str, *, type: Callable | None = None, choices: Sequence | None = None,
@@ -151,6 +164,7 @@ def _opt(default, group: str, *, type: Callable | None = None, choices: Sequence
 
 PPO = "PPO (each overrides the preset)"  # a group of options
 LEARNERS = ("sb3", "jax")
+LR_SCHEDULES = ("constant", "kl_adaptive", "linear")
 BACKENDS = ("auto", "mjx", "cpu")
 MJX_DEFAULT_ENVS = 1000
 CPU_MAX_DEFAULT_ENVS = 8
@@ -258,8 +272,9 @@ class TrainOptions:
     """GAE lambda"""
     learning_rate: float = _opt(3e-4, PPO, type=positive_float, metavar="LR")
     """Adam learning rate"""
-    lr_schedule: str = _opt("constant", PPO, choices=("constant", "kl_adaptive"))
-    """constant, or skrl-style KL-adaptive after each update"""
+    lr_schedule: str = _opt("constant", PPO, choices=LR_SCHEDULES)
+    """constant; kl_adaptive: skrl-style, after each update; linear: from --learning-rate down to 0 at the end
+    of the run (--total-steps or --time-budget, whichever comes first)"""
     kl_threshold: float = _opt(0.016, PPO, type=positive_float)
     """KL-adaptive target: lr / 1.5 above 2x, lr x 1.5 below 1/2 of it"""
     ent_coef: float = _opt(0.01, PPO, type=nonneg_float)
@@ -353,6 +368,22 @@ class TrainOptions:
             out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
 
+    def learning_rate_at(self, env_steps: int, elapsed_s: float) -> float:
+        """The ``linear`` schedule's rate after ``env_steps`` in all and ``elapsed_s`` of this
+        invocation: ``learning_rate`` times the share of the run left (by steps or by the time
+        budget, whichever is further on)."""
+        done = env_steps / self.total_steps
+        if self.time_budget is not None:
+            done = max(done, elapsed_s / self.time_budget)
+        return self.learning_rate * max(0.0, 1.0 - done)
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env keywords of these options (:data:`ENV_OPTIONS`), the same for both learners and
+        backends: what the env constructors and :func:`quad_envs.task.config.make_config` take."""
+        kwargs = {name: getattr(self, name) for name in ENV_OPTIONS}
+        kwargs["reward_scales"] = dict(self.reward_scales) if self.reward_scales else None
+        return kwargs
+
     @classmethod
     def from_record(cls, record: Mapping[str, Any]) -> "TrainOptions":
         """Options from a run.json ``options`` dict, also one written by an older version (fields it
@@ -369,6 +400,10 @@ def _tuples(value):
     """JSON lists back to the tuples the fields hold, nested ones too (reward_scales' pairs)."""
     return tuple(_tuples(v) for v in value) if isinstance(value, list) else value
 
+
+ENV_OPTIONS = tuple(f.name for f in fields(TrainOptions)
+                    if f.name in CONFIG_SHORTCUTS or f.name in ("reward_variant", "reward_scales", "domain_randomization"))
+"""The options that are env settings of the same name (the others configure the learner or the run)."""
 
 PRESETS: dict[str, dict[str, Any]] = {
     "reference": {},  # the defaults above are report Table I
@@ -484,6 +519,6 @@ def options_from_given(given: Mapping[str, Any]) -> TrainOptions:
     return preset_options(values.pop("preset", DEFAULT_PRESET), **values)
 
 
-__all__ = ["BACKENDS", "LEARNERS", "PRESETS", "RUN_CONTROL", "TrainOptions", "add_field_arguments",
+__all__ = ["BACKENDS", "ENV_OPTIONS", "LEARNERS", "PRESETS", "RUN_CONTROL", "TrainOptions", "add_field_arguments",
            "build_train_parser", "comma_list", "given_options", "layer_sizes", "options_from_given",
            "preset_options", "trajectory_spec"]

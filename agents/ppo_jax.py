@@ -20,7 +20,6 @@ Semantics (docs/training.md compares them with SB3's and skrl's):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
 import jax
@@ -29,66 +28,27 @@ import numpy as np
 import optax
 
 from quad_envs.agents.nets import JAX_ACTIVATIONS, jax_activation
-from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON, MLPPolicy
+from quad_envs.agents.options import LR_SCHEDULES, TrainOptions
+from quad_envs.benchmark.policy_file import OBS_EPSILON, MLPPolicy
 
 ACTIVATIONS = {name: jax_activation(name) for name in JAX_ACTIVATIONS}  # keyed by the policy file's names
-OBS_CLIP_DEFAULT, NORM_EPS = OBS_CLIP, OBS_EPSILON
+NORM_EPS = OBS_EPSILON
 KL_FACTOR, LR_FACTOR, MIN_LR, MAX_LR = 2.0, 1.5, 1e-6, 1e-2  # skrl's KLAdaptiveLR
 
 
-@dataclass(frozen=True)
-class PPOSettings:
-    """The PPO numbers the JAX learner reads from the training options (same names and
-    meanings as the SB3 learner's options; see agents/options.py)."""
-
-    num_envs: int
-    n_steps: int
-    gamma: float
-    gae_lambda: float
-    learning_rate: float
-    lr_schedule: str  # "constant" or "kl_adaptive"
-    kl_threshold: float
-    ent_coef: float
-    vf_coef: float
-    clip_range: float
-    clip_range_vf: float
-    n_epochs: int
-    mini_batches: int
-    max_grad_norm: float
-    target_kl: float | None
-    net_arch: tuple[int, ...]
-    activation: str
-    norm_obs: bool
-    norm_reward: bool
-    clip_obs: float
-    shared_trunk: bool
-    value_norm: bool
-    init_log_std: float | None
-
-    @classmethod
-    def from_options(cls, options: Any) -> "PPOSettings":
-        """The fields of ``options`` (TrainOptions, a namespace or a mapping); fields it lacks or
-        leaves None take :class:`quad_envs.agents.options.TrainOptions`' defaults, the one home of
-        every default (num_envs and n_steps: the MJX batch's)."""
-        from quad_envs.agents.options import MJX_DEFAULT_ENVS, REFERENCE_N_STEPS, TrainOptions
-
-        defaults = dict(TrainOptions().record(), num_envs=MJX_DEFAULT_ENVS, n_steps=REFERENCE_N_STEPS)
-        get = options.get if isinstance(options, dict) else (lambda k, d: getattr(options, k, d))
-        values = {}
-        for f in fields(cls):
-            v = get(f.name, None)
-            v = defaults.get(f.name) if v is None else v
-            values[f.name] = tuple(v) if f.name == "net_arch" else v
-        return cls(**values)
-
-    def __post_init__(self):
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
-        if self.lr_schedule not in ("constant", "kl_adaptive"):
-            raise ValueError(f"lr_schedule must be 'constant' or 'kl_adaptive', got {self.lr_schedule!r}")
-        if (self.num_envs * self.n_steps) % self.mini_batches:
-            raise ValueError(f"num_envs * n_steps ({self.num_envs * self.n_steps}) must be divisible by "
-                             f"mini_batches ({self.mini_batches})")
+def check_settings(s: TrainOptions) -> None:
+    """ValueError for options the learner cannot run: num_envs and n_steps unresolved, an
+    unknown activation or LR schedule, a batch that mini_batches does not split."""
+    if s.num_envs is None or s.n_steps is None:
+        raise ValueError("num_envs and n_steps must be set (quadtrack-train resolves them; pass them when calling "
+                         "the learner directly)")
+    if s.activation not in ACTIVATIONS:
+        raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {s.activation!r}")
+    if s.lr_schedule not in LR_SCHEDULES:
+        raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {s.lr_schedule!r}")
+    if (s.num_envs * s.n_steps) % s.mini_batches:
+        raise ValueError(f"num_envs * n_steps ({s.num_envs * s.n_steps}) must be divisible by "
+                         f"mini_batches ({s.mini_batches})")
 
 
 # ------------------------------------------------------------------ running statistics
@@ -127,7 +87,7 @@ def _mlp_init(key, sizes, gain=math.sqrt(2.0)):
     return [_dense(k, a, b, gain) for k, a, b in zip(keys, sizes[:-1], sizes[1:])]
 
 
-def init_params(key, obs_size: int, action_size: int, s: PPOSettings) -> dict:
+def init_params(key, obs_size: int, action_size: int, s: TrainOptions) -> dict:
     """SB3's initialisation: orthogonal, gain sqrt 2 for hidden layers, 0.01 for the action
     head, 1 for the value head; log std ``init_log_std`` (0 by default)."""
     k_pi, k_vf, k_pih, k_vfh = jax.random.split(key, 4)
@@ -148,7 +108,7 @@ def _forward(layers, x, act):
     return x
 
 
-def apply(params: dict, obs, s: PPOSettings):
+def apply(params: dict, obs, s: TrainOptions):
     """(action mean, value) for normalised observations."""
     act = ACTIVATIONS[s.activation]
     if s.shared_trunk:
@@ -170,7 +130,7 @@ def entropy(log_std):
     return (log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
 
 
-def to_policy(params: dict, obs_stats: RunningStats | None, s: PPOSettings, meta: dict) -> MLPPolicy:
+def to_policy(params: dict, obs_stats: RunningStats | None, s: TrainOptions, meta: dict) -> MLPPolicy:
     """The deterministic actor as a weights-only :class:`MLPPolicy` (weights as (out, in))."""
     layers = params["trunk"] if s.shared_trunk else params["pi"]
     layers = list(layers) + [params["pi_head"]]
@@ -206,13 +166,20 @@ class Transition(NamedTuple):
     done: jax.Array
 
 
-def make_optimizer(s: PPOSettings):
+def make_optimizer(s: TrainOptions):
     return optax.chain(optax.clip_by_global_norm(s.max_grad_norm),
                        optax.inject_hyperparams(optax.adam)(learning_rate=s.learning_rate, eps=1e-5))
 
 
 def _lr(opt_state):
     return opt_state[1].hyperparams["learning_rate"]
+
+
+def with_learning_rate(runner: "Runner", lr: float) -> "Runner":
+    """``runner`` with Adam's learning rate set to ``lr`` (on the devices it lives on)."""
+    old = _lr(runner.opt_state)
+    new = jax.device_put(jnp.asarray(lr, old.dtype), getattr(old, "sharding", None))
+    return runner._replace(opt_state=_with_lr(runner.opt_state, new))
 
 
 def _with_lr(opt_state, lr):
@@ -224,7 +191,8 @@ class PPO:
     """PPO over one MJX batch: ``init(key) -> Runner``, ``rollout(runner)`` and
     ``update(runner, traj, last_value)``; :meth:`iteration` does both."""
 
-    def __init__(self, env, settings: PPOSettings, step_fn, reset_fn, mesh=None):
+    def __init__(self, env, settings: TrainOptions, step_fn, reset_fn, mesh=None):
+        check_settings(settings)
         self.env, self.s = env, settings
         self.step_fn, self.reset_fn = step_fn, reset_fn
         self.mesh = mesh

@@ -24,7 +24,7 @@ from typing import Any, Callable
 
 from quad_envs._files import atomic_write, sha256_file, write_json
 
-CHECKPOINT = "checkpoint.zip"
+SB3_CHECKPOINT = "checkpoint.zip"
 VECNORMALIZE = "vecnormalize.pkl"
 CHECKPOINT_INFO = "checkpoint.json"
 RUN_INFO = "run.json"
@@ -63,7 +63,7 @@ class CheckpointFiles:
 
 
 JAX_CHECKPOINT = "jax_checkpoint.npz"
-LATEST = CheckpointFiles(CHECKPOINT_INFO, (("model", CHECKPOINT), ("vecnormalize", VECNORMALIZE)))
+LATEST = CheckpointFiles(CHECKPOINT_INFO, (("model", SB3_CHECKPOINT), ("vecnormalize", VECNORMALIZE)))
 PREVIOUS = CheckpointFiles("checkpoint.prev.json", (("model", "checkpoint.prev.zip"),
                                                     ("vecnormalize", "vecnormalize.prev.pkl")))
 JAX_LATEST = CheckpointFiles(CHECKPOINT_INFO, (("state", JAX_CHECKPOINT),), unpickled=False)
@@ -266,7 +266,7 @@ def trusted_model_files(zip_path: Path, vecnormalize: Path | None, trust: bool) 
     if files is None:
         if trust:
             return None, vn_path
-        raise RunFolderError(f"{zip_path} is not the checkpoint of a quadtrack-train run folder ({CHECKPOINT}); "
+        raise RunFolderError(f"{zip_path} is not the checkpoint of a quadtrack-train run folder ({SB3_CHECKPOINT}); "
                              "unpickling it can run code: pass --trust-checkpoint if you trust it")
     if trust:
         return verify_checkpoint(folder, files, trust=True, quiet=True), vn_path
@@ -316,27 +316,27 @@ def _git_commit(folder: Path) -> str | None:
         return None
 
 
-def hardware(device) -> dict[str, Any]:
-    import torch
+def hardware(torch_device=None) -> dict[str, Any]:
+    """The machine a run trains on, as run.json records it: the host (CPU model and cores), the
+    JAX devices when JAX is in use, and with ``torch_device`` torch's device and threads."""
+    from quad_envs.benchmark.provenance import hardware as host
 
-    info: dict[str, Any] = {
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "processor": platform.processor() or None,
-        "cpu_count": os.cpu_count(),
-        "torch_device": str(device),
-        "torch_threads": torch.get_num_threads(),
-        "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-    }
-    if "jax" in sys.modules:  # imported by the mjx backend or by --backend auto's GPU check
+    info: dict[str, Any] = {"host": host(), "platform": platform.platform(), "machine": platform.machine(),
+                            "node": platform.node(), "cpu_count": os.cpu_count()}
+    if "jax" in sys.modules:  # the JAX learner, the mjx backend or --backend auto's GPU check
         try:
             import jax
 
-            info["jax_devices"] = [str(d) for d in jax.devices()]
+            info["jax_devices"] = [f"{d.platform}:{getattr(d, 'device_kind', '')}" for d in jax.local_devices()]
         except Exception as exc:  # JAX without a usable backend
             info["jax_devices"] = f"unavailable ({type(exc).__name__})"
     else:
         info["jax_devices"] = "not initialised (cpu backend chosen explicitly)"
+    if torch_device is not None:
+        import torch
+
+        info.update(torch_device=str(torch_device), torch_threads=torch.get_num_threads(),
+                    gpu=torch.cuda.get_device_name(0) if torch.cuda.is_available() else None)
     return info
 
 
@@ -344,8 +344,8 @@ def write_run_info(out: Path, run: dict) -> None:
     write_json(out / RUN_INFO, run)
 
 
-__all__ = ["CHECKPOINT", "CHECKPOINTS", "CHECKPOINT_INFO", "JAX_CHECKPOINT", "JAX_LATEST", "JAX_PREVIOUS", "LATEST",
-           "LOCK", "POLICY", "PREVIOUS", "RUN_INFO", "RunFolderError", "lock_run_folder", "new_run_problem",
+__all__ = ["CHECKPOINTS", "CHECKPOINT_INFO", "JAX_CHECKPOINT", "JAX_LATEST", "JAX_PREVIOUS", "LATEST",
+           "LOCK", "POLICY", "PREVIOUS", "RUN_INFO", "RunFolderError", "SB3_CHECKPOINT", "lock_run_folder", "new_run_problem",
            "VECNORMALIZE", "default_out", "has_checkpoint", "hardware", "now", "read_json", "read_verified",
            "resume_checkpoint", "trusted_model_files", "verify_checkpoint", "versions", "write_checkpoint",
            "write_run_info"]

@@ -16,22 +16,11 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from quad_envs.agents.options import DEFAULT_INIT_OBS_COUNT, PROG, TrainOptions
-from quad_envs.agents.run_folder import (CHECKPOINT, POLICY, RUN_INFO, RunFolderError, hardware, now, read_json, read_verified,
+from quad_envs.agents.run_folder import (SB3_CHECKPOINT, POLICY, RUN_INFO, RunFolderError, hardware, now, read_json, read_verified,
                                          versions, write_checkpoint, write_run_info)
 
 
 # ============================================================================ envs
-def env_options(opts: TrainOptions) -> dict:
-    """The env keywords of a run's options, the same for both backends."""
-    return dict(reward_variant=opts.reward_variant, action_mode=opts.action_mode, reset_noise=opts.reset_noise,
-                random_start=opts.random_start, random_start_speed=opts.random_start_speed,
-                stall_steps=opts.stall_steps, capture_radius=opts.capture_radius,
-                observe_previous_target=bool(opts.observe_previous_target),
-                end_on_completion=bool(opts.end_on_completion), domain_randomization=opts.domain_randomization,
-                vehicle=opts.vehicle,
-                **({"reward_scales": dict(opts.reward_scales)} if opts.reward_scales else {}))
-
-
 def make_cpu_env(trajectories: Sequence[str], env_kwargs: dict, in_subprocess: bool):
     """One Monitor-wrapped CPU env (runs inside the worker process)."""
     if in_subprocess:  # Ctrl-C / SIGTERM of the process group: the trainer stops cleanly and closes
@@ -51,13 +40,13 @@ def build_vec_env(opts: TrainOptions, seed: int):
         os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # before JAX initialises
         from quad_envs.runtimes.sb3_vec_env import make_sb3_vec_env
 
-        venv = make_sb3_vec_env(opts.num_envs, trajectories=names, seed=seed, mjx_impl=opts.mjx_impl, **env_options(opts))
+        venv = make_sb3_vec_env(opts.num_envs, trajectories=names, seed=seed, mjx_impl=opts.mjx_impl, **opts.env_kwargs())
     else:
         import multiprocessing
 
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-        make = functools.partial(make_cpu_env, names, env_options(opts))
+        make = functools.partial(make_cpu_env, names, opts.env_kwargs())
         if opts.num_envs == 1:
             venv = DummyVecEnv([functools.partial(make, False)])
         else:
@@ -208,7 +197,7 @@ def _load_checkpoint(s: Session, ckpt: dict, device: str, seed: int):
         s.venv = pickle.loads(read_verified(path, digests.get("vecnormalize")))
         s.venv.set_venv(s.timer)
         s.venv.training = True
-        path = s.out / CHECKPOINT
+        path = s.out / SB3_CHECKPOINT
         model = PPO.load(io.BytesIO(read_verified(path, digests.get("model"))), env=s.venv, device=device)
     except RunFolderError:
         raise
@@ -244,12 +233,14 @@ def _new_model(s: Session, device: str, seed: int):
 
 
 def _callbacks(s: Session) -> list:
-    from quad_envs.agents.callbacks import CriticWarmup, KLAdaptiveLR, TrainingMonitor
+    from quad_envs.agents.callbacks import CriticWarmup, KLAdaptiveLR, LinearLR, TrainingMonitor
 
     s.monitor = TrainingMonitor(s)
     callbacks: list = [s.monitor]
     if s.opts.lr_schedule == "kl_adaptive":  # first, so that a checkpoint holds the adapted rate
         callbacks.insert(0, KLAdaptiveLR(s.opts.kl_threshold))
+    elif s.opts.lr_schedule == "linear":
+        callbacks.insert(0, LinearLR(s.opts))
     if s.opts.critic_warmup_steps:
         callbacks.insert(0, CriticWarmup(s.opts.critic_warmup_steps))
     return callbacks
@@ -328,7 +319,7 @@ def run_training(opts: TrainOptions, out: Path, resume: bool, t_invocation: floa
             status = f"stopped: {s.monitor.stop_reason}"
         t0 = time.perf_counter()
         s.checkpoint(model, final=True, status=status)
-        meta = export_meta(model, opts, s.run["run_id"], str(out / CHECKPOINT))
+        meta = export_meta(model, opts, s.run["run_id"], str(out / SB3_CHECKPOINT))
         policy_from_model(model, *normalisation_of(s.venv), meta=meta).save(out / POLICY)
         s.monitor.checkpoint_s += time.perf_counter() - t0
         s.write_run(model, status)
@@ -356,4 +347,4 @@ def _print_summary(s: Session, model, status: str) -> None:
     s.report.finish(status, int(model.num_timesteps), t["wall_s"], s.out / POLICY)
 
 
-__all__ = ["Session", "build_model", "build_vec_env", "env_options", "make_cpu_env", "run_training"]
+__all__ = ["Session", "build_model", "build_vec_env", "make_cpu_env", "run_training"]

@@ -9,7 +9,21 @@
 
 from __future__ import annotations
 
+PRETRAINED_FILE = "pretrained/policy.npz"
 BC_CLONE_FILE = "pretrained/bc_clone.npz"
+
+
+def pretrained_policy(env_config=None):
+    """The ``pretrained`` entry of the named policies: the recipe's PPO policy."""
+    from quad_envs._resources import data_file
+    from quad_envs.benchmark.policy_file import load_policy
+
+    try:
+        path = data_file("quad_envs.agents", "agents", PRETRAINED_FILE)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no pretrained policy is shipped yet (looked for quad_envs.agents/{PRETRAINED_FILE}); "
+                                "train one with quadtrack-train and pass its .npz with --policy") from None
+    return load_policy(path)
 
 
 def bc_clone_policy(env_config=None):

@@ -1,13 +1,14 @@
 """quadtrack-train: PPO on QuadTrack, on the MJX batch or CPU MuJoCo envs.
 
-    quadtrack-train                                      # Table I defaults, train split, 1000 MJX envs
+    quadtrack-train                                      # the recipe: JAX PPO, 1024 envs, 25 min
+    quadtrack-train --preset reference                   # report Table I: SB3 PPO on 1000 MJX envs
     quadtrack-train --trajectories circle --preset reference_script
     quadtrack-train --backend cpu --trajectories line_x --total-steps 100_000
     quadtrack-train --resume --out runs/20250101-120000  # continue a stopped or killed run
     quadtrack-train export runs/20250101-120000 --out policy.npz
     quadtrack-train imitate --out bc.npz                 # clone the classical controller (DAgger)
     quadtrack-train --observe-previous-target --init-policy bc.npz --critic-warmup-steps 200_000
-    quadtrack-train --learner jax                        # the JAX PPO (quad_envs.agents.jax_learner)
+    quadtrack-train --preset reference --learner jax     # Table I with the JAX PPO (quad_envs.agents.jax_learner)
 
 Every option and default is a field of :class:`quad_envs.agents.options.TrainOptions`; this module
 checks them (one-line errors, exit 2, before anything is written) and hands them to a learner:
@@ -20,8 +21,6 @@ A run folder (``--out``, new or empty for a new run) receives ``checkpoint.zip``
 ``progress*.csv``, ``tensorboard/`` and, at the end, ``policy.npz`` (the weights-only policy of
 :mod:`quad_envs.benchmark.policy_file`). The process holds a lock on the folder while it runs.
 See docs/training.md and quad_envs.agents.run_folder.
-
-From a source checkout without installing, ``python agents/train.py ...`` works the same.
 """
 
 from __future__ import annotations
@@ -36,48 +35,16 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-if not __package__:  # ``python agents/train.py``: import quad_envs (and agents/ as quad_envs.agents) from here
-    _HERE = Path(__file__).resolve().parent
-    if (_HERE.parent / "quad_envs").is_dir() and str(_HERE.parent) not in sys.path:
-        sys.path.insert(0, str(_HERE.parent))
-    try:
-        import quad_envs.agents  # noqa: F401  (installed, or an editable install)
-    except ImportError:
-        import importlib.util
-
-        import quad_envs
-
-        _spec = importlib.util.spec_from_file_location("quad_envs.agents", _HERE / "__init__.py",
-                                                       submodule_search_locations=[str(_HERE)])
-        quad_envs.agents = sys.modules["quad_envs.agents"] = importlib.util.module_from_spec(_spec)
-        _spec.loader.exec_module(quad_envs.agents)
-
-from quad_envs.agents.export import build_export_parser, export_checkpoint, run_export  # noqa: E402,F401
-from quad_envs.agents.imitate_cli import build_imitate_parser, run_imitate  # noqa: E402,F401
-from quad_envs.agents.options import (CPU_MAX_DEFAULT_ENVS, CPU_ROLLOUT_SAMPLES, DEFAULT_INIT_LOG_STD,  # noqa: E402
-                                      DEFAULT_INIT_OBS_COUNT, MJX_DEFAULT_ENVS, PRESETS, PROG, REFERENCE_N_STEPS,
+from quad_envs.agents.export import run_export
+from quad_envs.agents.imitate_cli import run_imitate
+from quad_envs.agents.options import (CPU_MAX_DEFAULT_ENVS, CPU_ROLLOUT_SAMPLES, DEFAULT_INIT_LOG_STD,
+                                      DEFAULT_INIT_OBS_COUNT, MJX_DEFAULT_ENVS, PROG, REFERENCE_N_STEPS,
                                       RUN_CONTROL, TrainOptions, build_train_parser, given_options,
-                                      options_from_given, preset_options, trajectory_spec)
-from quad_envs.agents.run_folder import (CHECKPOINTS, LOCK, RUN_INFO, RunFolderError,  # noqa: E402
+                                      options_from_given, trajectory_spec)
+from quad_envs.agents.run_folder import (CHECKPOINTS, LOCK, RUN_INFO, RunFolderError,
                                          default_out, has_checkpoint, lock_run_folder, new_run_problem, read_json,
                                          resume_checkpoint)
-from quad_envs.agents.warm_start import init_policy_problem, load_init_policy  # noqa: E402,F401
-
-
-def __getattr__(name: str):
-    """Lazy re-exports of the SB3 side (torch and SB3 load only when used)."""
-    if name in ("kl_adaptive_lr", "set_actor_frozen", "actor_parameters"):
-        from quad_envs.agents import callbacks
-
-        return getattr(callbacks, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def build_model(opts: TrainOptions, venv, device: str, seed: int):
-    """SB3 PPO for ``opts`` (see :func:`quad_envs.agents.sb3_learner.build_model`)."""
-    from quad_envs.agents.sb3_learner import build_model as build
-
-    return build(opts, venv, device, seed)
+from quad_envs.agents.warm_start import init_policy_problem
 
 
 def _jax_usable() -> bool:
@@ -91,11 +58,11 @@ def _jax_usable() -> bool:
 
 
 def jax_learner():
-    """The JAX learner's module (``train(options, out, resume)``), or ImportError when it (or
-    JAX, optax) is not installed."""
-    import importlib
+    """The JAX learner's module (``train(options, out, resume)``); ImportError when JAX or optax
+    is not installed."""
+    from quad_envs.agents import jax_learner as module
 
-    return importlib.import_module("quad_envs.agents.jax_learner")
+    return module
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,11 +137,10 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
 def _env_problem(opts: TrainOptions) -> str | None:
     """What the env would refuse in the options (reward scales, capture radius, ...), checked
     by the env's own config before anything is built or written."""
-    from quad_envs.agents.sb3_learner import env_options
     from quad_envs.task.config import make_config
 
     try:
-        make_config(**env_options(opts))
+        make_config(**opts.env_kwargs())
     except (ValueError, TypeError) as exc:
         return f"env options: {exc}"
     return None
@@ -185,10 +151,10 @@ def _jax_problem(opts: TrainOptions) -> str | None:
     devices than there are, an env batch that does not split over them."""
     import jax
 
-    from quad_envs.agents.ppo_jax import PPOSettings
+    from quad_envs.agents.ppo_jax import check_settings
 
     try:
-        PPOSettings.from_options(opts)
+        check_settings(opts)
     except ValueError as exc:
         return f"--learner jax: {exc}"
     n = len(jax.local_devices())
@@ -343,9 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["PRESETS", "Resolved", "TrainOptions", "build_export_parser", "build_imitate_parser", "build_model",
-           "build_train_parser", "export_checkpoint", "init_policy_problem", "load_init_policy",
-           "main", "preset_options", "resolve_options"]
+__all__ = ["Resolved", "main", "resolve_options"]
 
 if __name__ == "__main__":
     sys.exit(main())

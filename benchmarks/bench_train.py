@@ -21,9 +21,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
 
 from quad_envs.runtimes.mjx_env import MJX_IMPLS  # noqa: E402
 

@@ -188,7 +188,6 @@ def main(argv=None) -> int:
     (out / "suite.json").write_text(json.dumps(suite, indent=2))
     print(json.dumps(suite["machine"], indent=2), flush=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1", XLA_PYTHON_CLIENT_PREALLOCATE="false")
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
     for name, cmd, limit in stages:
         t0 = time.perf_counter()
         print(f"== {name}: {' '.join(cmd[1:])}", flush=True)

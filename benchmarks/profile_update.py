@@ -12,6 +12,7 @@ flattening of the rollout, one mini-batch step, one epoch's shuffle and gathers.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -23,6 +24,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quad_envs.agents.jax_learner import make_learner  # noqa: E402
+from quad_envs.agents.options import preset_options  # noqa: E402
 from quad_envs.agents.ppo_jax import gae  # noqa: E402
 from quad_envs.benchmark.provenance import hardware as host_hardware  # noqa: E402
 from profile_mjx import timed as best_time  # noqa: E402  (this folder: the best of repeated timed calls)
@@ -45,7 +47,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.num_envs < 1 or args.n_steps < 1 or args.repeats < 1:
         p.error("--num-envs, --n-steps and --repeats must be positive")
-    base = dict(num_envs=args.num_envs, n_steps=args.n_steps, physics="rigid_body", trajectories="train")
+    base = preset_options("reference", num_envs=args.num_envs, n_steps=args.n_steps, physics="rigid_body")  # Table I's network
     ppo, _ = make_learner(base)
     runner = ppo.init(jax.random.PRNGKey(0))
     runner, traj, last_value, _ = jax.jit(ppo.rollout)(runner)
@@ -73,7 +75,7 @@ def main(argv=None) -> int:
     for mb in args.mini_batches:
         if n_batch % mb:
             continue
-        ppo_mb, _ = make_learner(dict(base, mini_batches=mb))
+        ppo_mb, _ = make_learner(dataclasses.replace(base, mini_batches=mb))
         # every precision at the first mini-batch count, the default one at the others
         for prec in (args.precisions if mb == args.mini_batches[0] else args.precisions[:1]):
             with jax.default_matmul_precision(prec if prec != "default" else None):

@@ -9,15 +9,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from gymnasium.envs.registration import register, registry
-
-_SOURCE = Path(__file__).resolve().parent.parent
-if not (Path(__file__).parent / "agents").is_dir() and (_SOURCE / "agents" / "__init__.py").is_file():
-    # A source checkout on sys.path (no install, or the checkout shadowing an installed wheel):
-    # agents/ is quad_envs.agents there, as pyproject's package-dir maps it in a wheel.
-    __path__.append(str(_SOURCE))  # noqa: F821 (a package's __path__)
 
 from quad_envs.task.config import ControllerConfig, EnvConfig, RewardConfig, TaskConfig, Timing
 from quad_envs.task.version import BENCHMARK_VERSION

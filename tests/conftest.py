@@ -1,31 +1,15 @@
 """Shared test helpers."""
 
-import importlib.util
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-TRAIN = REPO / "agents" / "train.py"
+TRAIN = [sys.executable, "-m", "quad_envs.agents.train"]
+"""quadtrack-train as a subprocess command (this interpreter's installed package)."""
 TINY_JAX = ["--learner", "jax", "--physics", "rigid_body", "--trajectories", "line_x", "--domain-randomization", "off",
             "--num-envs", "16", "--n-steps", "8", "--mini-batches", "4", "--n-epochs", "1", "--net-arch", "16,16",
             "--no-tensorboard"]
 """quadtrack-train options of a tiny JAX learner run: 128 env steps an update, seconds once compiled."""
-
-
-def train_module():
-    """``quad_envs.agents.train`` when installed, else agents/train.py of this checkout."""
-    try:
-        from quad_envs.agents import train
-
-        return train
-    except ImportError:
-        if "quadtrack_agents_train" in sys.modules:
-            return sys.modules["quadtrack_agents_train"]
-        spec = importlib.util.spec_from_file_location("quadtrack_agents_train", TRAIN)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = module
-        spec.loader.exec_module(module)
-        return module
 
 
 def pytest_configure(config):

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from quad_envs import bench
-from quad_envs.benchmark.policies import _pretrained_path
 from quad_envs.bench import (TABLE_II, evaluate, main, polyline_distance, spearman, summarize,
                              to_json, to_markdown)
 from quad_envs.benchmark.policy_file import MLPPolicy
@@ -123,13 +122,16 @@ def test_exported_policy_file_evaluates_by_path(tmp_path):
         strict_json(r.to_row())
 
 
-def test_pretrained_missing_says_so():
+def test_pretrained_missing_says_so(monkeypatch):
+    from quad_envs.agents import shipped
+
+    monkeypatch.setattr(shipped, "PRETRAINED_FILE", "pretrained/not_shipped.npz")
     try:
-        _pretrained_path()
+        evaluate("pretrained", "line_x")
     except FileNotFoundError as exc:
-        assert "no pretrained policy is shipped yet" in str(exc)
+        assert "no pretrained policy is shipped yet" in str(exc) and "not_shipped.npz" in str(exc)
     else:
-        pytest.skip("a pretrained policy is shipped")
+        pytest.fail("a missing pretrained file was not reported")
 
 
 def test_zip_checkpoint_needs_trust(tmp_path):

@@ -19,11 +19,7 @@ from quad_envs.benchmark.policy_file import MLPPolicy, load_policy
 
 pytest.importorskip("torch")
 
-from conftest import REPO, train_module  # noqa: E402
-
-
-def _train_module():
-    return train_module()
+from conftest import REPO  # noqa: E402
 
 
 def _random_policy(n_obs=22, hidden=(128, 256, 128), seed=0, meta=None, scale=0.3) -> MLPPolicy:
@@ -144,22 +140,28 @@ def test_bench_builds_the_env_from_the_policy_meta(tmp_path):
 @pytest.fixture(scope="module")
 def train():
     pytest.importorskip("stable_baselines3")
-    return _train_module()
+    from quad_envs.agents import train as module
+
+    return module
 
 
-def test_init_policy_loads_into_sb3_exactly(train, tmp_path):
+def test_init_policy_loads_into_sb3_exactly(tmp_path):
+    pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    opts = train.preset_options("reference", num_envs=1, n_steps=16)
+    from quad_envs.agents.options import preset_options
+    from quad_envs.agents.sb3_learner import build_model
+    from quad_envs.agents.warm_start import init_policy_problem, load_init_policy
+
+    opts = preset_options("reference", num_envs=1, n_steps=16)
     venv = VecNormalize(DummyVecEnv([lambda: QuadTrackEnv(trajectory="line_x", observe_previous_target=True)]),
                         norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=0.98)
-    model = train.build_model(opts, venv, "cpu", 0)
+    model = build_model(opts, venv, "cpu", 0)
     policy = _random_policy(22, seed=4)
     policy.weights[-1] *= 10.0  # outputs beyond [-1, 1] too, so that clipping is compared
-    run_opts = train.preset_options("reference", num_envs=1, n_steps=16, observe_previous_target=True,
-                                    action_mode="ctbr")
-    assert train.init_policy_problem(policy.save(tmp_path / "p.npz"), run_opts) is None
-    train.load_init_policy(model, venv, policy, -1.6)
+    run_opts = preset_options("reference", num_envs=1, n_steps=16, observe_previous_target=True, action_mode="ctbr")
+    assert init_policy_problem(policy.save(tmp_path / "p.npz"), run_opts) is None
+    load_init_policy(model, venv, policy, -1.6)
     np.testing.assert_allclose(model.policy.log_std.detach().numpy(), -1.6)
     assert venv.obs_rms.count == 1e9  # the default --init-obs-count
     rng = np.random.default_rng(0)

@@ -10,7 +10,7 @@ import pytest
 from quad_envs.agents import train
 from quad_envs.agents.export import ONNX_META_KEY
 from quad_envs.benchmark.policy_file import load_policy
-from quad_envs.benchmark.results import PRETRAINED_FILE
+from quad_envs.agents.shipped import PRETRAINED_FILE
 from quad_envs._resources import data_file
 
 ort = pytest.importorskip("onnxruntime", reason="onnxruntime is not installed (pip install 'quadtrack[onnx]')")

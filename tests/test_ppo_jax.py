@@ -5,6 +5,7 @@ Small batches on the hand-written rigid-body physics keep each compile and run t
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -17,13 +18,20 @@ import numpy as np
 import pytest
 
 from quad_envs.agents import jax_learner
-from quad_envs.agents.ppo_jax import PPOSettings, apply, clipped_surrogate, gae, log_prob
+from quad_envs.agents.options import preset_options
+from quad_envs.agents.ppo_jax import apply, check_settings, clipped_surrogate, gae, log_prob
 from quad_envs.benchmark.policy_file import load_policy
 
-SMALL = dict(num_envs=32, n_steps=8, mini_batches=4, n_epochs=2, net_arch=(32, 32), trajectories="line_x",
-             physics="rigid_body", reward_variant="shaped", observe_previous_target=True, end_on_completion=True,
-             tensorboard=False, progress_bar=False, seed=3)
-STEPS_PER_UPDATE = SMALL["num_envs"] * SMALL["n_steps"]
+SMALL_OPTIONS = dict(num_envs=32, n_steps=8, mini_batches=4, n_epochs=2, net_arch=(32, 32), trajectories="line_x",
+                     physics="rigid_body", reward_variant="shaped", observe_previous_target=True,
+                     end_on_completion=True, tensorboard=False, progress_bar=False, seed=3)
+SMALL = preset_options("reference", **SMALL_OPTIONS)
+STEPS_PER_UPDATE = SMALL.num_envs * SMALL.n_steps
+
+
+def small(**changes):
+    """The small JAX learner's options with ``changes``."""
+    return preset_options("reference", **{**SMALL_OPTIONS, **changes})
 
 
 @pytest.fixture(scope="module")
@@ -110,12 +118,12 @@ def test_same_seed_gives_identical_parameters(learner):
 
 
 def test_resume_equals_an_uninterrupted_run_and_export_matches(tmp_path):
-    opts = dict(SMALL, checkpoint_every=STEPS_PER_UPDATE)
-    jax_learner.train(dict(opts, total_steps=4 * STEPS_PER_UPDATE), tmp_path / "straight")
-    jax_learner.train(dict(opts, total_steps=2 * STEPS_PER_UPDATE), tmp_path / "split")
+    opts = small(checkpoint_every=STEPS_PER_UPDATE)
+    jax_learner.train(dataclasses.replace(opts, total_steps=4 * STEPS_PER_UPDATE), tmp_path / "straight")
+    jax_learner.train(dataclasses.replace(opts, total_steps=2 * STEPS_PER_UPDATE), tmp_path / "split")
     info = json.loads((tmp_path / "split" / "checkpoint.json").read_text())
     assert info["update"] == 2
-    jax_learner.train(dict(opts, total_steps=4 * STEPS_PER_UPDATE), tmp_path / "split", resume=True)
+    jax_learner.train(dataclasses.replace(opts, total_steps=4 * STEPS_PER_UPDATE), tmp_path / "split", resume=True)
     a = np.load(tmp_path / "straight" / "jax_checkpoint.npz")
     b = np.load(tmp_path / "split" / "jax_checkpoint.npz")
     assert a.files == b.files
@@ -136,7 +144,7 @@ def test_timed_fraction_mixes_reference_modes_in_one_batch_and_the_policy_observ
     from quad_envs.benchmark.policies import policy_env_kwargs
     from quad_envs.runtimes.cpu_env import QuadTrackEnv
 
-    opts = dict(SMALL, timed_fraction=0.25, timed_speeds=(1.0, 3.0), random_start=0.3,
+    opts = small(timed_fraction=0.25, timed_speeds=(1.0, 3.0), random_start=0.3,
                 total_steps=2 * STEPS_PER_UPDATE)
     ppo, _ = jax_learner.make_learner(opts, devices=1)
     runner = ppo.init(jax.random.PRNGKey(0))
@@ -178,16 +186,20 @@ def test_damaged_checkpoint_is_refused_with_its_name(tmp_path):
         jax_learner.load_checkpoint(tmp_path / "jax_checkpoint.npz", ppo.init(jax.random.PRNGKey(0)))
 
 
-def test_settings_refuse_an_uneven_minibatch_split():
+def test_settings_refuse_an_uneven_minibatch_split_and_unresolved_sizes():
     with pytest.raises(ValueError, match="divisible by mini_batches"):
-        PPOSettings.from_options(dict(num_envs=10, n_steps=3, mini_batches=4))
+        check_settings(preset_options("reference", num_envs=10, n_steps=3, mini_batches=4))
+    with pytest.raises(ValueError, match="num_envs and n_steps must be set"):
+        check_settings(preset_options("reference"))
+    with pytest.raises(TypeError, match="takes TrainOptions"):
+        jax_learner.make_learner(dict(SMALL_OPTIONS))
 
 
 def test_short_training_on_line_x_raises_the_return(tmp_path):
     """200k steps on line_x (about 30 s): the mean episode return of the last 5 updates beats
     that of the first 5 by more than 30. Measured with these settings (seeds 0, 1, 2): -37 -> +235,
     -34 -> +10, -33 -> +189; the test flies seed 0."""
-    opts = dict(SMALL, num_envs=256, n_steps=16, n_epochs=8, mini_batches=8, net_arch=(64, 64),
+    opts = small(num_envs=256, n_steps=16, n_epochs=8, mini_batches=8, net_arch=(64, 64),
                 learning_rate=1e-3, total_steps=200_000, log_every=1, seed=0)
     jax_learner.train(opts, tmp_path / "run")
     import csv
@@ -203,7 +215,8 @@ def test_two_devices_equal_one_device():
     code = textwrap.dedent(f"""
         import jax, numpy as np
         from quad_envs.agents import jax_learner
-        opts = {SMALL!r}
+        from quad_envs.agents.options import preset_options
+        opts = preset_options('reference', **{SMALL_OPTIONS!r})
         out = []
         for d in (1, 2):
             ppo, _ = jax_learner.make_learner(opts, devices=d)
@@ -220,3 +233,16 @@ def test_two_devices_equal_one_device():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr[-3000:]
+
+
+def test_the_linear_schedule_anneals_the_learning_rate_to_zero_over_the_run(tmp_path):
+    opts = small(lr_schedule="linear", learning_rate=1e-3, total_steps=4 * STEPS_PER_UPDATE, log_every=1)
+    assert opts.learning_rate_at(0, 0.0) == 1e-3 and opts.learning_rate_at(opts.total_steps, 0.0) == 0.0
+    timed = dataclasses.replace(opts, total_steps=10**9, time_budget=100.0)
+    assert timed.learning_rate_at(0, 25.0) == pytest.approx(7.5e-4)  # by time, when the budget ends first
+    assert timed.learning_rate_at(10**9 // 2, 25.0) == pytest.approx(5e-4)  # by steps, when they are further on
+    jax_learner.train(opts, tmp_path / "run")
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "run" / "progress.csv")))
+    np.testing.assert_allclose([float(r["learning_rate"]) for r in rows], [1e-3, 7.5e-4, 5e-4, 2.5e-4], rtol=1e-5)

@@ -25,14 +25,11 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
-from conftest import TINY_JAX, TRAIN, train_module  # noqa: E402
+from conftest import TINY_JAX, TRAIN  # noqa: E402
 
-
-def _train_module():
-    return train_module()
-
-
-train = _train_module()
+from quad_envs.agents import train  # noqa: E402
+from quad_envs.agents.export import build_export_parser  # noqa: E402
+from quad_envs.agents.options import REFERENCE_N_STEPS, build_train_parser, preset_options  # noqa: E402
 
 
 def _env(cache: Path | None = None) -> dict:
@@ -43,7 +40,7 @@ def _env(cache: Path | None = None) -> dict:
 
 
 def run_train(args, cwd: Path, cache: Path | None = None, timeout: float = 240) -> subprocess.CompletedProcess:
-    res = subprocess.run([sys.executable, str(TRAIN), *map(str, args)], cwd=cwd, env=_env(cache),
+    res = subprocess.run([*TRAIN, *map(str, args)], cwd=cwd, env=_env(cache),
                          capture_output=True, text=True, timeout=timeout)
     assert res.returncode == 0, f"exit {res.returncode}\nstdout:\n{res.stdout}\nstderr:\n{res.stderr}"
     return res
@@ -167,7 +164,7 @@ def test_cpu_kill_and_resume(tmp_path):
     args = ["--preset", "reference", "--backend", "cpu", "--num-envs", 2, "--n-steps", 32, "--total-steps", 10_000_000,
             "--checkpoint-every", 64, "--trajectories", "line_x", "--out", run_dir, "--seed", 5,
             "--no-progress-bar", "--no-tensorboard"]
-    proc = subprocess.Popen([sys.executable, str(TRAIN), *map(str, args)], cwd=tmp_path, env=_env(),
+    proc = subprocess.Popen([*TRAIN, *map(str, args)], cwd=tmp_path, env=_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 150
@@ -199,7 +196,7 @@ def test_cpu_kill_and_resume(tmp_path):
 
 # ------------------------------------------------------------------------------ JAX learner
 def _start(args, cwd: Path, cache: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, str(TRAIN), *map(str, args)], cwd=cwd, env=_env(cache),
+    return subprocess.Popen([*TRAIN, *map(str, args)], cwd=cwd, env=_env(cache),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
 
@@ -298,7 +295,7 @@ def test_time_budget_stops_at_a_rollout_boundary(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------ options
 def test_kl_adaptive_rule():
-    f = train.kl_adaptive_lr
+    from quad_envs.agents.callbacks import kl_adaptive_lr as f
     assert f(1e-3, 0.05, 0.016) == pytest.approx(1e-3 / 1.5)
     assert f(1e-3, 0.001, 0.016) == pytest.approx(1.5e-3)
     assert f(1e-3, 0.016, 0.016) == 1e-3
@@ -307,16 +304,16 @@ def test_kl_adaptive_rule():
 
 
 def test_presets_are_the_reference():
-    ref, script = train.preset_options("reference"), train.preset_options("reference_script")
+    ref, script = preset_options("reference"), preset_options("reference_script")
     assert (ref.gamma, ref.gae_lambda, ref.learning_rate, ref.ent_coef) == (0.98, 0.95, 3e-4, 0.01)
     assert (ref.clip_range, ref.clip_range_vf, ref.n_epochs, ref.mini_batches, ref.max_grad_norm) == (0.2, 0.2, 8, 8, 1.0)
     assert ref.net_arch == (128, 256, 128) and ref.activation == "elu" and ref.norm_obs and ref.norm_reward
     assert (script.gamma, script.learning_rate, script.lr_schedule, script.ent_coef) == (0.975, 1e-3, "kl_adaptive", 0.05)
-    assert train.REFERENCE_N_STEPS == 16  # n_steps on mjx; max(16, 2048 // num_envs) on cpu
+    assert REFERENCE_N_STEPS == 16  # n_steps on mjx; max(16, 2048 // num_envs) on cpu
 
 
 def test_every_option_has_help():
-    for parser in (train.build_train_parser(), train.build_export_parser()):
+    for parser in (build_train_parser(), build_export_parser()):
         for action in parser._actions:
             assert action.help, action.option_strings or action.dest
 

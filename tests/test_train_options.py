@@ -17,15 +17,15 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
-from conftest import TINY_JAX, train_module  # noqa: E402
+from conftest import TINY_JAX  # noqa: E402
 
-train = train_module()
+from quad_envs.agents import train  # noqa: E402
 from quad_envs.agents import options as options_module  # noqa: E402
-from quad_envs.agents.options import PRESETS, TrainOptions  # noqa: E402
+from quad_envs.agents.options import PRESETS, TrainOptions, build_train_parser  # noqa: E402
 
 
 def parse(argv):
-    parser = train.build_train_parser()
+    parser = build_train_parser()
     return options_module.options_from_given(options_module.given_options(parser.parse_args(argv)))
 
 
@@ -45,7 +45,7 @@ def test_parser_defaults_are_the_dataclass_defaults():
     assert parse([]).domain_randomization == "train" and parse(["--domain-randomization", "off"]).domain_randomization is None
     assert options_module.DEFAULT_PRESET == "recipe" and parse([]) == options_module.preset_options("recipe")
     assert parse([]).learner == "jax" and TrainOptions().learner == "sb3"
-    parser = train.build_train_parser()
+    parser = build_train_parser()
     flags = {a.dest: a for a in parser._actions if a.option_strings}
     for f in dataclasses.fields(TrainOptions):
         if not f.metadata["cli"]:
@@ -104,6 +104,8 @@ def test_an_old_run_json_options_dict_is_read():
     (["--capture-radius", "0"], "must be a positive finite number"),
     (["--domain-randomization", "none"], "must be train, eval or off, got 'none'"),
     (["--trajectories", "nope"], "unknown trajectory"),
+    (["--trajectories", "circle,"], "--trajectories 'circle,': 'circle,' has an empty entry"),
+    (["--net-arch", "64,,64"], "layer widths"),
     (["--resume-previous"], "--resume-previous goes with --resume"),
     (["--timed-speeds", "3,1"], "must be LO,HI with 0 < LO <= HI (m/s), got '3,1'"),
     (["--timed-speeds", "fast"], "expected LO,HI speeds in m/s, got 'fast'"),
@@ -161,8 +163,7 @@ def test_mixed_procedural_spec_resolves_to_a_flyable_pool_for_both_learners(monk
     import numpy as np
 
     from quad_envs import trajectories
-    from quad_envs.agents.jax_learner import ENV_KEYS
-    from quad_envs.agents.sb3_learner import env_options
+    from quad_envs.agents.options import ENV_OPTIONS
     from quad_envs.runtimes import pools
 
     cross = trajectories.load("cross").points
@@ -182,8 +183,8 @@ def test_mixed_procedural_spec_resolves_to_a_flyable_pool_for_both_learners(monk
     (options,) = calls
     names = options.trajectory_names
     assert names[-1] == "procedural" and "cross" not in names and "circle" in names
-    assert options.domain_randomization == "train" and "domain_randomization" in ENV_KEYS
-    assert env_options(options)["domain_randomization"] == "train"
+    assert options.domain_randomization == "train" and "domain_randomization" in ENV_OPTIONS
+    assert options.env_kwargs()["domain_randomization"] == "train"
 
 # ------------------------------------------------------------------------------ run folders
 class WritesMarker:

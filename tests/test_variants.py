@@ -300,9 +300,7 @@ def test_stall_steps_end_a_hovering_episode_as_failed_on_cpu_and_mjx():
 def test_capture_radius_sets_when_a_waypoint_counts_as_reached():
     """Training's --capture-radius: 4 cm short of the first target is reached at 5 cm (the
     benchmark's radius), not at 3 cm; both learners pass the option to their envs."""
-    from quad_envs.agents.jax_learner import ENV_KEYS
-    from quad_envs.agents.options import TrainOptions
-    from quad_envs.agents.sb3_learner import env_options
+    from quad_envs.agents.options import ENV_OPTIONS, TrainOptions
 
     for radius, reached in ((0.05, True), (0.03, False)):
         env = QuadTrackEnv(trajectory="line_x", capture_radius=radius)
@@ -312,7 +310,7 @@ def test_capture_radius_sets_when_a_waypoint_counts_as_reached():
         _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.0, 2 * 0.028 * 9.81 / 0.6 - 1]))
         assert abs(info["distance_to_target"] - 0.04) < 2e-3
         assert info["captured"] is reached and info["target_index"] == (2 if reached else 1)
-    assert "capture_radius" in ENV_KEYS and env_options(TrainOptions(capture_radius=0.03))["capture_radius"] == 0.03
+    assert "capture_radius" in ENV_OPTIONS and TrainOptions(capture_radius=0.03).env_kwargs()["capture_radius"] == 0.03
     assert TrainOptions().capture_radius == make_config().task.capture_radius
     for bad in (0.0, 0.5, float("nan"), True):
         with pytest.raises(ValueError, match="capture_radius must be a number in"):

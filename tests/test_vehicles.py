@@ -307,11 +307,10 @@ def test_a_policy_file_without_a_vehicle_is_a_crazyflie_policy(tmp_path, capsys)
 
 def test_train_options_carry_the_vehicle_to_the_envs_and_the_record():
     from quad_envs.agents.options import build_train_parser, options_from_given
-    from quad_envs.agents.sb3_learner import env_options
 
     opts = options_from_given(vars(build_train_parser().parse_args(["--vehicle", "racer"])))
     assert opts.vehicle == "racer" and opts.record()["vehicle"] == "racer"
-    assert env_options(opts)["vehicle"] == "racer"
+    assert opts.env_kwargs()["vehicle"] == "racer"
     assert options_from_given({}).vehicle == "crazyflie"
 
 

@@ -25,11 +25,11 @@ checkpoint is unpickled when loaded, so it is accepted only with ``trust_checkpo
 
 from __future__ import annotations
 
-from quad_envs.benchmark.results import PROG, TABLE_II, ROW_FIELDS, SPECIAL_POLICIES, PRETRAINED_FILE, UntrustedCheckpointError, EpisodeResult, TrajectoryResult, polyline_distance, spearman, summarize
+from quad_envs.benchmark.results import PROG, TABLE_II, ROW_FIELDS, SPECIAL_POLICIES, UntrustedCheckpointError, EpisodeResult, TrajectoryResult, polyline_distance, spearman, summarize
 from quad_envs.benchmark.policies import SB3Policy, load_policy_spec, POLICY_ENV_KEYS, policy_env_kwargs
 from quad_envs.benchmark.evaluate import evaluate
 from quad_envs.benchmark.report import to_rows, to_json, write_json, to_markdown, write_markdown
 from quad_envs.benchmark.plots import plot_results
 from quad_envs.benchmark.cli import build_parser, main
 
-__all__ = ['PROG', 'TABLE_II', 'ROW_FIELDS', 'SPECIAL_POLICIES', 'PRETRAINED_FILE', 'UntrustedCheckpointError', 'EpisodeResult', 'TrajectoryResult', 'polyline_distance', 'spearman', 'summarize', 'SB3Policy', 'load_policy_spec', 'POLICY_ENV_KEYS', 'policy_env_kwargs', 'evaluate', 'to_rows', 'to_json', 'write_json', 'to_markdown', 'write_markdown', 'plot_results', 'build_parser', 'main']
+__all__ = ['PROG', 'TABLE_II', 'ROW_FIELDS', 'SPECIAL_POLICIES', 'UntrustedCheckpointError', 'EpisodeResult', 'TrajectoryResult', 'polyline_distance', 'spearman', 'summarize', 'SB3Policy', 'load_policy_spec', 'POLICY_ENV_KEYS', 'policy_env_kwargs', 'evaluate', 'to_rows', 'to_json', 'write_json', 'to_markdown', 'write_markdown', 'plot_results', 'build_parser', 'main']

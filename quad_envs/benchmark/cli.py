@@ -6,7 +6,7 @@ import sys
 import warnings
 from typing import Sequence
 from quad_envs import dataset
-from quad_envs._cli import OneLineParser
+from quad_envs._cli import OneLineParser, comma_items
 from quad_envs.benchmark.results import PROG
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs, policy_vehicle
 from quad_envs.benchmark.evaluate import evaluate, expand_procedural
@@ -95,9 +95,10 @@ def _trajectory_selection(text: str, files: Sequence[str]) -> list[str]:
     text = (text or "").strip()
     specs: list[str] = []
     if text.lower() != "none":
-        items = [t.strip() for t in text.split(",")]
-        if not all(items):
-            raise ValueError(f"--trajectories {text!r} has an empty entry (comma-separated names, or one tag)")
+        try:
+            items = comma_items(text)
+        except ValueError:
+            raise ValueError(f"--trajectories {text!r} has an empty entry (comma-separated names, or one tag)") from None
         for item in items:
             procedural = expand_procedural(item)
             if procedural is not None:

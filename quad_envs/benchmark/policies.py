@@ -7,11 +7,12 @@ from typing import Any, Callable, Mapping
 import numpy as np
 from quad_envs.benchmark.policy_file import OBS_CLIP, OBS_EPSILON
 from quad_envs.task.control import ACTION_SIZE
-from quad_envs.benchmark.results import PRETRAINED_FILE, UntrustedCheckpointError
+from quad_envs.benchmark.results import UntrustedCheckpointError
 
 POLICY_ENTRY_POINTS = "quadtrack.policies"
 """Entry-point group of named policies: ``name = "module:factory"``, ``factory(env_config) -> policy``.
-The agents layer registers ``baseline`` there (pyproject.toml); other packages may add theirs."""
+The agents layer registers ``baseline``, ``pretrained`` and others there (pyproject.toml); other
+packages may add theirs."""
 
 
 def named_policies() -> dict:
@@ -19,18 +20,6 @@ def named_policies() -> dict:
     from importlib.metadata import entry_points
 
     return {ep.name: ep for ep in entry_points(group=POLICY_ENTRY_POINTS)}
-
-
-def _pretrained_path() -> Path:
-    from quad_envs._resources import data_file
-
-    try:
-        return data_file("quad_envs.agents", "agents", PRETRAINED_FILE)
-    except FileNotFoundError:
-        raise FileNotFoundError(
-            "no pretrained policy is shipped yet (looked for quad_envs.agents/"
-            f"{PRETRAINED_FILE}); train one with quadtrack-train and pass its .npz with --policy"
-        ) from None
 
 
 class SB3Policy:
@@ -77,9 +66,6 @@ def load_policy_spec(policy, env_config=None, trust_checkpoint: bool = False) ->
         return policy, getattr(policy, "__name__", type(policy).__name__)
     if isinstance(policy, str) and policy in named_policies():
         return named_policies()[policy].load()(env_config), policy
-    if isinstance(policy, str) and policy == "pretrained":
-        path = _pretrained_path()
-        return load_policy(path), f"pretrained ({path})"
     if not isinstance(policy, (str, os.PathLike)):
         raise TypeError(f"policy must be a callable, a path, 'baseline' or 'pretrained', got {type(policy).__name__}")
     path = Path(policy)

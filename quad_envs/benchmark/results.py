@@ -45,7 +45,6 @@ TIMED_ERROR_KEYS = {
 has ``path_error_mean_cm`` and no Table II fields (Table II measured the waypoint task)."""
 
 SPECIAL_POLICIES = ("baseline", "pretrained")
-PRETRAINED_FILE = "pretrained/policy.npz"
 
 
 class UntrustedCheckpointError(ValueError):
