@@ -354,7 +354,7 @@ def ctbr_action(acc, quat, ang_vel, vehicle, max_accel: float = MAX_ACCEL, max_t
     y_d, _ = _unit(np.cross(z_d, np.array([1.0, 0.0, 0.0])))
     x_d = np.cross(y_d, z_d)
     r_des = np.stack([x_d, y_d, z_d], axis=1)
-    rot = quat_to_rotmat(quat, xp=np)
+    rot = np.array(quat_to_rotmat(quat))
     err_mat = r_des.T @ rot - rot.T @ r_des
     e_rot = 0.5 * np.array([err_mat[2, 1], err_mat[0, 2], err_mat[1, 0]])
     k = getattr(vehicle, "attitude_scale", 1.0)  # < 1 only on a vehicle with little torque authority

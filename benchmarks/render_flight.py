@@ -63,7 +63,7 @@ def fly(policy, env, width: int, height: int, *, frame_every: int, max_steps: in
     Returns (list of (step, frame, overlay lines), info of the last step, steps flown, mean
     tracking error, how the flight ended)."""
     from quad_envs.runtimes.rendering import PathRenderer
-    from quad_envs.task.timed import point_at, schedule_arc
+    from quad_envs.task.timed import path_table, point_at, schedule_arc
 
     # A shadow map beyond ~4x the frame adds nothing visible, and on a software GL (llvmpipe)
     # the model's 4096 px one is most of each frame's cost.
@@ -84,7 +84,7 @@ def fly(policy, env, width: int, height: int, *, frame_every: int, max_steps: in
             if t % frame_every == 0 or done:
                 task = env._task
                 arc = schedule_arc(t * env.ctrl_dt, task.speed, env.config.task.reference_accel, xp=np)
-                target = (point_at(env._points, len(env._points), arc, xp=np)[0]
+                target = (np.array(point_at(env._points, path_table(env._points, xp=np), len(env._points), arc, xp=np)[0])
                           if timed else None)
                 frame = renderer.render(env.data, env._points, int(task.target_idx), follow=follow, target=target)
                 head = label + (f", timed {speed_ref:g} m/s" if timed else "")

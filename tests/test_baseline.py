@@ -59,7 +59,7 @@ def test_positive_body_y_rate_tilts_thrust_towards_plus_x():
     for _ in range(20):
         env.step(action)
     state = env.state()
-    body_z = quat_to_rotmat(np.asarray(state.quat), xp=np)[:, 2]
+    body_z = np.array(quat_to_rotmat(np.asarray(state.quat)))[:, 2]
     assert body_z[0] > 0.02 and abs(body_z[1]) < 1e-3  # thrust axis leans to +x
     assert state.vel[0] > 0.01 and abs(state.vel[1]) < 1e-3
 
@@ -316,7 +316,7 @@ def test_tilt_is_capped_by_the_thrust_limit():
         obs, _, terminated, truncated, _ = env.step(weak(far))
         if terminated or truncated:  # it races off the corridor: the tilt so far is what counts
             break
-        z = quat_to_rotmat(np.asarray(env.state().quat), xp=np)[:, 2]
+        z = np.array(quat_to_rotmat(np.asarray(env.state().quat)))[:, 2]
         tilts.append(np.degrees(np.arccos(z[2])))
         far = make_obs([[3.0, 0, 0], [6.0, 0, 0], [9.0, 0, 0]], quat=env.state().quat, vel=(0, 0, 0),
                        ang_vel=env.state().ang_vel, config=TIMED)

@@ -5,6 +5,7 @@ import pytest
 
 from quad_envs.task.config import ControllerConfig
 from quad_envs.task.control import CTBRController, drag_force, mix_airmode, rate_control, sanitize_action
+from quad_envs.task.xp import as_array, parts
 from quad_envs.task.model import VehicleParams, load_model
 
 
@@ -29,7 +30,7 @@ def test_mixer_reproduces_wrench_when_unsaturated(vehicle):
     for _ in range(100):
         f_true = rng.uniform(0.02, 0.13, 4)
         wrench = vehicle.mixer @ f_true
-        f = mix_airmode(wrench[:3], np.asarray(wrench[3]), vehicle.mixer_inv, vehicle.f_max, xp=np)
+        f = np.array(mix_airmode(wrench[:3], wrench[3], vehicle.mixer_inv, vehicle.f_max, xp=np))
         np.testing.assert_allclose(f, f_true, atol=1e-12)
         np.testing.assert_allclose(vehicle.mixer @ f, wrench, atol=1e-12)
 
@@ -39,15 +40,15 @@ def test_mixer_saturates_within_limits_and_keeps_torque_direction(vehicle):
     for _ in range(200):
         torque = rng.normal(0, 0.02, 3)
         thrust = np.asarray(rng.uniform(-0.5, 1.5))
-        f = mix_airmode(torque, thrust, vehicle.mixer_inv, vehicle.f_max, xp=np)
+        f = np.array(mix_airmode(torque, thrust, vehicle.mixer_inv, vehicle.f_max, xp=np))
         assert np.all(f >= 0) and np.all(f <= vehicle.f_max + 1e-15)
     # Airmode: a pure roll torque at zero thrust still produces that roll torque by shifting up.
-    f = mix_airmode(np.array([0.002, 0, 0]), np.asarray(0.0), vehicle.mixer_inv, vehicle.f_max, xp=np)
+    f = np.array(mix_airmode([0.002, 0.0, 0.0], 0.0, vehicle.mixer_inv, vehicle.f_max, xp=np))
     wrench = vehicle.mixer @ f
     assert wrench[0] == pytest.approx(0.002)
     assert f.min() == pytest.approx(0.0, abs=1e-15)
     # Too much thrust: shifted down so the largest rotor sits at f_max, torque kept.
-    f = mix_airmode(np.array([0.002, 0, 0]), np.asarray(0.6), vehicle.mixer_inv, vehicle.f_max, xp=np)
+    f = np.array(mix_airmode([0.002, 0.0, 0.0], 0.6, vehicle.mixer_inv, vehicle.f_max, xp=np))
     assert f.max() == pytest.approx(vehicle.f_max)
     assert (vehicle.mixer @ f)[0] == pytest.approx(0.002)
 
@@ -83,3 +84,7 @@ def test_sanitize_action():
     a, bad = sanitize_action(np.array([0.5, -2.0, 0.0, 0.1]), xp=np)
     np.testing.assert_array_equal(a, [0.5, -1.0, 0.0, 0.1])
     assert not bool(bad)
+    # A batch, as its columns: each row sanitised on its own.
+    a, bad = sanitize_action(parts(np.array([[np.nan, 0.5, 2.0, 0.0], [0.5, -2.0, 0.0, 0.1]])), xp=np)
+    np.testing.assert_array_equal(as_array(a, xp=np), [[0.0, 0.5, 1.0, 0.0], [0.5, -1.0, 0.0, 0.1]])
+    assert bad.tolist() == [True, False]

@@ -16,7 +16,7 @@ def test_decode_inverts_build(prev):
     rng = np.random.default_rng(0)
     targets, quat, vel, ang = rng.uniform(-1, 1, (2, 3)), np.array([1.0, 0, 0, 0]), rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3)
     previous = rng.uniform(-1, 1, 3)
-    obs = layout.build(targets, quat, vel, ang, previous, xp=np)
+    obs = np.array(layout.build(targets, quat, vel, ang, previous, xp=np))
     parts = layout.decode(obs)
     np.testing.assert_allclose(parts.targets, targets)
     np.testing.assert_allclose(parts.vel, vel)

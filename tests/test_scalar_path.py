@@ -1,8 +1,9 @@
-"""The CPU env's Python-float evaluation of the task is the same code as the array forms.
+"""The CPU env's Python-float evaluation of the task is the same code as the array evaluation.
 
 Every task function is written once on components (quad_envs.task.xp): evaluated on Python
 floats (namespace ``scalar``, the CPU env) it must equal the numpy evaluation of the same
-function to float64 rounding, and must really run on floats (no numpy scalars inside).
+function (on array columns, as the MJX env calls it) to float64 rounding, and must really run
+on floats (no numpy scalars inside).
 """
 
 import importlib.util
@@ -14,11 +15,12 @@ import pytest
 
 from quad_envs.task import randomization as dr
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import make_actuation, make_actuation_parts, sanitize_action, sanitize_action_parts
+from quad_envs.task.control import make_actuation, sanitize_action
 from quad_envs.task.model import QuadState, VehicleParams, load_model
 from quad_envs.task.observation import ObsLayout
+from quad_envs.task.step_records import state_components
 from quad_envs.task.tracking import initial_task_state, make_task_step, reset_observation
-from quad_envs.task.xp import clip_each, parts, scalar
+from quad_envs.task.xp import as_array, clip_each, parts, scalar
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_cpu_env.py"
 
@@ -42,25 +44,26 @@ def _floats(values):
 def test_actuation_on_floats_matches_numpy_batch(vehicle, mode):
     rng = np.random.default_rng(0)
     cfg = EnvConfig(action_mode=mode)
-    decode, apply = make_actuation_parts(cfg, vehicle)
+    decode, apply = make_actuation(cfg, vehicle)
     state = _random_state(rng, 16)
     action = rng.uniform(-1, 1, (16, 4))
-    batch = make_actuation(cfg, vehicle)(action, state, xp=np)  # the array form, on a (16, .) batch
-    assert batch.ctrl.shape == (16, 4) and batch.xfrc.shape == (16, 6)
+    # On a (16, .) batch's columns, as the MJX env calls it.
+    batch_ctrl, batch_xfrc = (as_array(v, xp=np) for v in apply(decode(parts(action)), state_components(state), xp=np))
+    assert batch_ctrl.shape == (16, 4) and batch_xfrc.shape == (16, 6)
     for i in range(16):
         ctrl, xfrc = apply(decode(action[i].tolist()), QuadState(*(v[i].tolist() for v in state)), xp=scalar)
         assert _floats(ctrl) and _floats(xfrc)  # really evaluated on Python floats
-        np.testing.assert_allclose(ctrl, batch.ctrl[i], rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(xfrc, batch.xfrc[i], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(ctrl, batch_ctrl[i], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(xfrc, batch_xfrc[i], rtol=1e-12, atol=1e-15)
 
 
-def test_sanitize_on_floats_matches_array_form():
+def test_sanitize_on_floats_matches_arrays():
     values = [np.nan, np.inf, -np.inf, 1e30]
-    clean, bad = sanitize_action_parts(values, xp=scalar)
-    clean_np, bad_np = sanitize_action(np.array(values), xp=np)
-    np.testing.assert_array_equal(clean, clean_np)
-    assert clean == [0.0, 1.0, -1.0, 1.0] and bad is True and bool(bad_np)
-    assert sanitize_action_parts([0.1, -2.0, 0.0, 1.0], xp=scalar) == ([0.1, -1.0, 0.0, 1.0], False)
+    clean, bad = sanitize_action(values, xp=scalar)
+    clean_np, bad_np = sanitize_action(parts(np.array([values, [0.5] * 4])), xp=np)  # a batch of 2
+    np.testing.assert_array_equal(clean, as_array(clean_np, xp=np)[0])
+    assert clean == [0.0, 1.0, -1.0, 1.0] and bad is True and bad_np.tolist() == [True, False]
+    assert sanitize_action([0.1, -2.0, 0.0, 1.0], xp=scalar) == ([0.1, -1.0, 0.0, 1.0], False)
 
 
 def _compare(got, ref):
@@ -122,23 +125,22 @@ def test_domain_randomised_actuation_on_floats_matches_numpy(vehicle):
     rng = np.random.default_rng(2)
     cfg = dr.DR_PRESETS["eval"]
     cfg_env = EnvConfig()
-    actuation = make_actuation_parts(cfg_env, vehicle)
-    apply_dr = dr.make_randomized_actuation_parts(actuation, cfg, 0.001, vehicle, 0.005)
-    array_form = dr.make_randomized_actuation(actuation, cfg, 0.001, vehicle, 0.005)
+    actuation = make_actuation(cfg_env, vehicle)
+    apply_dr = dr.make_randomized_actuation(actuation, cfg, 0.001, vehicle, 0.005)
     for _ in range(5):
         params = dr.draw_params(rng.uniform(size=dr.N_DR_UNIFORMS), cfg, xp=np)
         params = params._replace(push_start=np.int32(3), motor_tau=0.02)
         state0 = dr.initial_dr_state(params, cfg, vehicle, xp=np)
         state = QuadState(*(v[0] for v in _random_state(rng, 1)))
         action = rng.uniform(-1, 1, 4)
-        ref, ref_dr = array_form(action, state, state0, 4, xp=np)
+        (ref_ctrl, ref_xfrc), ref_dr = apply_dr(actuation.decode(action), state, state0, 4, xp=np)  # on 1-D arrays
         floats = state0._replace(params=dr.DRParams(*(np.asarray(v).tolist() for v in params)),
                                  motor=state0.motor.tolist())
         (ctrl, xfrc), new = apply_dr(actuation.decode(action.tolist()), QuadState(*(v.tolist() for v in state)),
                                      floats, 4, xp=scalar)
         assert _floats(ctrl) and _floats(xfrc) and _floats(new.motor)
-        np.testing.assert_allclose(ctrl, ref.ctrl, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(xfrc, ref.xfrc, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(ctrl, ref_ctrl, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(xfrc, ref_xfrc, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(new.motor, ref_dr.motor, rtol=1e-12)
     normals = rng.standard_normal(dr.N_DR_NORMALS)
     layout = ObsLayout(3, True)
@@ -169,13 +171,14 @@ def test_bench_cpu_env_writes_its_table_as_json(tmp_path, capsys):
 
 
 def test_timed_point_at_on_floats_and_arrays():
-    from quad_envs.task.timed import path_table, point_at, point_at_parts
+    from quad_envs.task.timed import path_table, point_at
 
     pts = [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]]
-    point, end, total = point_at(np.array(pts), 3, 1.5, xp=np)
+    table = path_table(np.array(pts), xp=np)
+    point, end = point_at(np.array(pts), table, 3, 1.5, xp=np)
     np.testing.assert_allclose(point, [1.0, 0.5, 1.0])
-    assert (int(end), float(total)) == (2, 2.0)
-    assert point_at_parts(pts, path_table(pts, xp=scalar), 3, 1.5, xp=scalar) == ([1.0, 0.5, 1.0], 2)
-    assert point_at_parts(pts, path_table(pts, xp=scalar), 3, 9.0, xp=scalar) == ([1.0, 1.0, 1.0], 2)  # clamped
-    many, ends, _ = point_at(np.array(pts), 3, np.array([0.5, 2.5]), xp=np)
-    np.testing.assert_allclose(many, [[0.5, 0.0, 1.0], [1.0, 1.0, 1.0]])
+    assert (int(end), float(table[1][-1])) == (2, 2.0)
+    assert point_at(pts, path_table(pts, xp=scalar), 3, 1.5, xp=scalar) == ([1.0, 0.5, 1.0], 2)
+    assert point_at(pts, path_table(pts, xp=scalar), 3, 9.0, xp=scalar) == ([1.0, 1.0, 1.0], 2)  # clamped
+    for arc, expected in ((0.5, [0.5, 0.0, 1.0]), (2.5, [1.0, 1.0, 1.0])):
+        np.testing.assert_allclose(point_at(np.array(pts), table, 3, arc, xp=np)[0], expected)

@@ -24,7 +24,7 @@ from quad_envs import dataset
 from quad_envs.runtimes.pools import DR_RESET_OPTIONS, RESET_OPTIONS, check_flyable, check_reset_options, flyable_pool
 from quad_envs.runtimes.spaces import spaces
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, check_action, make_actuation_parts, sanitize_action_parts
+from quad_envs.task.control import ACTION_SIZE, check_action, make_actuation, sanitize_action
 from quad_envs.task.model import QuadState, VehicleParams, load_model, state_from_qpos_qvel
 from quad_envs.dataset.procedural import PROCEDURAL
 from quad_envs.dataset.procedural import draw as draw_procedural
@@ -83,11 +83,11 @@ class QuadTrackEnv(gym.Env):
         self.ctrl_dt = self.vehicle.sim_dt * self.config.timing.n_substeps
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.ctrl_dt)))
         # The task's functions run on Python floats (namespace ``scalar``): no small-array overhead.
-        self._actuation = make_actuation_parts(self.config, self.vehicle)
+        self._actuation = make_actuation(self.config, self.vehicle)
         self._task_step = make_task_step(self.config, self.ctrl_dt)
         self._dr = dr.resolve_dr(self.config.domain_randomization)
         if self._dr is not None:
-            self._apply_dr = dr.make_randomized_actuation_parts(
+            self._apply_dr = dr.make_randomized_actuation(
                 self._actuation, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
         self._dr_state = None
         self._n_substeps = self.config.timing.n_substeps
@@ -197,7 +197,7 @@ class QuadTrackEnv(gym.Env):
             values = action.tolist()  # the common case, without a copy through numpy
         else:
             values = check_action(action).tolist()
-        action, nonfinite_action = sanitize_action_parts(values, xp=scalar)
+        action, nonfinite_action = sanitize_action(values, xp=scalar)
         if self._dr is None:
             state, finite = self._simulate(action)
         else:
@@ -225,7 +225,7 @@ class QuadTrackEnv(gym.Env):
 
     def _simulate(self, action: list) -> tuple[QuadState, bool]:
         """The physics boundary: n_substeps of (controller, drag) -> mj_step, on Python floats;
-        with domain randomisation, of :func:`quad_envs.task.randomization.make_randomized_actuation_parts`.
+        with domain randomisation, of :func:`quad_envs.task.randomization.make_randomized_actuation`.
 
         Returns the new state (fields as lists) and whether it is finite and trusted."""
         model, data, ctrl, xfrc, qpos, qvel = self.model, self.data, self._ctrl, self._xfrc, self._qpos, self._qvel

@@ -25,7 +25,7 @@ import numpy as np
 
 from quad_envs import dataset
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, make_actuation, make_actuation_parts, sanitize_action
+from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
 from quad_envs.runtimes.pools import flyable_pool
 from quad_envs.task.model import VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
@@ -34,9 +34,11 @@ from quad_envs.dataset.procedural import N_UNIFORMS, PROCEDURAL, ProceduralConfi
 from quad_envs.task import randomization as dr
 from quad_envs.task.randomization import DRState
 from quad_envs.task.timed import draw_speed, path_table
+from quad_envs.task.step_records import state_components
 from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, RANDOM_START_DRAWS, START_NOISE_DRAWS, TaskState,
                                      initial_task_state, make_task_step, random_start, random_start_used, reset_observation,
                                      start_state, term_names)
+from quad_envs.task.xp import as_array, parts
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
@@ -83,6 +85,13 @@ def put_physics_model(model, impl: str = "jax", jacobian: str = "sparse"):
     model.opt.jacobian = int(mujoco.mjtJacobian.mjJAC_SPARSE if jacobian == "sparse" else mujoco.mjtJacobian.mjJAC_DENSE)
     m = mjx.put_model(model, impl="jax")
     return m, mjx.make_data(m)
+
+
+class SubstepInputs(NamedTuple):
+    """What one physics substep applies, copied into mjx.Data."""
+
+    ctrl: jax.Array  # (4,) rotor thrusts for the actuators
+    xfrc: jax.Array  # (6,) world-frame [force, torque] on the body (drag, body wrench): xfrc_applied
 
 
 class EnvState(NamedTuple):
@@ -156,13 +165,13 @@ class MjxQuadTrack:
         if self._procedural_fraction:
             self.table = self.table._replace(names=(self.table.names if self.entries else ()) + (PROCEDURAL,))
         self._n_fixed = len(self.entries)
-        self._actuate = make_actuation(self.config, self.vehicle)
+        self._actuation = make_actuation(self.config, self.vehicle)
         self._task_step = make_task_step(self.config, self.ctrl_dt)
         self._timed = self.config.task.reference_mode == "timed"
         self._dr = dr.resolve_dr(self.config.domain_randomization)
         if self._dr is not None:
-            self._actuate_dr = dr.make_randomized_actuation(
-                make_actuation_parts(self.config, self.vehicle), self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
+            self._apply_dr = dr.make_randomized_actuation(
+                self._actuation, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
         self._layout = ObsLayout.from_task(self.config.task)
         self.obs_size = self._layout.size
         self.action_size = ACTION_SIZE
@@ -262,14 +271,24 @@ class MjxQuadTrack:
             d = mjx.step(self.mjx_model, d)
             return d.qpos, d.qvel
 
+        # The task's actuation on components: the action's and the state's columns in, the
+        # substep's ctrl and xfrc stacked back into arrays.
+        decode, apply = self._actuation
+
+        def components(qpos, qvel):
+            return state_components(state_from_qpos_qvel(qpos, qvel))
+
+        def inputs(ctrl, xfrc):
+            return SubstepInputs(as_array(ctrl, xp=jnp), as_array(xfrc, xp=jnp))
+
         def substep(carry, _):
             qpos, qvel = carry
-            return advance(qpos, qvel, self._actuate(action, state_from_qpos_qvel(qpos, qvel), xp=jnp)), None
+            return advance(qpos, qvel, inputs(*apply(decode(parts(action)), components(qpos, qvel), xp=jnp))), None
 
         def substep_dr(carry, _):
             qpos, qvel, drs = carry
-            inputs, drs = self._actuate_dr(action, state_from_qpos_qvel(qpos, qvel), drs, step, xp=jnp)
-            return (*advance(qpos, qvel, inputs), drs), None
+            (ctrl, xfrc), drs = self._apply_dr(decode(parts(action)), components(qpos, qvel), drs, step, xp=jnp)
+            return (*advance(qpos, qvel, inputs(ctrl, xfrc)), drs), None
 
         n = self.config.timing.n_substeps
         if dr_state is not None:
@@ -279,7 +298,8 @@ class MjxQuadTrack:
         return qpos, qvel
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        action, nonfinite_action = sanitize_action(jnp.asarray(action, jnp.float32), xp=jnp)
+        clean, nonfinite_action = sanitize_action(parts(jnp.asarray(action, jnp.float32)), xp=jnp)
+        action = as_array(clean, xp=jnp)
         key, dr_state = state.key, state.dr
         if dr_state is not None:
             action, dr_state = dr.delayed_action(action, dr_state, xp=jnp)

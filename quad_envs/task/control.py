@@ -1,14 +1,12 @@
 """CTBR controller, airmode mixer, air drag and action decoding: pure functions.
 
-The math is written once on components (see :mod:`quad_envs.task.xp`): the ``*_parts``
-functions take and return sequences of numbers or of batch arrays, which the CPU env
+Each function has one form, written on components (see :mod:`quad_envs.task.xp`): it takes
+and returns sequences of numbers (a 1-D array is one) or of batch arrays, which the CPU env
 evaluates on Python floats (namespace :data:`~quad_envs.task.xp.scalar`) and the MJX env on
-JAX arrays; the array functions of the same name are thin wrappers that split an array's last
-axis into components and stack the result. The ``xp`` convention of the task layer (here and
-in :mod:`quad_envs.task.tracking`): a function that needs namespace calls takes ``xp`` as a
-required keyword argument; one that needs only arithmetic operators takes none. The array
-forms accept leading batch dimensions, so the CPU env, the MJX env and outside users (a
-real-drone bridge) call the same code. The controller is usable on its own::
+JAX arrays (``xp.parts`` and ``xp.as_array`` convert at its boundary). A function that needs
+namespace calls takes ``xp`` as a required keyword argument; one that needs only arithmetic
+operators takes none. The controller is usable on its own, on arrays with leading batch
+dimensions (a real-drone bridge)::
 
     from quad_envs.task.control import CTBRController
     ctrl = CTBRController.from_model()               # reads the MJCF constants
@@ -24,7 +22,7 @@ import numpy as np
 
 from quad_envs.task.config import ControllerConfig, EnvConfig
 from quad_envs.task.model import N_ROTORS, QuadState, VehicleParams, default_vehicle, load_model
-from quad_envs.task.xp import namespace, parts
+from quad_envs.task.xp import as_array, clip_each, known_true, namespace, parts
 
 ACTION_SIZE = 4
 """Numbers in an action, in every mode: 3 body rates (or torques) + collective thrust, or the
@@ -45,31 +43,23 @@ def check_action(action, num_envs: int | None = None) -> np.ndarray:
     return a.astype(np.float64)
 
 
-def sanitize_action_parts(action, *, xp):
-    """Clip to [-1, 1]; NaN becomes 0 (the action-space centre), +-inf become +-1.
+def sanitize_action(action, *, xp):
+    """The 4 action components clipped to [-1, 1]; NaN becomes 0 (the action-space centre),
+    +-inf become +-1.
 
     Returns (clean components as a list, whether any entry was non-finite).
     """
     a0, a1, a2, a3 = action
-    # False for NaN and +-inf, without a call per entry.
-    finite = (abs(a0) < _INF) & (abs(a1) < _INF) & (abs(a2) < _INF) & (abs(a3) < _INF)
-    if finite is not True:  # a plain True (Python floats, all finite) has no NaN to replace
-        where = xp.where
-        a0, a1, a2, a3 = where(a0 == a0, a0, 0.0), where(a1 == a1, a1, 0.0), where(a2 == a2, a2, 0.0), \
-            where(a3 == a3, a3, 0.0)
-    clip = xp.clip
-    return [clip(a0, -1.0, 1.0), clip(a1, -1.0, 1.0), clip(a2, -1.0, 1.0), clip(a3, -1.0, 1.0)], \
-        xp.logical_not(finite)
+    # |a| < inf is False for NaN and +-inf: a finiteness test without a call per entry.
+    all_finite = (abs(a0) < _INF) & (abs(a1) < _INF) & (abs(a2) < _INF) & (abs(a3) < _INF)
+    if not known_true(all_finite):
+        action = [xp.where(a == a, a, 0.0) for a in action]  # NaN (a != a) -> 0
+    return clip_each(action, -1.0, 1.0, xp=xp), xp.logical_not(all_finite)
 
 
-def sanitize_action(action, *, xp):
-    """Array form of :func:`sanitize_action_parts`: (clean action, any entry non-finite)."""
-    clean, nonfinite = sanitize_action_parts(parts(xp.asarray(action)), xp=xp)
-    return xp.stack(clean, axis=-1), xp.asarray(nonfinite)
-
-
-def quat_to_rotmat_parts(quat):
-    """w x y z unit quaternion components -> the rows of the body-to-world rotation."""
+def quat_to_rotmat(quat):
+    """w x y z unit quaternion components -> the rows of the body-to-world rotation
+    (``xp.as_array`` makes the (..., 3, 3) matrix)."""
     w, x, y, z = quat
     return (
         (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
@@ -78,19 +68,12 @@ def quat_to_rotmat_parts(quat):
     )
 
 
-def quat_to_rotmat(quat, *, xp):
-    """(..., 4) w x y z unit quaternion -> (..., 3, 3) body-to-world rotation."""
-    rows = quat_to_rotmat_parts(parts(quat))
-    return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
-
-
 def body_z_up(quat):
-    """World-z component of the body z axis (1 when level); ``quat`` as components or array."""
-    q = parts(quat)
-    return 1 - 2 * (q[1] * q[1] + q[2] * q[2])
+    """World-z component of the body z axis (1 when level): the rotation's entry (2, 2)."""
+    return 1 - 2 * (quat[1] * quat[1] + quat[2] * quat[2])
 
 
-def rate_control_parts(rate_des, ang_vel, inertia, kp, gyro_coeff):
+def rate_control(rate_des, ang_vel, inertia, kp, gyro_coeff):
     """Proportional + feedback-linearising rate loop: tau = J Kp (w_des - w) + w x (J w).
 
     ``gyro_coeff`` is :attr:`VehicleParams.gyro_coeff`, the cross product for a diagonal J.
@@ -108,55 +91,26 @@ def _floats(v):
     return [float(x) for x in v]
 
 
-def rate_control(rate_des, ang_vel, inertia, kp, gyro_coeff):
-    """Array form of :func:`rate_control_parts`."""
-    tau = rate_control_parts(parts(rate_des), parts(ang_vel), _floats(inertia), _floats(kp), _floats(gyro_coeff))
-    return namespace(rate_des, ang_vel).stack(tau, axis=-1)
-
-
-def mix_airmode_parts(torque, thrust, mixer_inv, f_max, *, xp):
-    """Solve mixer f = [torque, thrust], then PX4-airmode saturation into [0, f_max].
+def mix_airmode(torque, thrust, mixer_inv, f_max, *, xp):
+    """Rotor thrusts f for a body wrench: solve the mixer, f = M^-1 [torque, thrust], then
+    PX4-airmode saturation into [0, f_max].
 
     ``mixer_inv`` is 4 rows of 4 numbers. If the smallest rotor thrust is negative, all four
     shift up by it; if the largest then exceeds f_max, all shift down by the excess; finally
     each is clipped to [0, f_max].
     """
     tx, ty, tz = torque
-    m0, m1, m2, m3 = mixer_inv
-    f0 = m0[0] * tx + m0[1] * ty + m0[2] * tz + m0[3] * thrust
-    f1 = m1[0] * tx + m1[1] * ty + m1[2] * tz + m1[3] * thrust
-    f2 = m2[0] * tx + m2[1] * ty + m2[2] * tz + m2[3] * thrust
-    f3 = m3[0] * tx + m3[1] * ty + m3[2] * tz + m3[3] * thrust
-    mn, mx, clip = xp.minimum, xp.maximum, xp.clip
-    low = mn(mn(mn(f0, f1), mn(f2, f3)), 0.0)
-    f0, f1, f2, f3 = f0 - low, f1 - low, f2 - low, f3 - low
-    excess = mx(mx(mx(f0, f1), mx(f2, f3)) - f_max, 0.0)
-    return [clip(f0 - excess, 0.0, f_max), clip(f1 - excess, 0.0, f_max), clip(f2 - excess, 0.0, f_max),
-            clip(f3 - excess, 0.0, f_max)]
-
-
-def mix_airmode(torque, thrust, mixer_inv, f_max, *, xp):
-    """Array form of :func:`mix_airmode_parts`: (..., 3) torque, (...) thrust -> (..., 4)."""
-    rows = [_floats(row) for row in mixer_inv]
-    return xp.stack(mix_airmode_parts(parts(torque), thrust, rows, float(f_max), xp=xp), axis=-1)
-
-
-def drag_force_parts(vel, k):
-    """Quadratic air drag per axis: f = -k sign(v) v^2."""
-    vx, vy, vz = vel
-    return [-k * vx * abs(vx), -k * vy * abs(vy), -k * vz * abs(vz)]
+    f0, f1, f2, f3 = [m[0] * tx + m[1] * ty + m[2] * tz + m[3] * thrust for m in mixer_inv]
+    minimum, maximum = xp.minimum, xp.maximum
+    low = minimum(minimum(minimum(f0, f1), minimum(f2, f3)), 0.0)  # min(min_i f_i, 0)
+    f = [f0 - low, f1 - low, f2 - low, f3 - low]
+    excess = maximum(maximum(maximum(f[0], f[1]), maximum(f[2], f[3])) - f_max, 0.0)  # max(max_i f_i - f_max, 0)
+    return clip_each([fi - excess for fi in f], 0.0, f_max, xp=xp)
 
 
 def drag_force(vel, k):
-    """Array form of :func:`drag_force_parts`."""
-    return namespace(vel).stack(drag_force_parts(parts(vel), k), axis=-1)
-
-
-class SubstepInputs(NamedTuple):
-    """What one physics substep applies: the runtimes copy these into MjData / mjx.Data."""
-
-    ctrl: object  # (..., 4) rotor thrusts for the actuators
-    xfrc: object  # (..., 6) world-frame [force, torque] on the body (drag, body wrench): xfrc_applied
+    """Quadratic air drag per axis: f = -k sign(v) v^2."""
+    return [-k * v * abs(v) for v in vel]
 
 
 @dataclass(frozen=True)
@@ -185,21 +139,22 @@ class CTBRController:
         for name, value in consts.items():
             object.__setattr__(self, name, value)
 
-    def command_parts(self, action):
+    def command(self, action):
         """[-1, 1]^4 components -> (desired body rates rad/s, collective thrust N)."""
         rx, ry, rz = self._max_rate
         return [action[0] * rx, action[1] * ry, action[2] * rz], (action[3] + 1.0) * self._half_max_total
 
-    def thrusts_for_parts(self, rate_des, thrust, ang_vel, *, xp):
+    def thrusts_for(self, rate_des, thrust, ang_vel, *, xp):
         """Rotor thrusts for a (rate, thrust) command at the current body rates (components)."""
-        torque = rate_control_parts(rate_des, ang_vel, self._inertia, self._kp, self._gyro)
-        return mix_airmode_parts(torque, thrust, self._mixer_inv, self._f_max, xp=xp)
+        torque = rate_control(rate_des, ang_vel, self._inertia, self._kp, self._gyro)
+        return mix_airmode(torque, thrust, self._mixer_inv, self._f_max, xp=xp)
 
     def rotor_thrusts(self, action, ang_vel):
-        """Convenience for outside callers: the namespace is taken from the inputs."""
+        """For outside callers on arrays: (..., 4) action in [-1, 1] and (..., 3) body rates
+        (rad/s) -> (..., 4) rotor thrusts (N); the namespace is taken from the inputs."""
         xp = namespace(action, ang_vel)
-        rate_des, thrust = self.command_parts(parts(xp.asarray(action)))
-        return xp.stack(self.thrusts_for_parts(rate_des, thrust, parts(xp.asarray(ang_vel)), xp=xp), axis=-1)
+        rate_des, thrust = self.command(parts(xp.asarray(action)))
+        return as_array(self.thrusts_for(rate_des, thrust, parts(xp.asarray(ang_vel)), xp=xp), xp=xp)
 
     def hover_action(self) -> np.ndarray:
         """The action that commands zero rates and the thrust equal to the weight."""
@@ -219,13 +174,13 @@ def body_wrench_limits(config: EnvConfig, vehicle: VehicleParams) -> tuple[float
 
 
 class Actuation(NamedTuple):
-    """An action mode on components, in two stages (see :func:`make_actuation_parts`)."""
+    """An action mode on components, in two stages (see :func:`make_actuation`)."""
 
     decode: Callable  # (action) -> command: what the action asks, fixed over a policy step
     apply: Callable  # (command, state, *, xp) -> (ctrl, xfrc): the inputs of one physics substep
 
 
-def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Actuation:
+def make_actuation(config: EnvConfig, vehicle: VehicleParams) -> Actuation:
     """Build, once, the chosen action mode on components: ``decode(action)`` turns the action
     (4, already sanitised) into its command once per policy step; ``apply(command, state, *,
     xp) -> (ctrl, xfrc)`` runs at every physics substep, the fields of ``state`` sequences of
@@ -241,14 +196,14 @@ def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Actuation
     # of the command's type and shape in every namespace, without a call.
 
     if config.action_mode == "ctbr":
-        decode = controller.command_parts
+        decode = controller.command
 
         def apply(command, state: QuadState, *, xp):
             rate_des, thrust = command
-            torque = rate_control_parts(rate_des, state.ang_vel, inertia, kp, gyro)
+            torque = rate_control(rate_des, state.ang_vel, inertia, kp, gyro)
             zero = thrust * 0.0
-            return (mix_airmode_parts(torque, thrust, mixer_inv, f_max, xp=xp),
-                    [*drag_force_parts(state.vel, k_drag), zero, zero, zero])
+            return (mix_airmode(torque, thrust, mixer_inv, f_max, xp=xp),
+                    [*drag_force(state.vel, k_drag), zero, zero, zero])
 
     elif config.action_mode == "rotor_thrust":
 
@@ -257,7 +212,7 @@ def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Actuation
 
         def apply(ctrl, state: QuadState, *, xp):
             zero = ctrl[0] * 0.0
-            return ctrl, [*drag_force_parts(state.vel, k_drag), zero, zero, zero]
+            return ctrl, [*drag_force(state.vel, k_drag), zero, zero, zero]
 
     else:  # body_torque: the reference code's direct body wrench, bypassing the rotors
         tau_lim, thrust_lim = body_wrench_limits(config, vehicle)
@@ -268,26 +223,12 @@ def make_actuation_parts(config: EnvConfig, vehicle: VehicleParams) -> Actuation
 
         def apply(command, state: QuadState, *, xp):
             tx, ty, tz, thrust = command
-            rot = quat_to_rotmat_parts(state.quat)
-            drag = drag_force_parts(state.vel, k_drag)
-            force = [row[2] * thrust + f for row, f in zip(rot, drag)]
-            torque = [row[0] * tx + row[1] * ty + row[2] * tz for row in rot]
+            rot = quat_to_rotmat(state.quat)
+            drag = drag_force(state.vel, k_drag)
+            force = [row[2] * thrust + f for row, f in zip(rot, drag)]  # thrust along body z, plus drag
+            torque = [row[0] * tx + row[1] * ty + row[2] * tz for row in rot]  # R tau_body
             zero = thrust * 0.0
             return [zero] * N_ROTORS, force + torque
 
     return Actuation(decode, apply)
 
-
-def make_actuation(config: EnvConfig, vehicle: VehicleParams) -> Callable:
-    """Array form of :func:`make_actuation_parts`: ``actuate(action, state, *, xp) ->
-    SubstepInputs`` with ``action`` (..., 4) and a state of arrays. It runs at every physics
-    substep; ``action`` is already sanitised. The result's ``xfrc`` is the body's whole world
-    wrench, so the runtimes copy it as is.
-    """
-    decode, apply = make_actuation_parts(config, vehicle)
-
-    def actuate(action, state: QuadState, *, xp):
-        ctrl, xfrc = apply(decode(parts(action)), QuadState(*(parts(v) for v in state)), xp=xp)
-        return SubstepInputs(xp.stack(ctrl, axis=-1), xp.stack(xfrc, axis=-1))
-
-    return actuate

@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from quad_envs.task.xp import clip_each, namespace, parts
+from quad_envs.task.xp import clip_each, known_true, namespace
 
 OBS_BOUND = 10.0
 """Every observation entry is clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0."""
@@ -90,33 +90,27 @@ class ObsLayout:
         return 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0) + int(self.observe_reference_mode)
 
     # -------------------------------------------------------------- build / decode
-    def build_parts(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None,
-                    mode_value=None) -> list:
+    def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None, mode_value=None) -> list:
         """The clipped observation as a list of entries, from physical parts as components
-        (:mod:`quad_envs.task.xp`): ``targets_rel`` is k triples. Non-finite entries become 0,
-        a check skipped when ``finite`` is a plain True (the inputs are known finite).
+        (:mod:`quad_envs.task.xp`): ``targets_rel`` is k triples (or a (k, 3) array). Non-finite
+        entries become 0, a check skipped when ``finite`` is the Python bool True (the inputs
+        are known finite).
         ``mode_value`` overrides the reference-mode entry (observation noise passes 0)."""
         ps, vs, ws = self.pos_scale, self.vel_scale, self.ang_vel_scale
         entries = []
         for r in targets_rel:
             entries += (r[0] * ps, r[1] * ps, r[2] * ps)
-        entries += quat
+        entries.extend(quat)  # (+= would add a numpy array elementwise)
         entries += (vel[0] * vs, vel[1] * vs, vel[2] * vs, ang_vel[0] * ws, ang_vel[1] * ws, ang_vel[2] * ws)
         if self.observe_previous_target:
             entries += (previous_rel[0] * ps, previous_rel[1] * ps, previous_rel[2] * ps)
-        if finite is not True:
+        if not known_true(finite):
             where, isfinite = xp.where, xp.isfinite
             entries = [where(isfinite(o), o, 0.0) for o in entries]
         if self.observe_reference_mode:
             flag = (1.0 if self.timed else 0.0) if mode_value is None else mode_value
             entries.append(entries[0] * 0.0 + flag)  # same type and batch shape as the others
         return clip_each(entries, -OBS_BOUND, OBS_BOUND, xp=xp)
-
-    def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp):
-        """Array form of :meth:`build_parts` (``targets_rel`` is (k, 3))."""
-        rows = [parts(targets_rel[..., i, :]) for i in range(self.n_targets)]
-        prev = None if previous_rel is None else parts(previous_rel)
-        return xp.stack(self.build_parts(rows, parts(quat), parts(vel), parts(ang_vel), prev, xp=xp), axis=-1)
 
     def decode(self, obs) -> ObsParts:
         """Named parts in physical units from an observation of shape (..., size)."""

@@ -15,10 +15,9 @@ Scales, motor lag, delay and noise mean the same on every vehicle. The forces (`
 ``push_force``) are given for the default vehicle (the Crazyflie's 0.028 kg) and applied times
 ``vehicle.mass / default mass``: the same acceleration on any vehicle (:func:`force_scale`).
 
-The physics is one pure function, :func:`make_randomized_actuation_parts` (written on
-components, :mod:`quad_envs.task.xp`), called by the CPU env on Python floats and by the MJX
-env on JAX arrays (through the array form :func:`make_randomized_actuation`): rotor thrusts pass through the motor lag to the actuators, and one
-world wrench on the body turns MuJoCo's nominal rigid body into the drawn one. With mass
+The physics is one pure function, :func:`make_randomized_actuation` (written on components,
+:mod:`quad_envs.task.xp`), called by the CPU env on Python floats and by the MJX env on JAX
+arrays: rotor thrusts pass through the motor lag to the actuators, and one world wrench on the body turns MuJoCo's nominal rigid body into the drawn one. With mass
 scale s_m, inertia scale s_J (one scalar, so w x Jw scales with it) and thrust scale s_T::
 
     xfrc_force  = (s_T F_rotor + F_drag + F_ext) / s_m - F_rotor
@@ -37,8 +36,8 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from quad_envs.task.config import DR_PRESETS, MAX_ACTION_DELAY, MIN_SCALE, DRConfig, resolve_dr  # noqa: F401 (DR_PRESETS, resolve_dr re-exported)
-from quad_envs.task.control import Actuation, SubstepInputs, drag_force_parts, quat_to_rotmat_parts
-from quad_envs.task.model import QuadState, default_vehicle
+from quad_envs.task.control import Actuation, drag_force, quat_to_rotmat
+from quad_envs.task.model import default_vehicle
 from quad_envs.task.observation import ObsLayout
 from quad_envs.task.xp import parts
 
@@ -148,26 +147,22 @@ def force_scale(vehicle) -> float:
     return float(vehicle.mass) / float(default_vehicle().mass)
 
 
-def make_randomized_actuation_parts(actuation: Actuation, cfg: DRConfig, k_drag: float, vehicle,
-                                   sim_dt: float) -> Callable:
-    """Wrap ``actuation.apply`` (from :func:`quad_envs.task.control.make_actuation_parts`) on
+def make_randomized_actuation(actuation: Actuation, cfg: DRConfig, k_drag: float, vehicle, sim_dt: float) -> Callable:
+    """Wrap ``actuation.apply`` (from :func:`quad_envs.task.control.make_actuation`) on
     components: ``(command, state, dr, step, *, xp) -> ((ctrl, xfrc), new DRState)``, ``step``
     the policy step; ``dr.params`` and ``dr.motor`` hold numbers or arrays."""
     apply = actuation.apply
     k_force = force_scale(vehicle)
     torque_rows = [[float(x) for x in row] for row in vehicle.mixer[:3]]
     push_steps = int(cfg.push_steps)
-    new = tuple.__new__
 
     def apply_dr(command, state, dr: DRState, step, *, xp):
         p = dr.params
         ctrl, xfrc = apply(command, state, xp=xp)
         alpha = 1.0 - xp.exp(-sim_dt / xp.maximum(p.motor_tau, 1e-9))
-        m = parts(dr.motor)
-        motor = [m[0] + alpha * (ctrl[0] - m[0]), m[1] + alpha * (ctrl[1] - m[1]), m[2] + alpha * (ctrl[2] - m[2]),
-                 m[3] + alpha * (ctrl[3] - m[3])]
+        motor = [m + alpha * (c - m) for m, c in zip(parts(dr.motor), ctrl)]  # first-order lag towards ctrl
         m0, m1, m2, m3 = motor
-        rot = quat_to_rotmat_parts(state.quat)
+        rot = quat_to_rotmat(state.quat)
         total = m0 + m1 + m2 + m3
         f_rotor = [r[2] * total for r in rot]
         tb0, tb1, tb2 = (row[0] * m0 + row[1] * m1 + row[2] * m2 + row[3] * m3 for row in torque_rows)
@@ -175,7 +170,7 @@ def make_randomized_actuation_parts(actuation: Actuation, cfg: DRConfig, k_drag:
         pushing = (step >= p.push_start) & (step < p.push_start + push_steps)
         push_on = xp.where(pushing, 1.0, 0.0)
         wind, push = parts(p.wind), parts(p.push)
-        drag = drag_force_parts(state.vel, k_drag)
+        drag = drag_force(state.vel, k_drag)
         ds, ts, ms, js = p.drag_scale - 1.0, p.thrust_scale, p.mass_scale, p.inertia_scale
         # xfrc holds the nominal drag (and the body_torque mode's wrench), world frame.
         external = [wind[i] + push_on * push[i] for i in range(3)]
@@ -183,22 +178,9 @@ def make_randomized_actuation_parts(actuation: Actuation, cfg: DRConfig, k_drag:
             external = [k_force * e for e in external]
         force = [(ts * f_rotor[i] + (xfrc[i] + ds * drag[i] + external[i])) / ms - f_rotor[i] for i in range(3)]
         torque = [(ts * tau_rotor[i] + xfrc[3 + i]) / js - tau_rotor[i] for i in range(3)]
-        return (motor, force + torque), new(DRState, (p, xp.stack(motor, axis=-1), dr.queue))
+        return (motor, force + torque), DRState(p, xp.stack(motor, axis=-1), dr.queue)
 
     return apply_dr
-
-
-def make_randomized_actuation(actuation: Actuation, cfg: DRConfig, k_drag: float, vehicle, sim_dt: float) -> Callable:
-    """Array form of :func:`make_randomized_actuation_parts`: ``(action, state, dr, step, *, xp)
-    -> (SubstepInputs, new DRState)`` with ``action`` (4,) (already sanitised) and a state of arrays."""
-    decode = actuation.decode
-    apply_dr = make_randomized_actuation_parts(actuation, cfg, k_drag, vehicle, sim_dt)
-
-    def actuate_dr(action, state, dr: DRState, step, *, xp):
-        (ctrl, xfrc), dr = apply_dr(decode(parts(action)), QuadState(*(parts(v) for v in state)), dr, step, xp=xp)
-        return SubstepInputs(xp.stack(ctrl, axis=-1), xp.stack(xfrc, axis=-1)), dr
-
-    return actuate_dr
 
 
 def observation_noise(normals, cfg: DRConfig, layout: ObsLayout, *, xp):
@@ -208,9 +190,9 @@ def observation_noise(normals, cfg: DRConfig, layout: ObsLayout, *, xp):
     n = parts(normals)
     sp, sa, sv, sr = cfg.obs_noise_pos, cfg.obs_noise_att, cfg.obs_noise_vel, cfg.obs_noise_rate
     pos = (-n[0] * sp, -n[1] * sp, -n[2] * sp)
-    noise = layout.build_parts([pos] * layout.n_targets, [n[3] * sa, n[4] * sa, n[5] * sa, n[6] * sa],
-                               (n[7] * sv, n[8] * sv, n[9] * sv), (n[10] * sr, n[11] * sr, n[12] * sr), pos, xp=xp,
-                               finite=True, mode_value=0.0)  # normal draws are finite
+    noise = layout.build([pos] * layout.n_targets, [n[3] * sa, n[4] * sa, n[5] * sa, n[6] * sa],
+                         (n[7] * sv, n[8] * sv, n[9] * sv), (n[10] * sr, n[11] * sr, n[12] * sr), pos, xp=xp,
+                         finite=True, mode_value=0.0)  # normal draws are finite
     return xp.stack(noise, axis=-1)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from quad_envs.task.control import quat_to_rotmat
 from quad_envs.task.model import VehicleParams
+from quad_envs.task.xp import as_array, parts
 
 
 def quat_mul(a, b, xp):
@@ -40,7 +41,7 @@ def rigid_body_step(qpos, qvel, ctrl, xfrc, vehicle: VehicleParams, dt: float, *
     """One Euler step of the free body under rotor thrusts ``ctrl`` and a world wrench
     ``xfrc`` = [force, torque] (6,), as MuJoCo's ``xfrc_applied``."""
     pos, quat, vel, w = qpos[..., 0:3], qpos[..., 3:7], qvel[..., 0:3], qvel[..., 3:6]
-    rot = quat_to_rotmat(quat, xp=xp)
+    rot = as_array(quat_to_rotmat(parts(quat)), xp=xp)
     body_wrench = ctrl @ vehicle.mixer.T  # [tau_x, tau_y, tau_z, thrust] in the body frame
     force, torque = xfrc[..., :3], xfrc[..., 3:]
     f_world = rot[..., :, 2] * body_wrench[..., 3:4] + force

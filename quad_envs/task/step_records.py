@@ -29,8 +29,9 @@ class StepResult(NamedTuple):
     metrics: dict
 
 
-def state_parts(state: QuadState) -> QuadState:
-    """The state with each field as components (a no-op for a state of lists)."""
+def state_components(state: QuadState) -> QuadState:
+    """The state with each field as components (a no-op for a state of lists): the task step
+    takes a state of lists (one CPU env) or of arrays (numpy, JAX)."""
     if isinstance(state.pos, list):
         return state
     return QuadState(*(parts(v) for v in state))

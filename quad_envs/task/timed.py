@@ -28,8 +28,8 @@ import numpy as np
 from quad_envs.task.config import speed_range
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import ObsLayout
-from quad_envs.task.step_records import StepResult, TaskState, state_parts
-from quad_envs.task.xp import parts, scalar
+from quad_envs.task.step_records import StepResult, TaskState, state_components
+from quad_envs.task.xp import known_true, parts, scalar
 
 SCHEDULE_DT = 0.1
 """Time between consecutive observed schedule points (s)."""
@@ -79,7 +79,7 @@ def table_from_arc(arc, *, xp):
     return arc[1:] - arc[:-1], arc
 
 
-def point_at_parts(points, table, n_points, arc, *, xp):
+def point_at(points, table, n_points, arc, *, xp):
     """The point at arc length ``arc`` along the path (components), clamped at the last
     waypoint, and the index of its segment's end waypoint; ``table`` from :func:`path_table`."""
     seg, cum = table
@@ -87,20 +87,7 @@ def point_at_parts(points, table, n_points, arc, *, xp):
     i = xp.clip(xp.searchsorted(cum, arc, side="right") - 1, 0, n_points - 2)
     frac = (arc - cum[i]) / xp.maximum(seg[i], 1e-12)
     a, b = parts(points[i]), parts(points[i + 1])
-    return [a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1]), a[2] + frac * (b[2] - a[2])], i + 1
-
-
-def point_at(points, n_points, arc, *, xp):
-    """Array form of :func:`point_at_parts` for a number or a 1-D array of arc lengths:
-    (points (..., 3), indices of their segments' end waypoints, the path's length)."""
-    table = path_table(points, xp=xp)
-    arcs = xp.asarray(arc)
-    if arcs.ndim == 0:
-        point, end = point_at_parts(points, table, n_points, arcs, xp=xp)
-        return xp.stack(point, axis=-1), end, table[1][n_points - 1]
-    rows = [point_at_parts(points, table, n_points, a, xp=xp) for a in arcs]
-    return (xp.stack([xp.stack(p, axis=-1) for p, _ in rows]), xp.stack([e for _, e in rows]),
-            table[1][n_points - 1])
+    return [ak + frac * (bk - ak) for ak, bk in zip(a, b)], i + 1  # a + frac (b - a)
 
 
 def make_timed_task_step(config, ctrl_dt: float) -> Callable:
@@ -108,27 +95,26 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     t = config.task
     max_steps = config.timing.max_steps
     offsets_s = [SCHEDULE_DT * k for k in range(1, t.n_targets + 1)]
-    build = ObsLayout.from_task(t).build_parts
+    build = ObsLayout.from_task(t).build
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
     accel = float(t.reference_accel)
     weights = timed_scales(config)
     w_prox, w_sched, w_crash = (weights[k] for k in ("proximity", "on_schedule", "crash"))
-    new = tuple.__new__  # builds the NamedTuples without their Python-level __new__ (the CPU's hot path)
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
-        state = state_parts(state)
+        state = state_components(state)
         px, py, pz = state.pos
         table = path_table(points, xp=xp) if path_arc is None else table_from_arc(path_arc, xp=xp)
         step = task.step + 1
         t_now = step * ctrl_dt
         arc_now = schedule_arc(t_now, task.speed, accel, xp=xp)
-        now, idx = point_at_parts(points, table, n_points, arc_now, xp=xp)
+        now, idx = point_at(points, table, n_points, arc_now, xp=xp)
         sqrt = xp.sqrt
         ex, ey, ez = now[0] - px, now[1] - py, now[2] - pz
         err = sqrt(ex * ex + ey * ey + ez * ez)
         rel, proximity = [], 0.0
         for o in offsets_s:
-            q, _ = point_at_parts(points, table, n_points, schedule_arc(t_now + o, task.speed, accel, xp=xp), xp=xp)
+            q, _ = point_at(points, table, n_points, schedule_arc(t_now + o, task.speed, accel, xp=xp), xp=xp)
             ox, oy, oz = q[0] - px, q[1] - py, q[2] - pz
             rel.append((ox, oy, oz))
             proximity = proximity + 1.0 / (1.0 + (ox * ox + oy * oy + oz * oz))
@@ -143,7 +129,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         }
         vx, vy, vz = state.vel
         speed = sqrt(vx * vx + vy * vy + vz * vz)
-        if finite is not True:
+        if not known_true(finite):  # zero everything a non-finite state touched
             where = xp.where
             terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
             err, speed = where(finite, err, 0.0), where(finite, speed, 0.0)
@@ -151,8 +137,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         completed = task.completed | (arc_now >= table[1][n_points - 1])
         terminated = failed | completed
         truncated = (step >= max_steps) & xp.logical_not(terminated)
-        new_task = new(TaskState, (xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed,
-                                   task.last_advance))
+        new_task = TaskState(xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed, task.last_advance)
         obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite), axis=-1)
         metrics = {
             "tracking_error": err,
@@ -163,7 +148,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
             "out_of_corridor": out,
             "completed": completed,
         }
-        return new(StepResult, (new_task, obs, reward, terms, terminated, truncated, metrics))
+        return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)
 
     return task_step
 
@@ -172,6 +157,6 @@ def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp, path_a
     """The observed schedule points at t = 0 (components), and the current one (point 0);
     ``path_arc``: the path's cumulative arc lengths, if known."""
     table = path_table(points, xp=xp) if path_arc is None else table_from_arc(path_arc, xp=xp)
-    ahead = [point_at_parts(points, table, n_points, schedule_arc(SCHEDULE_DT * k, speed, accel, xp=xp), xp=xp)[0]
+    ahead = [point_at(points, table, n_points, schedule_arc(SCHEDULE_DT * k, speed, accel, xp=xp), xp=xp)[0]
              for k in range(1, n_targets + 1)]
     return ahead, points[0]

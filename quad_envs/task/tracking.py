@@ -18,9 +18,9 @@ from quad_envs.task.config import REWARD_SCALES, EnvConfig
 from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
-from quad_envs.task.step_records import StepResult, TaskState, state_parts
+from quad_envs.task.step_records import StepResult, TaskState, state_components
 from quad_envs.task.timed import TIMED_SCALES, make_timed_task_step, timed_reset_targets
-from quad_envs.task.xp import clamped_rows, parts
+from quad_envs.task.xp import clamped_rows, known_false, known_true, parts
 
 
 STEP_METRICS = ("tracking_error", "distance_to_target", "speed", "captured", "below_floor", "out_of_corridor",
@@ -100,44 +100,38 @@ def target_rows(points, n_points, target_idx, n_targets, *, xp) -> list:
     return clamped_rows(points, target_idx, n_targets, n_points - 1, xp=xp)
 
 
-def line_and_segment_distance_parts(pos, a, b, *, xp):
-    """Distances from ``pos`` to the line through a and b, and to the segment a-b (components).
+def line_and_segment_distance(pos, a, b, *, xp):
+    """Distances from ``pos`` to the line through a and b, and to the segment a-b (3-vectors
+    as components).
 
-    If a == b both are the distance to a.
+    With ab = b - a, ap = pos - a and t = (ap . ab) / |ab|^2, the line's nearest point is
+    a + t ab, the segment's a + clip(t, 0, 1) ab. If a == b both are the distance to a.
     """
     abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     apx, apy, apz = pos[0] - a[0], pos[1] - a[1], pos[2] - a[2]
     t = (apx * abx + apy * aby + apz * abz) / xp.maximum(abx * abx + aby * aby + abz * abz, 1e-12)
     t_seg = xp.clip(t, 0.0, 1.0)
-    lx, ly, lz = apx - t * abx, apy - t * aby, apz - t * abz
+    lx, ly, lz = apx - t * abx, apy - t * aby, apz - t * abz  # ap - t ab
     sx, sy, sz = apx - t_seg * abx, apy - t_seg * aby, apz - t_seg * abz
     return xp.sqrt(lx * lx + ly * ly + lz * lz), xp.sqrt(sx * sx + sy * sy + sz * sz)
 
 
-def line_and_segment_distance(pos, a, b, *, xp):
-    """Array form of :func:`line_and_segment_distance_parts` ((..., 3) arrays)."""
-    return line_and_segment_distance_parts(parts(pos), parts(a), parts(b), xp=xp)
-
-
 def tracking_error(pos, previous_target, first_target, *, xp):
-    """Table II's metric: perpendicular distance to the line previous -> first target (m)."""
-    pos, a, b = (xp.asarray(v, dtype=float) for v in (pos, previous_target, first_target))
-    return line_and_segment_distance(pos, a, b, xp=xp)[0]
+    """Table II's metric: perpendicular distance to the line previous -> first target (m).
+    The points are 3-vectors: components, or arrays with the vector on the last axis."""
+    return line_and_segment_distance(parts(xp.asarray(pos, dtype=float)), parts(xp.asarray(previous_target, dtype=float)),
+                                     parts(xp.asarray(first_target, dtype=float)), xp=xp)[0]
 
 
 def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, finite=None):
-    """The observation of ``targets`` (a (k, 3) array or k points as components) and the
-    ``previous`` target from ``state`` (arrays or lists); see :meth:`ObsLayout.build_parts`."""
+    """The observation of ``targets`` (k points: components, or the rows of a (k, 3) array) and
+    the ``previous`` target from ``state`` (arrays or lists); see :meth:`ObsLayout.build`."""
     layout = ObsLayout.from_task(config.task)
-    state = state_parts(state)
+    state = state_components(state)
     px, py, pz = state.pos
-    if not isinstance(targets, (list, tuple)):
-        targets = [parts(targets[..., i, :]) for i in range(targets.shape[-2])]
     rel = [(q[0] - px, q[1] - py, q[2] - pz) for q in targets]
-    prev = parts(previous)
-    prev_rel = (prev[0] - px, prev[1] - py, prev[2] - pz)
-    return xp.stack(layout.build_parts(rel, state.quat, state.vel, state.ang_vel, prev_rel, xp=xp, finite=finite),
-                    axis=-1)
+    prev_rel = (previous[0] - px, previous[1] - py, previous[2] - pz)
+    return xp.stack(layout.build(rel, state.quat, state.vel, state.ang_vel, prev_rel, xp=xp, finite=finite), axis=-1)
 
 
 def initial_task_state(start_pos, speed=0.0, target_idx=1, *, xp) -> TaskState:
@@ -287,12 +281,11 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
     stall_steps = t.stall_steps
     layout = ObsLayout.from_task(t)
-    build = layout.build_parts
-    new = tuple.__new__  # builds the NamedTuples below without their Python-level __new__ (the CPU's hot path)
+    build = layout.build
     observe_previous = t.observe_previous_target
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
-        state = state_parts(state)  # path_arc: used by the timed mode only
+        state = state_components(state)  # path_arc: used by the timed mode only
         pos, quat, vel, ang_vel = state
         px, py, pz = pos
         idx, prev_pos, step, was_completed, ref_speed, last_advance = task
@@ -306,7 +299,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         first = targets[0]
         previous = parts(points[idx - 1])
         d0 = d[0]
-        err, seg = line_and_segment_distance_parts(pos, previous, first, xp=xp)
+        err, seg = line_and_segment_distance(pos, previous, first, xp=xp)
         corridor = seg if segment_corridor else d0
         below_floor = pz < floor_height
         out_of_corridor = corridor > corridor_radius
@@ -316,11 +309,11 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         vx, vy, vz = vel
         speed = sqrt(vx * vx + vy * vy + vz * vz)
 
-        raw = reward_terms(new(TermInputs, (d, first, state, parts(prev_pos), err, speed, failed)), xp=xp)
+        raw = reward_terms(TermInputs(d, first, state, parts(prev_pos), err, speed, failed), xp=xp)
         terms = {}
         for k, w in weights:
             terms[k] = w * raw[k]
-        if finite is not True:  # zero everything a non-finite state touched (a plain True skips it)
+        if not known_true(finite):  # zero everything a non-finite state touched
             where = xp.where
             terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
             err, d0, speed = where(finite, err, 0.0), where(finite, d0, 0.0), where(finite, speed, 0.0)
@@ -335,8 +328,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         truncated = (step >= max_steps) & xp.logical_not(terminated)
 
         last_advance = xp.int32(xp.where(captured, step, last_advance))
-        new_task = new(TaskState, (new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed, last_advance))
-        if new_idx is not idx:  # on Python ints where() hands back idx itself when nothing was captured
+        new_task = TaskState(new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed, last_advance)
+        if not known_false(captured):  # the targets may have advanced: observe the new ones
             offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in target_rows(points, n_points, new_idx, n_targets, xp=xp)]
             previous = parts(points[new_idx - 1])
         previous_rel = (previous[0] - px, previous[1] - py, previous[2] - pz) if observe_previous else None
@@ -350,6 +343,6 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
             "out_of_corridor": out_of_corridor,
             "completed": completed,
         }
-        return new(StepResult, (new_task, obs, reward, terms, terminated, truncated, metrics))
+        return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)
 
     return task_step
