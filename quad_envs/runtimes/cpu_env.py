@@ -30,9 +30,8 @@ from quad_envs.dataset.procedural import PROCEDURAL
 from quad_envs.dataset.procedural import draw as draw_procedural
 from quad_envs.task import randomization as dr
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
-from quad_envs.task.timed import draw_speed
-from quad_envs.task.tracking import (RANDOM_START_DRAWS, START_NOISE_DRAWS, initial_task_state, make_task_step,
-                                     random_start, random_start_used, reset_observation, start_state, term_names)
+from quad_envs.task.tracking import (RANDOM_START_DRAWS, START_NOISE_DRAWS, episode_start, initial_task_state,
+                                     make_task_step, reset_observation, term_names)
 from quad_envs.task.xp import clip_each, scalar
 
 # MuJoCo's warnings that mean the state is not trustworthy (mj_step then resets it to qpos0).
@@ -131,21 +130,15 @@ class QuadTrackEnv(gym.Env):
         else:
             self.trajectory = self._draw_trajectory()
         self._set_points()
-        noise = self.config.task.reset_noise
-        draws = self.np_random.uniform(-1.0, 1.0, START_NOISE_DRAWS) if noise > 0 else None
-        first, start_pos, start_vel = 1, self._points[0], None
-        self._random_start = None  # reported in step infos only when random starts are on
-        if self.config.task.random_start > 0:
-            start_draws = self.np_random.uniform(size=RANDOM_START_DRAWS)
-            k, start_pos, start_vel = random_start(self._points, len(self._points), start_draws, self.config.task, xp=np)
-            first = int(k) + 1
-            self._random_start = bool(random_start_used(start_draws, self.config.task))
-        state = start_state(start_pos.astype(np.float64), noise, draws, xp=np)
-        if start_vel is not None:
-            state = state._replace(vel=state.vel + start_vel)
-        speed = 0.0
-        if self.config.task.reference_mode == "timed":
-            speed = float(draw_speed(self.np_random.uniform(), self.config.task.reference_speed))
+        task, rng = self.config.task, self.np_random
+        noise_draws = rng.uniform(-1.0, 1.0, START_NOISE_DRAWS) if task.reset_noise > 0 else None
+        start_draws = rng.uniform(size=RANDOM_START_DRAWS) if task.random_start > 0 else None
+        speed_draw = rng.uniform() if task.reference_mode == "timed" else None
+        state, first, speed, at_random = episode_start(self._points, self._n_points, task, noise_draws, start_draws,
+                                                       speed_draw, xp=np)
+        first, speed = int(first), float(speed)
+        # reported in step infos only when random starts are on
+        self._random_start = bool(at_random) if start_draws is not None else None
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[0:3] = state.pos
         self.data.qpos[3:7] = state.quat

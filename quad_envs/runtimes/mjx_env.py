@@ -33,11 +33,10 @@ from quad_envs.task.rigid_body import rigid_body_step
 from quad_envs.dataset.procedural import N_UNIFORMS, PROCEDURAL, ProceduralConfig, max_points, procedural_path
 from quad_envs.task import randomization as dr
 from quad_envs.task.randomization import DRState
-from quad_envs.task.timed import draw_speed, path_table
+from quad_envs.task.timed import path_table
 from quad_envs.task.step_records import state_components
 from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, RANDOM_START_DRAWS, START_NOISE_DRAWS, TaskState,
-                                     initial_task_state, make_task_step, random_start, random_start_used, reset_observation,
-                                     start_state, term_names)
+                                     episode_start, initial_task_state, make_task_step, reset_observation, term_names)
 from quad_envs.task.xp import as_array, parts
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
@@ -205,20 +204,17 @@ class MjxQuadTrack:
             points = jnp.where(is_proc, drawn, points)
             n_points = jnp.where(is_proc, n_drawn, n_points)
             arc = jnp.where(is_proc, arc_drawn, arc)
-        draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
-        first, start_pos, start_vel, started_at_random = 1, points[0], None, jnp.zeros((), bool)
-        if self.config.task.random_start > 0:
+        task = self.config.task
+        noise_draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
+        start_draws = speed_draw = None
+        if task.random_start > 0:
             key, k_start = jax.random.split(key)
             start_draws = jax.random.uniform(k_start, (RANDOM_START_DRAWS,))
-            k, start_pos, start_vel = random_start(points, n_points, start_draws, self.config.task, xp=jnp)
-            first, started_at_random = k + 1, random_start_used(start_draws, self.config.task)
-        state = start_state(start_pos, self.config.task.reset_noise, draws, xp=jnp)
-        if start_vel is not None:
-            state = state._replace(vel=state.vel + start_vel)
-        speed = 0.0
         if self._timed:
             key, k_speed = jax.random.split(key)
-            speed = draw_speed(jax.random.uniform(k_speed), self.config.task.reference_speed)
+            speed_draw = jax.random.uniform(k_speed)
+        state, first, speed, at_random = episode_start(points, n_points, task, noise_draws, start_draws, speed_draw,
+                                                       xp=jnp)
         dr_state, obs_noise = None, 0.0
         if self._dr is not None:
             key, k_dr, k_obs = jax.random.split(key, 3)
@@ -245,7 +241,7 @@ class MjxQuadTrack:
             key=key,
             path=(points, n_points, arc) if self._procedural_fraction else None,
             dr=dr_state,
-            random_start=started_at_random,
+            random_start=jnp.asarray(at_random, bool),
         )
 
     def _obs_noise(self, key):

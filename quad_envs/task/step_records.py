@@ -1,13 +1,13 @@
 """What a task step carries: the task's own state, the step's result, and a vehicle state as
-components. Both reference modes (:mod:`quad_envs.task.tracking`, :mod:`quad_envs.task.timed`)
-build them."""
+components; and the end of the step that both reference modes (:mod:`quad_envs.task.tracking`,
+:mod:`quad_envs.task.timed`) share, :func:`finish_step`."""
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
 from quad_envs.task.model import QuadState
-from quad_envs.task.xp import parts
+from quad_envs.task.xp import known_true, parts
 
 
 class TaskState(NamedTuple):
@@ -35,3 +35,27 @@ def state_components(state: QuadState) -> QuadState:
     if isinstance(state.pos, list):
         return state
     return QuadState(*(parts(v) for v in state))
+
+
+def finish_step(task: TaskState, obs, terms: dict, terminated, finite, *, err, distance, speed, captured, below_floor,
+                out_of_corridor, max_steps: int, xp) -> StepResult:
+    """The step's result from what a reference mode measured (``task`` is the new task state):
+    what a non-finite state touched (the terms, ``err``, ``distance``, ``speed``, ``captured``)
+    is zeroed, the reward is the sum of the terms, and the episode is truncated at
+    ``max_steps`` unless it terminated."""
+    if not known_true(finite):
+        where = xp.where
+        terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
+        err, distance, speed = where(finite, err, 0.0), where(finite, distance, 0.0), where(finite, speed, 0.0)
+        captured = captured & finite
+    metrics = {
+        "tracking_error": err,
+        "distance_to_target": distance,
+        "speed": speed,
+        "captured": captured,
+        "below_floor": below_floor,
+        "out_of_corridor": out_of_corridor,
+        "completed": task.completed,
+    }
+    truncated = (task.step >= max_steps) & xp.logical_not(terminated)
+    return StepResult(task, obs, sum(terms.values()), terms, terminated, truncated, metrics)

@@ -28,8 +28,8 @@ import numpy as np
 from quad_envs.task.config import speed_range
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import ObsLayout
-from quad_envs.task.step_records import StepResult, TaskState, state_components
-from quad_envs.task.xp import known_true, parts, scalar
+from quad_envs.task.step_records import StepResult, TaskState, finish_step, state_components
+from quad_envs.task.xp import parts, scalar
 
 SCHEDULE_DT = 0.1
 """Time between consecutive observed schedule points (s)."""
@@ -129,26 +129,13 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         }
         vx, vy, vz = state.vel
         speed = sqrt(vx * vx + vy * vy + vz * vz)
-        if not known_true(finite):  # zero everything a non-finite state touched
-            where = xp.where
-            terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
-            err, speed = where(finite, err, 0.0), where(finite, speed, 0.0)
-        reward = sum(terms.values())
         completed = task.completed | (arc_now >= table[1][n_points - 1])
         terminated = failed | completed
-        truncated = (step >= max_steps) & xp.logical_not(terminated)
         new_task = TaskState(xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed, task.last_advance)
         obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite), axis=-1)
-        metrics = {
-            "tracking_error": err,
-            "distance_to_target": err,
-            "speed": speed,
-            "captured": (err < capture_radius) & finite,
-            "below_floor": below_floor,
-            "out_of_corridor": out,
-            "completed": completed,
-        }
-        return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)
+        return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=err, speed=speed,
+                           captured=err < capture_radius, below_floor=below_floor, out_of_corridor=out,
+                           max_steps=max_steps, xp=xp)
 
     return task_step
 

@@ -18,9 +18,9 @@ from quad_envs.task.config import REWARD_SCALES, EnvConfig
 from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
-from quad_envs.task.step_records import StepResult, TaskState, state_components
-from quad_envs.task.timed import TIMED_SCALES, make_timed_task_step, timed_reset_targets
-from quad_envs.task.xp import clamped_rows, known_false, known_true, parts
+from quad_envs.task.step_records import StepResult, TaskState, finish_step, state_components
+from quad_envs.task.timed import TIMED_SCALES, draw_speed, make_timed_task_step, timed_reset_targets
+from quad_envs.task.xp import clamped_rows, known_false, parts
 
 
 STEP_METRICS = ("tracking_error", "distance_to_target", "speed", "captured", "below_floor", "out_of_corridor",
@@ -74,6 +74,32 @@ def random_start(points, n_points, draws, task, *, xp):
     direction = (ahead - start) / xp.maximum(xp.sqrt((ahead - start) @ (ahead - start)), 1e-9)
     speed = xp.where(use, draws[2] * task.random_start_speed, 0.0)
     return k, start, speed * direction
+
+
+class EpisodeStart(NamedTuple):
+    """How an episode starts (:func:`episode_start`)."""
+
+    state: QuadState  # arrays
+    first_target: object  # index of the first target point
+    speed: object  # the timed reference's speed (m/s); 0.0 in the waypoint mode
+    random_start: object  # the episode starts at a random point (random_start_used)
+
+
+def episode_start(points, n_points, task, noise_draws, start_draws, speed_draw, *, xp) -> EpisodeStart:
+    """The start-state recipe of both runtimes (``task`` a TaskConfig), from the episode's
+    random numbers, which each runtime draws its own way: ``noise_draws`` for
+    :func:`start_state` (None when ``task.reset_noise`` is 0), ``start_draws`` for
+    :func:`random_start` (None when ``task.random_start`` is 0), ``speed_draw`` a uniform in
+    [0, 1) for the timed reference's speed (None in the waypoint mode)."""
+    first, start_pos, start_vel, at_random = 1, points[0], None, False
+    if start_draws is not None:
+        k, start_pos, start_vel = random_start(points, n_points, start_draws, task, xp=xp)
+        first, at_random = k + 1, random_start_used(start_draws, task)
+    state = start_state(start_pos, task.reset_noise, noise_draws, xp=xp)
+    if start_vel is not None:
+        state = state._replace(vel=state.vel + start_vel)
+    speed = 0.0 if speed_draw is None else draw_speed(speed_draw, task.reference_speed)
+    return EpisodeStart(state, first, speed, at_random)
 
 
 def unflyable_reason(points, task) -> str | None:
@@ -310,23 +336,14 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         speed = sqrt(vx * vx + vy * vy + vz * vz)
 
         raw = reward_terms(TermInputs(d, first, state, parts(prev_pos), err, speed, failed), xp=xp)
-        terms = {}
-        for k, w in weights:
-            terms[k] = w * raw[k]
-        if not known_true(finite):  # zero everything a non-finite state touched
-            where = xp.where
-            terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
-            err, d0, speed = where(finite, err, 0.0), where(finite, d0, 0.0), where(finite, speed, 0.0)
-        reward = sum(terms.values())
+        terms = {k: w * raw[k] for k, w in weights}
 
-        captured = d[0] < capture_radius
+        captured = d0 < capture_radius
         last = n_points - 1
         completed = was_completed | (captured & (idx >= last))
         terminated = (failed | completed) if end_on_completion else failed
         new_idx = xp.int32(xp.where(captured, xp.minimum(idx + 1, last), idx))
         step = step + 1
-        truncated = (step >= max_steps) & xp.logical_not(terminated)
-
         last_advance = xp.int32(xp.where(captured, step, last_advance))
         new_task = TaskState(new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed, last_advance)
         if not known_false(captured):  # the targets may have advanced: observe the new ones
@@ -334,15 +351,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
             previous = parts(points[new_idx - 1])
         previous_rel = (previous[0] - px, previous[1] - py, previous[2] - pz) if observe_previous else None
         obs = xp.stack(build(offsets, quat, vel, ang_vel, previous_rel, xp=xp, finite=finite), axis=-1)
-        metrics = {
-            "tracking_error": err,
-            "distance_to_target": d0,
-            "speed": speed,
-            "captured": captured & finite,
-            "below_floor": below_floor,
-            "out_of_corridor": out_of_corridor,
-            "completed": completed,
-        }
-        return StepResult(new_task, obs, reward, terms, terminated, truncated, metrics)
+        return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=d0, speed=speed, captured=captured,
+                           below_floor=below_floor, out_of_corridor=out_of_corridor, max_steps=max_steps, xp=xp)
 
     return task_step
