@@ -99,18 +99,25 @@ def mix_airmode(torque, thrust, mixer_inv, f_max, *, xp):
     shift up by it; if the largest then exceeds f_max, all shift down by the excess; finally
     each is clipped to [0, f_max].
     """
+    # Written out per rotor (this runs at every physics substep; a loop costs Python calls).
     tx, ty, tz = torque
-    f0, f1, f2, f3 = [m[0] * tx + m[1] * ty + m[2] * tz + m[3] * thrust for m in mixer_inv]
-    minimum, maximum = xp.minimum, xp.maximum
+    m0, m1, m2, m3 = mixer_inv
+    f0 = m0[0] * tx + m0[1] * ty + m0[2] * tz + m0[3] * thrust  # f_i = row i of M^-1 . [torque, thrust]
+    f1 = m1[0] * tx + m1[1] * ty + m1[2] * tz + m1[3] * thrust
+    f2 = m2[0] * tx + m2[1] * ty + m2[2] * tz + m2[3] * thrust
+    f3 = m3[0] * tx + m3[1] * ty + m3[2] * tz + m3[3] * thrust
+    minimum, maximum, clip = xp.minimum, xp.maximum, xp.clip
     low = minimum(minimum(minimum(f0, f1), minimum(f2, f3)), 0.0)  # min(min_i f_i, 0)
-    f = [f0 - low, f1 - low, f2 - low, f3 - low]
-    excess = maximum(maximum(maximum(f[0], f[1]), maximum(f[2], f[3])) - f_max, 0.0)  # max(max_i f_i - f_max, 0)
-    return clip_each([fi - excess for fi in f], 0.0, f_max, xp=xp)
+    f0, f1, f2, f3 = f0 - low, f1 - low, f2 - low, f3 - low
+    excess = maximum(maximum(maximum(f0, f1), maximum(f2, f3)) - f_max, 0.0)  # max(max_i f_i - f_max, 0)
+    return [clip(f0 - excess, 0.0, f_max), clip(f1 - excess, 0.0, f_max), clip(f2 - excess, 0.0, f_max),
+            clip(f3 - excess, 0.0, f_max)]
 
 
 def drag_force(vel, k):
-    """Quadratic air drag per axis: f = -k sign(v) v^2."""
-    return [-k * v * abs(v) for v in vel]
+    """Quadratic air drag per axis: f = -k sign(v) v^2 = -k v |v|."""
+    vx, vy, vz = vel
+    return [-k * vx * abs(vx), -k * vy * abs(vy), -k * vz * abs(vz)]
 
 
 @dataclass(frozen=True)

@@ -98,13 +98,10 @@ class QuadState(NamedTuple):
     ang_vel: object  # (..., 3) body-frame angular velocity
 
 
-_new_tuple = tuple.__new__
-
-
 def state_from_qpos_qvel(qpos, qvel) -> QuadState:
     """Named fields of qpos / qvel: arrays (leading batch dims allowed) or flat lists."""
-    if type(qpos) is list:  # one CPU env: tuple.__new__ skips the NamedTuple's Python-level __new__
-        return _new_tuple(QuadState, (qpos[0:3], qpos[3:7], qvel[0:3], qvel[3:6]))
+    if type(qpos) is list:  # one CPU env
+        return QuadState(qpos[0:3], qpos[3:7], qvel[0:3], qvel[3:6])
     return QuadState(qpos[..., 0:3], qpos[..., 3:7], qvel[..., 0:3], qvel[..., 3:6])
 
 

@@ -336,7 +336,9 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         speed = sqrt(vx * vx + vy * vy + vz * vz)
 
         raw = reward_terms(TermInputs(d, first, state, parts(prev_pos), err, speed, failed), xp=xp)
-        terms = {k: w * raw[k] for k, w in weights}
+        terms = {}
+        for k, w in weights:
+            terms[k] = w * raw[k]
 
         captured = d0 < capture_radius
         last = n_points - 1
