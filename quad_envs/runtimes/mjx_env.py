@@ -25,7 +25,7 @@ import numpy as np
 
 from quad_envs import dataset
 from quad_envs.task.config import EnvConfig, make_config
-from quad_envs.task.control import ACTION_SIZE, make_actuation, make_actuation_parts, sanitize_action
+from quad_envs.task.control import ACTION_SIZE, make_actuation, sanitize_action
 from quad_envs.runtimes.pools import flyable_pool
 from quad_envs.task.model import VehicleParams, load_model, qpos_qvel_from_state, state_from_qpos_qvel
 from quad_envs.task.observation import OBS_BOUND, ObsLayout
@@ -33,10 +33,11 @@ from quad_envs.task.rigid_body import rigid_body_step
 from quad_envs.dataset.procedural import N_UNIFORMS, PROCEDURAL, ProceduralConfig, max_points, procedural_path
 from quad_envs.task import randomization as dr
 from quad_envs.task.randomization import DRState
-from quad_envs.task.timed import draw_speed, path_table
+from quad_envs.task.timed import path_table
+from quad_envs.task.step_records import state_components
 from quad_envs.task.tracking import (BOOL_METRICS, METRIC_KEYS, RANDOM_START_DRAWS, START_NOISE_DRAWS, TaskState,
-                                     initial_task_state, make_task_step, random_start, random_start_used, reset_observation,
-                                     start_state, term_names)
+                                     episode_start, initial_task_state, make_task_step, reset_observation, term_names)
+from quad_envs.task.xp import as_array, parts
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints when the optional warp is absent
     from mujoco import mjx
@@ -83,6 +84,13 @@ def put_physics_model(model, impl: str = "jax", jacobian: str = "sparse"):
     model.opt.jacobian = int(mujoco.mjtJacobian.mjJAC_SPARSE if jacobian == "sparse" else mujoco.mjtJacobian.mjJAC_DENSE)
     m = mjx.put_model(model, impl="jax")
     return m, mjx.make_data(m)
+
+
+class SubstepInputs(NamedTuple):
+    """What one physics substep applies, copied into mjx.Data."""
+
+    ctrl: jax.Array  # (4,) rotor thrusts for the actuators
+    xfrc: jax.Array  # (6,) world-frame [force, torque] on the body (drag, body wrench): xfrc_applied
 
 
 class EnvState(NamedTuple):
@@ -156,13 +164,13 @@ class MjxQuadTrack:
         if self._procedural_fraction:
             self.table = self.table._replace(names=(self.table.names if self.entries else ()) + (PROCEDURAL,))
         self._n_fixed = len(self.entries)
-        self._actuate = make_actuation(self.config, self.vehicle)
+        self._actuation = make_actuation(self.config, self.vehicle)
         self._task_step = make_task_step(self.config, self.ctrl_dt)
         self._timed = self.config.task.reference_mode == "timed"
         self._dr = dr.resolve_dr(self.config.domain_randomization)
         if self._dr is not None:
-            self._actuate_dr = dr.make_randomized_actuation(
-                make_actuation_parts(self.config, self.vehicle), self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
+            self._apply_dr = dr.make_randomized_actuation(
+                self._actuation, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
         self._layout = ObsLayout.from_task(self.config.task)
         self.obs_size = self._layout.size
         self.action_size = ACTION_SIZE
@@ -196,20 +204,17 @@ class MjxQuadTrack:
             points = jnp.where(is_proc, drawn, points)
             n_points = jnp.where(is_proc, n_drawn, n_points)
             arc = jnp.where(is_proc, arc_drawn, arc)
-        draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
-        first, start_pos, start_vel, started_at_random = 1, points[0], None, jnp.zeros((), bool)
-        if self.config.task.random_start > 0:
+        task = self.config.task
+        noise_draws = jax.random.uniform(k_noise, (START_NOISE_DRAWS,), minval=-1.0, maxval=1.0)
+        start_draws = speed_draw = None
+        if task.random_start > 0:
             key, k_start = jax.random.split(key)
             start_draws = jax.random.uniform(k_start, (RANDOM_START_DRAWS,))
-            k, start_pos, start_vel = random_start(points, n_points, start_draws, self.config.task, xp=jnp)
-            first, started_at_random = k + 1, random_start_used(start_draws, self.config.task)
-        state = start_state(start_pos, self.config.task.reset_noise, draws, xp=jnp)
-        if start_vel is not None:
-            state = state._replace(vel=state.vel + start_vel)
-        speed = 0.0
         if self._timed:
             key, k_speed = jax.random.split(key)
-            speed = draw_speed(jax.random.uniform(k_speed), self.config.task.reference_speed)
+            speed_draw = jax.random.uniform(k_speed)
+        state, first, speed, at_random = episode_start(points, n_points, task, noise_draws, start_draws, speed_draw,
+                                                       xp=jnp)
         dr_state, obs_noise = None, 0.0
         if self._dr is not None:
             key, k_dr, k_obs = jax.random.split(key, 3)
@@ -236,7 +241,7 @@ class MjxQuadTrack:
             key=key,
             path=(points, n_points, arc) if self._procedural_fraction else None,
             dr=dr_state,
-            random_start=started_at_random,
+            random_start=jnp.asarray(at_random, bool),
         )
 
     def _obs_noise(self, key):
@@ -262,14 +267,24 @@ class MjxQuadTrack:
             d = mjx.step(self.mjx_model, d)
             return d.qpos, d.qvel
 
+        # The task's actuation on components: the action's and the state's columns in, the
+        # substep's ctrl and xfrc stacked back into arrays.
+        decode, apply = self._actuation
+
+        def components(qpos, qvel):
+            return state_components(state_from_qpos_qvel(qpos, qvel))
+
+        def inputs(ctrl, xfrc):
+            return SubstepInputs(as_array(ctrl, xp=jnp), as_array(xfrc, xp=jnp))
+
         def substep(carry, _):
             qpos, qvel = carry
-            return advance(qpos, qvel, self._actuate(action, state_from_qpos_qvel(qpos, qvel), xp=jnp)), None
+            return advance(qpos, qvel, inputs(*apply(decode(parts(action)), components(qpos, qvel), xp=jnp))), None
 
         def substep_dr(carry, _):
             qpos, qvel, drs = carry
-            inputs, drs = self._actuate_dr(action, state_from_qpos_qvel(qpos, qvel), drs, step, xp=jnp)
-            return (*advance(qpos, qvel, inputs), drs), None
+            (ctrl, xfrc), drs = self._apply_dr(decode(parts(action)), components(qpos, qvel), drs, step, xp=jnp)
+            return (*advance(qpos, qvel, inputs(ctrl, xfrc)), drs), None
 
         n = self.config.timing.n_substeps
         if dr_state is not None:
@@ -279,7 +294,8 @@ class MjxQuadTrack:
         return qpos, qvel
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        action, nonfinite_action = sanitize_action(jnp.asarray(action, jnp.float32), xp=jnp)
+        clean, nonfinite_action = sanitize_action(parts(jnp.asarray(action, jnp.float32)), xp=jnp)
+        action = as_array(clean, xp=jnp)
         key, dr_state = state.key, state.dr
         if dr_state is not None:
             action, dr_state = dr.delayed_action(action, dr_state, xp=jnp)

@@ -1,13 +1,13 @@
 """What a task step carries: the task's own state, the step's result, and a vehicle state as
-components. Both reference modes (:mod:`quad_envs.task.tracking`, :mod:`quad_envs.task.timed`)
-build them."""
+components; and the end of the step that both reference modes (:mod:`quad_envs.task.tracking`,
+:mod:`quad_envs.task.timed`) share, :func:`finish_step`."""
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
 from quad_envs.task.model import QuadState
-from quad_envs.task.xp import parts
+from quad_envs.task.xp import known_true, parts
 
 
 class TaskState(NamedTuple):
@@ -29,8 +29,33 @@ class StepResult(NamedTuple):
     metrics: dict
 
 
-def state_parts(state: QuadState) -> QuadState:
-    """The state with each field as components (a no-op for a state of lists)."""
+def state_components(state: QuadState) -> QuadState:
+    """The state with each field as components (a no-op for a state of lists): the task step
+    takes a state of lists (one CPU env) or of arrays (numpy, JAX)."""
     if isinstance(state.pos, list):
         return state
     return QuadState(*(parts(v) for v in state))
+
+
+def finish_step(task: TaskState, obs, terms: dict, terminated, finite, *, err, distance, speed, captured, below_floor,
+                out_of_corridor, max_steps: int, xp) -> StepResult:
+    """The step's result from what a reference mode measured (``task`` is the new task state):
+    what a non-finite state touched (the terms, ``err``, ``distance``, ``speed``, ``captured``)
+    is zeroed, the reward is the sum of the terms, and the episode is truncated at
+    ``max_steps`` unless it terminated."""
+    if not known_true(finite):
+        where = xp.where
+        terms = {k: where(finite, v, 0.0) for k, v in terms.items()}
+        err, distance, speed = where(finite, err, 0.0), where(finite, distance, 0.0), where(finite, speed, 0.0)
+        captured = captured & finite
+    metrics = {
+        "tracking_error": err,
+        "distance_to_target": distance,
+        "speed": speed,
+        "captured": captured,
+        "below_floor": below_floor,
+        "out_of_corridor": out_of_corridor,
+        "completed": task.completed,
+    }
+    truncated = (task.step >= max_steps) & xp.logical_not(terminated)
+    return StepResult(task, obs, sum(terms.values()), terms, terminated, truncated, metrics)
