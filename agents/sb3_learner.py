@@ -273,6 +273,7 @@ def run_training(opts: TrainOptions, out: Path, resume: bool, t_invocation: floa
     else:
         seed = int(opts.seed)
         s.run = {"run_id": out.resolve().name, "created_at": now(), "segments": []}
+    s.run["learner"] = "sb3"  # as the JAX learner records it
     s.run["options"] = opts.record()
     s.segment = {"index": len(s.run["segments"]), "started_at": now(),
                  "command": list(command) if command is not None else sys.argv, "resume": resume,

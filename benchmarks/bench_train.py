@@ -51,7 +51,7 @@ def run_learner(args, learner: str, physics: str, steps: int, out: Path) -> dict
             targs += ["--devices", str(args.devices)]
     rc = train.main(targs + list(args.extra))
     run = json.loads((out / "run.json").read_text())
-    named = {run.get("learner"), (run.get("options") or {}).get("learner")} - {None}  # SB3 names it in options
+    named = {run.get("learner"), (run.get("options") or {}).get("learner")} - {None}
     if rc != 0 or named != {learner}:
         raise WrongLearner(f"asked for --learner {learner}, but {out / 'run.json'} names "
                            f"{', '.join(map(repr, sorted(named))) or 'no learner'} (exit {rc}): the benchmark would "

@@ -93,8 +93,10 @@ def assert_run_files(run_dir: Path) -> dict:
     run = read(run_dir / "run.json")
     for key in ("stable-baselines3", "torch", "jax", "mujoco", "gymnasium", "numpy", "python", "quad_envs"):
         assert key in run["versions"]
-    for key in ("platform", "cpu_count", "torch_device", "jax_devices"):
+    for key in ("host", "platform", "cpu_count", "torch_device", "jax_devices"):
         assert key in run["hardware"]
+    assert " cores, " in run["hardware"]["host"]  # the CPU model and core count (provenance.hardware)
+    assert run["learner"] == "sb3" and run["options"]["learner"] == "sb3"
     split = run["time_split"]
     for key in ("env_step_s", "policy_inference_s", "learner_update_s", "steps_per_s", "wall_s"):
         assert split[key] is not None and split[key] >= 0, key
@@ -358,3 +360,16 @@ def test_console_script_target():
     with pytest.raises(SystemExit) as exc:
         main(["--help"])
     assert exc.value.code == 0
+
+
+def test_the_linear_schedule_sets_sb3s_rate_before_each_update():
+    import types
+
+    from quad_envs.agents.callbacks import LinearLR
+
+    opts = preset_options("reference", lr_schedule="linear", learning_rate=1e-3, total_steps=1000)
+    callback = LinearLR(opts)
+    callback.model = types.SimpleNamespace(num_timesteps=250)
+    callback._on_rollout_end()  # SB3 calls it after each rollout, before train() reads lr_schedule
+    assert callback.model.learning_rate == pytest.approx(7.5e-4)
+    assert callback.model.lr_schedule(1.0) == pytest.approx(7.5e-4)
