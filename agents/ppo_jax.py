@@ -192,8 +192,7 @@ class PPO:
     ``update(runner, traj, last_value)``; :meth:`iteration` does both."""
 
     def __init__(self, env, settings: TrainOptions, step_fn, reset_fn, mesh=None):
-        check_settings(settings)
-        self.env, self.s = env, settings
+        self.env, self.s = env, settings  # checked by check_settings (jax_learner.make_learner)
         self.step_fn, self.reset_fn = step_fn, reset_fn
         self.mesh = mesh
         self.obs_size, self.action_size = env.obs_size, env.action_size

@@ -13,22 +13,25 @@ PRETRAINED_FILE = "pretrained/policy.npz"
 BC_CLONE_FILE = "pretrained/bc_clone.npz"
 
 
-def pretrained_policy(env_config=None):
-    """The ``pretrained`` entry of the named policies: the recipe's PPO policy."""
+def _shipped_policy(file: str, what: str):
+    """The policy file ``file`` shipped in quad_envs.agents, loaded; a one-line FileNotFoundError
+    naming ``what`` when it is not shipped."""
     from quad_envs._resources import data_file
     from quad_envs.benchmark.policy_file import load_policy
 
     try:
-        path = data_file("quad_envs.agents", "agents", PRETRAINED_FILE)
+        path = data_file("quad_envs.agents", "agents", file)
     except FileNotFoundError:
-        raise FileNotFoundError(f"no pretrained policy is shipped yet (looked for quad_envs.agents/{PRETRAINED_FILE}); "
+        raise FileNotFoundError(f"no {what} is shipped yet (looked for quad_envs.agents/{file}); "
                                 "train one with quadtrack-train and pass its .npz with --policy") from None
     return load_policy(path)
 
 
+def pretrained_policy(env_config=None):
+    """The ``pretrained`` entry of the named policies: the recipe's PPO policy."""
+    return _shipped_policy(PRETRAINED_FILE, "pretrained policy")
+
+
 def bc_clone_policy(env_config=None):
     """The ``bc_clone`` entry of the named policies: the DAgger clone of the classical baseline."""
-    from quad_envs._resources import data_file
-    from quad_envs.benchmark.policy_file import load_policy
-
-    return load_policy(data_file("quad_envs.agents", "agents", BC_CLONE_FILE))
+    return _shipped_policy(BC_CLONE_FILE, "behaviour clone")
