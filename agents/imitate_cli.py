@@ -10,8 +10,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from quad_envs._cli import OneLineParser, comma_items
-from quad_envs.agents.options import (PROG, layer_sizes, nonneg_float, nonneg_int, positive_float,
-                                      positive_int, trajectory_spec)
+from quad_envs.agents.option_types import (layer_sizes, nonneg_float, nonneg_int, positive_float, positive_int,
+                                           trajectory_spec)
+from quad_envs.agents.options import PROG
 from quad_envs.benchmark.policy_file import ACTIVATIONS
 
 

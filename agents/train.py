@@ -37,10 +37,11 @@ from typing import Sequence
 
 from quad_envs.agents.export import run_export
 from quad_envs.agents.imitate_cli import run_imitate
+from quad_envs.agents.option_types import trajectory_spec
 from quad_envs.agents.options import (CPU_MAX_DEFAULT_ENVS, CPU_ROLLOUT_SAMPLES, DEFAULT_INIT_LOG_STD,
                                       DEFAULT_INIT_OBS_COUNT, MJX_DEFAULT_ENVS, PROG, REFERENCE_N_STEPS,
                                       RUN_CONTROL, TrainOptions, build_train_parser, given_options,
-                                      options_from_given, trajectory_spec)
+                                      options_from_given)
 from quad_envs.agents.run_folder import (CHECKPOINTS, LOCK, RUN_INFO, RunFolderError,
                                          default_out, has_checkpoint, lock_run_folder, new_run_problem, read_json,
                                          resume_checkpoint)
