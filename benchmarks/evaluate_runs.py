@@ -1,0 +1,117 @@
+"""Fly trained run folders (or policy files) through the four benchmark sets of issue 25 with
+``quadtrack-bench`` on the CPU env, and print one markdown row per policy, plus the median of
+runs named ``NAME_s<seed>``:
+
+    python benchmarks/evaluate_runs.py runs/sweep/recipe_s0 runs/sweep/recipe_s1 ... [--out DIR]
+
+The sets: the common 14; the held-out split; DR eval ranges with 5 episodes per common
+trajectory; the timed reference at 1 and 2 m/s. Each result JSON is written to
+``RUN/eval/<set>.json`` (or ``--out/<name>/``), and an existing one is reused unless ``--redo``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import sys
+from pathlib import Path
+
+SETS = {
+    "common": ["--trajectories", "common"],
+    "held_out": ["--trajectories", "held_out"],
+    "dr": ["--trajectories", "common", "--domain-randomization", "eval", "--episodes", "5"],
+    "timed": ["--trajectories", "common", "--reference-mode", "timed", "--speeds", "1,2"],
+}
+COLUMNS = ("env steps", "common completed", "beats Table II", ">= 1 m/s", "mean error", "mean speed",
+           "held-out completed, error", "DR completed", "timed 1 m/s within 3 cm", "timed 2 m/s within 3 cm (feasible)")
+
+
+def policy_of(path: Path) -> Path:
+    return path / "policy.npz" if path.is_dir() else path
+
+
+def evaluate_sets(path: Path, folder: Path, redo: bool = False) -> dict[str, dict]:
+    from quad_envs.benchmark import main as bench
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for name, args in SETS.items():
+        target = folder / f"{name}.json"
+        if redo or not target.exists():
+            rc = bench(["--policy", str(policy_of(path)), *args, "--json", str(target), "--quiet"])
+            if rc != 0:
+                raise SystemExit(f"quadtrack-bench failed ({rc}) on {path}, set {name}")
+        out[name] = json.loads(target.read_text())
+    return out
+
+
+def measures(path: Path, res: dict[str, dict]) -> dict[str, float]:
+    """The numbers of one row, as numbers (medians are taken of these)."""
+    common, held = res["common"], res["held_out"]
+    rows = common["rows"]
+    speeds = [r["mean_speed"] for r in rows if r.get("mean_speed") is not None]
+    timed = res["timed"]["summary"]["by_speed"]
+    steps = None
+    run = path / "run.json"
+    if run.exists():
+        steps = json.loads(run.read_text()).get("env_steps")
+    return {
+        "env_steps": steps,
+        "common_completed": sum(bool(r["completed"]) for r in rows),
+        "beats_table_ii": sum(bool(r.get("beats_table_ii")) for r in rows),
+        "fast": sum(bool(r["completed"]) and (r.get("mean_speed") or 0) >= 1.0 for r in rows),
+        "mean_cm": common["summary"]["mean_cm"],
+        "mean_speed": sum(speeds) / len(speeds) if speeds else float("nan"),
+        "held_completed": sum(bool(r["completed"]) for r in held["rows"]),
+        "held_total": len(held["rows"]),
+        "held_cm": held["summary"]["mean_cm"],
+        "dr_completed": res["dr"]["summary"]["completion_rate"],
+        "timed1_within": timed["1"]["completed_within_3cm_feasible"],
+        "timed1_feasible": timed["1"]["feasible_pairs"],
+        "timed2_within": timed["2"]["completed_within_3cm_feasible"],
+        "timed2_feasible": timed["2"]["feasible_pairs"],
+    }
+
+
+def row(name: str, m: dict[str, float]) -> str:
+    steps = f"{m['env_steps'] / 1e6:.1f} M" if m.get("env_steps") else "-"
+    cells = [steps, f"{m['common_completed']:g}/14", f"{m['beats_table_ii']:g}/14", f"{m['fast']:g}/14",
+             f"{m['mean_cm']:.2f} cm", f"{m['mean_speed']:.2f} m/s",
+             f"{m['held_completed']:g}/{m['held_total']:g}, {m['held_cm']:.2f} cm", f"{100 * m['dr_completed']:.0f}%",
+             f"{m['timed1_within']:g}/{m['timed1_feasible']:g}", f"{m['timed2_within']:g}/{m['timed2_feasible']:g}"]
+    return f"| {name} | " + " | ".join(cells) + " |"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", type=Path, nargs="+", help="run folders (with policy.npz) or .npz policy files")
+    p.add_argument("--out", type=Path, default=None, help="write the result JSONs here, one folder per run")
+    p.add_argument("--redo", action="store_true", help="evaluate again even where a result JSON exists")
+    p.add_argument("--json", type=Path, default=None, help="also write every row's numbers here")
+    args = p.parse_args(argv)
+    for path in args.runs:
+        if not policy_of(path).exists():
+            p.error(f"no policy at {policy_of(path)}")
+    table, by_config = {}, {}
+    for path in args.runs:
+        name = path.stem if path.is_file() else path.name
+        folder = (args.out / name) if args.out else (path.parent / f"{name}_eval" if path.is_file() else path / "eval")
+        table[name] = measures(path, evaluate_sets(path, folder, args.redo))
+        by_config.setdefault(re.sub(r"_s\d+$", "", name), []).append(table[name])
+        print(row(name, table[name]), flush=True)
+    print("\n| run | " + " | ".join(COLUMNS) + " |\n|" + " --- |" * (len(COLUMNS) + 1))
+    for name, m in table.items():
+        print(row(name, m))
+    for config, ms in by_config.items():
+        if len(ms) > 1:
+            med = {k: statistics.median([m[k] for m in ms if m[k] is not None] or [0]) for k in ms[0]}
+            print(row(f"{config}: median of {len(ms)}", med))
+    if args.json:
+        args.json.write_text(json.dumps(table, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""Train several configurations x seeds of ``quadtrack-train`` at once on one machine (a GPU runs
+several small-batch JAX runs side by side), each to the same number of env steps, within one
+wall-clock deadline. Evaluate the run folders afterwards with ``benchmarks/evaluate_runs.py``.
+
+    python benchmarks/sweep.py OUT --seeds 0 1 2 --total-steps 60000000 --parallel 6 --deadline 480 \\
+        --config recipe= --config timed30="--timed-fraction 0.3"
+
+Each ``--config NAME=ARGS`` adds ``quadtrack-train`` options to the default recipe. Runs start in
+the order given (configs, then seeds), ``--parallel`` at a time; each gets ``--time-budget`` of what
+is left of the deadline, so a run cut short still writes its policy. ``OUT/sweep.json`` records
+every run's command, exit status, wall time and env steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def parse_config(text: str) -> tuple[str, list[str]]:
+    name, sep, args = text.partition("=")
+    if not sep or not name or not name.replace("_", "").isalnum():
+        raise argparse.ArgumentTypeError(f"--config wants NAME=ARGS with NAME made of letters, digits and _, got {text!r}")
+    return name, shlex.split(args)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("out", type=Path, help="folder for the run folders and sweep.json")
+    p.add_argument("--config", type=parse_config, action="append", required=True, metavar="NAME=ARGS")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--total-steps", type=int, required=True, help="env steps per run")
+    p.add_argument("--parallel", type=int, default=4, help="runs at a time (default 4)")
+    p.add_argument("--deadline", type=float, required=True, help="wall-clock seconds for the whole sweep")
+    args = p.parse_args(argv)
+    if args.parallel < 1 or args.total_steps < 1 or args.deadline <= 0:
+        p.error("--parallel, --total-steps and --deadline must be positive")
+    args.out.mkdir(parents=True, exist_ok=True)
+    queue = [(f"{name}_s{seed}", extra, seed) for name, extra in args.config for seed in args.seeds]
+    t0 = time.monotonic()
+    running: dict[str, tuple[subprocess.Popen, float, list[str]]] = {}
+    record: dict[str, dict] = {}
+
+    def finish(name: str, proc: subprocess.Popen, started: float, cmd: list[str]) -> None:
+        run = {}
+        try:
+            run = json.loads((args.out / name / "run.json").read_text())
+        except (OSError, ValueError):
+            pass
+        record[name] = {"command": cmd, "returncode": proc.returncode, "wall_s": round(time.monotonic() - started, 1),
+                        "env_steps": run.get("env_steps"), "policy": (args.out / name / "policy.npz").exists()}
+        print(f"[sweep {time.monotonic() - t0:6.0f} s] {name}: rc {proc.returncode}, "
+              f"{record[name]['env_steps']} steps in {record[name]['wall_s']} s", flush=True)
+
+    while queue or running:
+        for name, (proc, started, cmd) in list(running.items()):
+            if proc.poll() is not None:
+                finish(name, proc, started, cmd)
+                del running[name]
+        left = args.deadline - (time.monotonic() - t0)
+        while queue and len(running) < args.parallel and left > 30:
+            name, extra, seed = queue.pop(0)
+            cmd = [sys.executable, "-m", "quad_envs.agents.train", *extra, "--seed", str(seed),
+                   "--total-steps", str(args.total_steps), "--time-budget", str(int(left - 20)),
+                   "--out", str(args.out / name), "--no-progress-bar", "--no-tensorboard"]
+            log = open(args.out / f"{name}.log", "w")
+            running[name] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), time.monotonic(), cmd)
+            print(f"[sweep {time.monotonic() - t0:6.0f} s] start {name}: {shlex.join(extra)}", flush=True)
+        if left <= 30:
+            queue.clear()
+        if left <= 0:
+            for proc, _, _ in running.values():
+                proc.kill()
+        time.sleep(1.0)
+    (args.out / "sweep.json").write_text(json.dumps(record, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""benchmarks/sweep.py trains configs x seeds to equal env steps; benchmarks/evaluate_runs.py flies
+them through the four sets and takes the median over seeds."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_sweep_config_names_are_checked():
+    sweep = _script("sweep")
+    assert sweep.parse_config("cap=--capture-radius 0.025 --timed-speeds '1,3'") == (
+        "cap", ["--capture-radius", "0.025", "--timed-speeds", "1,3"])
+    assert sweep.parse_config("recipe=") == ("recipe", [])
+    for bad in ("noequals", "=--seed 1", "a/b=--n-epochs 2"):
+        with pytest.raises(Exception, match="NAME=ARGS"):
+            sweep.parse_config(bad)
+
+
+def test_sweep_trains_each_seed_to_the_step_count_and_evaluation_takes_the_median(tmp_path):
+    out = tmp_path / "sw"
+    res = subprocess.run([sys.executable, str(REPO / "benchmarks" / "sweep.py"), str(out), "--seeds", "0", "1",
+                          "--total-steps", "4096", "--parallel", "2", "--deadline", "600",
+                          "--config", "tiny=--num-envs 16 --trajectories line_x"],
+                         capture_output=True, text=True, timeout=900, cwd=REPO)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    record = json.loads((out / "sweep.json").read_text())
+    assert set(record) == {"tiny_s0", "tiny_s1"}
+    for name, r in record.items():
+        assert r["returncode"] == 0 and r["policy"], (name, r)
+        assert 4096 <= r["env_steps"] < 4096 + 16 * 512  # stopped at the first update past the count
+        assert json.loads((out / name / "run.json").read_text())["options"]["seed"] == int(name[-1])
+
+    evaluate = _script("evaluate_runs")
+    sets = {"common": ["--trajectories", "line_x,circle"], "held_out": ["--trajectories", "wheel"],
+                   "dr": ["--trajectories", "line_x", "--domain-randomization", "eval", "--episodes", "2"],
+                   "timed": ["--trajectories", "line_x", "--reference-mode", "timed", "--speeds", "1,2"]}
+    evaluate.SETS = sets
+    table = tmp_path / "table.json"
+    assert evaluate.main([str(out / "tiny_s0"), str(out / "tiny_s1"), "--json", str(table)]) == 0
+    rows = json.loads(table.read_text())
+    for name in ("tiny_s0", "tiny_s1"):
+        common = json.loads((out / name / "eval" / "common.json").read_text())
+        m = rows[name]
+        assert m["env_steps"] == record[name]["env_steps"]
+        assert m["common_completed"] == sum(r["completed"] for r in common["rows"]) <= 2
+        assert m["mean_cm"] == pytest.approx(common["summary"]["mean_cm"])
+        assert m["held_total"] == 1 and m["timed1_feasible"] == 1
+    with pytest.raises(SystemExit):
+        evaluate.main([str(tmp_path / "missing_run")])
