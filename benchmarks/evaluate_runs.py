@@ -24,12 +24,17 @@ SETS = {
     "dr": ["--trajectories", "common", "--domain-randomization", "eval", "--episodes", "5"],
     "timed": ["--trajectories", "common", "--reference-mode", "timed", "--speeds", "1,2"],
 }
-COLUMNS = ("env steps", "common completed", "beats Table II", ">= 1 m/s", "mean error", "mean speed",
+COLUMNS = ("env steps", "common completed", "beats Table II", "beats it at >= 1 m/s", "mean error", "mean speed",
            "held-out completed, error", "DR completed", "timed 1 m/s within 3 cm", "timed 2 m/s within 3 cm (feasible)")
 
 
-def policy_of(path: Path) -> Path:
-    return path / "policy.npz" if path.is_dir() else path
+def policy_of(path: Path) -> str:
+    """The ``--policy`` of a run folder, a policy file, or a named policy (``baseline_timed``)."""
+    return str(path / "policy.npz") if path.is_dir() else str(path)
+
+
+def is_named(path: Path) -> bool:
+    return not path.exists() and path.name == str(path) and "." not in path.name
 
 
 def evaluate_sets(path: Path, folder: Path, redo: bool = False) -> dict[str, dict]:
@@ -40,7 +45,7 @@ def evaluate_sets(path: Path, folder: Path, redo: bool = False) -> dict[str, dic
     for name, args in SETS.items():
         target = folder / f"{name}.json"
         if redo or not target.exists():
-            rc = bench(["--policy", str(policy_of(path)), *args, "--json", str(target), "--quiet"])
+            rc = bench(["--policy", policy_of(path), *args, "--json", str(target), "--quiet"])
             if rc != 0:
                 raise SystemExit(f"quadtrack-bench failed ({rc}) on {path}, set {name}")
         out[name] = json.loads(target.read_text())
@@ -61,7 +66,7 @@ def measures(path: Path, res: dict[str, dict]) -> dict[str, float]:
         "env_steps": steps,
         "common_completed": sum(bool(r["completed"]) for r in rows),
         "beats_table_ii": sum(bool(r.get("beats_table_ii")) for r in rows),
-        "fast": sum(bool(r["completed"]) and (r.get("mean_speed") or 0) >= 1.0 for r in rows),
+        "fast": sum(bool(r.get("beats_table_ii")) and (r.get("mean_speed") or 0) >= 1.0 for r in rows),
         "mean_cm": common["summary"]["mean_cm"],
         "mean_speed": sum(speeds) / len(speeds) if speeds else float("nan"),
         "held_completed": sum(bool(r["completed"]) for r in held["rows"]),
@@ -86,17 +91,20 @@ def row(name: str, m: dict[str, float]) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("runs", type=Path, nargs="+", help="run folders (with policy.npz) or .npz policy files")
+    p.add_argument("runs", type=Path, nargs="+",
+                   help="run folders (with policy.npz), .npz policy files or named policies (baseline_timed)")
     p.add_argument("--out", type=Path, default=None, help="write the result JSONs here, one folder per run")
     p.add_argument("--redo", action="store_true", help="evaluate again even where a result JSON exists")
     p.add_argument("--json", type=Path, default=None, help="also write every row's numbers here")
     args = p.parse_args(argv)
     for path in args.runs:
-        if not policy_of(path).exists():
+        if not (is_named(path) or Path(policy_of(path)).exists()):
             p.error(f"no policy at {policy_of(path)}")
     table, by_config = {}, {}
     for path in args.runs:
         name = path.stem if path.is_file() else path.name
+        if is_named(path) and not args.out:
+            p.error(f"a named policy ({path}) needs --out")
         folder = (args.out / name) if args.out else (path.parent / f"{name}_eval" if path.is_file() else path / "eval")
         table[name] = measures(path, evaluate_sets(path, folder, args.redo))
         by_config.setdefault(re.sub(r"_s\d+$", "", name), []).append(table[name])

@@ -21,7 +21,7 @@ def test_robustness_report_aggregates_k_draws(tmp_path, capsys):
 
 def test_agility_table_has_one_column_per_speed(tmp_path, capsys):
     assert main(["--trajectories", "line_x", "--reference-mode", "timed", "--speeds", "0.5,1",
-                 "--max-steps", "150", "--plots", str(tmp_path), "--json", str(tmp_path / "a.json")]) == 0
+                 "--max-steps", "450", "--plots", str(tmp_path), "--json", str(tmp_path / "a.json")]) == 0  # 4.5 s: both schedules end in time
     text = capsys.readouterr().out
     assert "| line_x |" in text and "0.5 m/s" in text and "1 m/s" in text
     assert (tmp_path / "agility.png").is_file()
@@ -76,6 +76,29 @@ def test_feasibility_share_from_the_model():
     # a weaker vehicle has a lower limit: the circle at 2 m/s is no longer feasible
     weak = dataclasses.replace(vehicle, f_max=vehicle.f_max * 0.48)  # thrust to weight 1.05: 3 m/s^2
     assert not path_feasibility(trajectories.load("circle").points, 2.0, sideways_accel_limit(weak))["feasible"]
+
+
+def test_a_path_whose_schedule_outlasts_the_episode_is_not_feasible():
+    """At 1 m/s swirl's schedule (25.3 m) takes 25 s, past the 16 s episode: no controller can
+    complete it, so it does not count among the feasible pairs; at 2 m/s it ends in time. The
+    duration inverts the env's schedule (ramp from rest at reference_accel)."""
+    from quad_envs import trajectories
+    from quad_envs.benchmark.feasibility import path_feasibility, schedule_duration, sideways_accel_limit, timed_limits
+    from quad_envs.task.timed import schedule_arc
+
+    limit, accel = timed_limits(None)
+    assert (limit, accel) == pytest.approx((16.0, 5.0))  # 1600 steps of 0.01 s; the task's ramp
+    for length, speed in ((0.05, 1.0), (2.0, 1.0), (25.0, 2.0)):  # within the ramp, and past it
+        t = schedule_duration(length, speed, accel)
+        assert float(schedule_arc(t, speed, accel, xp=np)) == pytest.approx(length)
+    a_max = sideways_accel_limit()
+    swirl = trajectories.load("swirl").points
+    slow = path_feasibility(swirl, 1.0, 1e9, limit, accel)  # no acceleration limit: only time counts
+    assert slow["schedule_s"] > limit and not slow["within_time"] and not slow["feasible"]
+    assert path_feasibility(swirl, 2.0, 1e9, limit, accel)["feasible"]
+    assert path_feasibility(swirl, 1.0, 1e9)["feasible"]  # no time limit given: the old rule
+    # a run with a longer episode makes it feasible again
+    assert path_feasibility(swirl, 1.0, a_max, *timed_limits({"timing": {"max_steps": 3000}}))["within_time"]
 
 
 def _row(name, speed, feasible, completed, error):

@@ -8,10 +8,17 @@ is the dataset's ``curvature_profile`` (resampled every 0.1 m, smoothed over 0.1
 path takes more, no controller stays on it: it flies a wider arc, off the scheduled point.
 ``quadtrack-bench --reference-mode timed`` and ``benchmarks/timed_feasibility.py`` both use
 this module.
+
+A path is also out of reach when the timed reference cannot get to its end within the episode:
+the schedule speeds up from rest at ``reference_accel`` to the commanded speed
+(:func:`schedule_duration`), and the episode is truncated after ``max_steps`` policy steps (16 s
+by default), so at 1 m/s the longest paths of the common set (spiral_v, swirl, tornado) end
+truncated whoever flies them.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -31,12 +38,47 @@ def sideways_accel_limit(vehicle: VehicleParams | None = None) -> float:
     return vehicle.max_sideways_accel
 
 
-def path_feasibility(points, speed: float, a_max: float) -> dict[str, Any]:
+def schedule_duration(length_m: float, speed: float, accel: float = math.inf) -> float:
+    """Seconds the timed reference takes to reach the end of a path ``length_m`` long: from rest
+    at ``accel`` (m/s^2; inf: no ramp) up to ``speed`` (m/s), then at ``speed``
+    (the inverse of :func:`quad_envs.task.timed.schedule_arc`)."""
+    ramp_s = float(speed) / float(accel)
+    if length_m <= 0.5 * speed * ramp_s:
+        return math.sqrt(2.0 * length_m / accel)
+    return length_m / speed + 0.5 * ramp_s
+
+
+def path_feasibility(points, speed: float, a_max: float, time_limit_s: float | None = None,
+                     accel: float = math.inf) -> dict[str, Any]:
     """At ``speed`` (m/s): the largest sideways acceleration the path takes (m/s^2), the share of
-    its length within ``a_max``, and ``feasible`` (within the limit along its whole length)."""
+    its length within ``a_max``, the seconds the schedule takes to its end (``schedule_s``, with a
+    ramp at ``accel``), whether that is within the episode's ``time_limit_s`` (``within_time``;
+    None: no limit), and ``feasible``: within the acceleration limit along its whole length and
+    within the time."""
     s, kappa = dataset.curvature_profile(points)
     weights = np.gradient(s) if len(s) > 1 else np.ones_like(s)
-    accel = float(speed) ** 2 * kappa
-    over = float(weights[accel > a_max].sum() / weights.sum()) if weights.sum() > 0 else 0.0
-    return {"max_sideways_accel": float(accel.max()) if len(accel) else 0.0,
-            "share_within_limit": 1.0 - over, "feasible": over == 0.0}
+    lateral = float(speed) ** 2 * kappa
+    over = float(weights[lateral > a_max].sum() / weights.sum()) if weights.sum() > 0 else 0.0
+    pts = np.asarray(points, dtype=float)
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0
+    duration = schedule_duration(length, float(speed), float(accel))
+    within_time = time_limit_s is None or duration <= float(time_limit_s)
+    return {"max_sideways_accel": float(lateral.max()) if len(lateral) else 0.0,
+            "share_within_limit": 1.0 - over, "schedule_s": duration, "within_time": bool(within_time),
+            "feasible": over == 0.0 and bool(within_time)}
+
+
+def timed_limits(env_config: dict | None, ctrl_dt: float | None = None) -> tuple[float, float]:
+    """(episode length in s, reference_accel in m/s^2) of an env flown, from its config as a
+    dict (a result's ``env_config``) and its policy step ``ctrl_dt`` (None: the shipped MJCF's
+    timestep times the config's substeps); the task's defaults where the config says nothing."""
+    from quad_envs.task.config import TaskConfig, Timing
+
+    cfg = env_config or {}
+    timing = cfg.get("timing") or {}
+    max_steps = timing.get("max_steps", Timing().max_steps)
+    if ctrl_dt is None:
+        sim_dt = timing.get("sim_dt") or VehicleParams.from_model(load_model()).sim_dt
+        ctrl_dt = sim_dt * timing.get("n_substeps", Timing().n_substeps)
+    accel = (cfg.get("task") or {}).get("reference_accel", TaskConfig().reference_accel)
+    return int(max_steps) * float(ctrl_dt), float(accel)

@@ -146,21 +146,25 @@ def _fmt(value, digits: int = 2, suffix: str = "") -> str:
 
 
 def _timed_rows(timed: Mapping) -> dict[str, list[dict]]:
-    """An agility file's rows per speed, with the feasibility fields filled in for files written
-    before the bench recorded them (from the dataset path and the shipped vehicle)."""
-    from quad_envs.benchmark.feasibility import WITHIN_CM, path_feasibility, sideways_accel_limit
+    """An agility file's rows per speed, with the feasibility fields computed again by today's
+    rule (:func:`~quad_envs.benchmark.feasibility.path_feasibility`, with the episode's time
+    limit), from the dataset path, the vehicle limit the file recorded (else the shipped
+    vehicle's) and the env the file records."""
+    from quad_envs.benchmark.feasibility import WITHIN_CM, path_feasibility, sideways_accel_limit, timed_limits
     from quad_envs.benchmark.variants import schedule_error
 
+    meta = timed.get("meta") or {}
+    time_limit, accel = timed_limits(meta.get("env_config"), meta.get("ctrl_dt"))
+    accel = float(timed.get("reference_accel", accel))
     out = {}
     for speed, rows in timed["results_by_speed"].items():
         filled = []
         for r in rows:
-            if "feasible" not in r:
-                a_max = sideways_accel_limit()
-                r = dict(r, speed=float(speed), sideways_accel_limit=a_max,
-                         **path_feasibility(dataset.load(r["name"]).points, float(speed), a_max))
-                error = schedule_error(r)
-                r["completed_within_3cm"] = bool(r["completed"] and error is not None and error <= WITHIN_CM)
+            a_max = r.get("sideways_accel_limit") or sideways_accel_limit()
+            r = dict(r, speed=float(speed), sideways_accel_limit=a_max,
+                     **path_feasibility(dataset.load(r["name"]).points, float(speed), a_max, time_limit, accel))
+            error = schedule_error(r)
+            r["completed_within_3cm"] = bool(r["completed"] and error is not None and error <= WITHIN_CM)
             filled.append(r)
         out[speed] = filled
     return out

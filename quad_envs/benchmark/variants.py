@@ -17,7 +17,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from quad_envs.benchmark.feasibility import WITHIN_CM, path_feasibility, sideways_accel_limit
+from quad_envs.benchmark.feasibility import WITHIN_CM, path_feasibility, sideways_accel_limit, timed_limits
 from quad_envs.benchmark.results import TrajectoryResult
 
 
@@ -55,15 +55,17 @@ def agility_rows(by_speed: Mapping[float, Sequence[TrajectoryResult]]) -> dict[s
     """The JSON rows per speed (key ``f"{speed:g}"``): each result's timed row (schedule and path
     errors, see :data:`~quad_envs.benchmark.results.TIMED_ERROR_KEYS`) with ``speed``, the
     vehicle's ``sideways_accel_limit`` (m/s^2, from the model flown), the path's
-    ``max_sideways_accel`` at that speed, ``share_within_limit`` (of its length), ``feasible``
-    (within the limit along its whole length) and ``completed_within_3cm``."""
+    ``max_sideways_accel`` at that speed, ``share_within_limit`` (of its length), ``schedule_s``
+    and ``within_time`` (the schedule reaches the path's end within the episode), ``feasible``
+    (within the limit along its whole length, and within the time) and ``completed_within_3cm``."""
     out = {}
     for speed, results in by_speed.items():
         rows = []
         for r in results:
             a_max = sideways_accel_limit(r.vehicle)
+            time_limit, accel = timed_limits(r.env_config, r.ctrl_dt)
             row = dict(r.to_row(), speed=float(speed), sideways_accel_limit=a_max,
-                       **path_feasibility(r.points, speed, a_max))
+                       **path_feasibility(r.points, speed, a_max, time_limit, accel))
             error = row.get("schedule_error_mean_cm")
             row["completed_within_3cm"] = bool(row["completed"] and error is not None and error <= WITHIN_CM)
             rows.append(row)
@@ -100,7 +102,8 @@ def agility_summary(rows_by_speed: Mapping[str, Sequence[Mapping]]) -> dict:
     limit_text = ", ".join(f"{a:.1f}" for a in limits)
     line = (f"completed within {WITHIN_CM:g} cm: {k} of the {len(feasible)} feasible pairs "
             f"({len(pairs)} (trajectory, speed) pairs flown; feasible = within the vehicle's sideways "
-            f"acceleration limit, {limit_text} m/s^2 from its model, along the whole path)")
+            f"acceleration limit, {limit_text} m/s^2 from its model, along the whole path, and the schedule "
+            f"ends within the episode)")
     return {"pairs": len(pairs), "feasible_pairs": len(feasible), "completed_within_3cm_feasible": k,
             "within_cm": WITHIN_CM, "sideways_accel_limit": limits[0] if len(limits) == 1 else limits,
             "by_speed": by_speed, "line": line}
