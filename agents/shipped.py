@@ -3,6 +3,9 @@
 
 ``quadtrack-bench --policy pretrained`` flies the recipe's PPO policy, trained from scratch with
 ``quadtrack-train`` (``pretrained/policy.npz``, run record ``pretrained/run.json``);
+``--policy pretrained_timed`` flies the PPO policy trained from scratch on the timed reference
+only (``pretrained/timed.npz``, run record ``pretrained/timed.run.json``), for
+``--reference-mode timed``;
 ``--policy bc_clone`` flies the behaviour clone of the classical baseline
 (``pretrained/bc_clone.npz``, run record ``pretrained/bc_clone.run.json``).
 """
@@ -10,6 +13,7 @@
 from __future__ import annotations
 
 PRETRAINED_FILE = "pretrained/policy.npz"
+PRETRAINED_TIMED_FILE = "pretrained/timed.npz"
 BC_CLONE_FILE = "pretrained/bc_clone.npz"
 
 
@@ -30,6 +34,11 @@ def _shipped_policy(file: str, what: str):
 def pretrained_policy(env_config=None):
     """The ``pretrained`` entry of the named policies: the recipe's PPO policy."""
     return _shipped_policy(PRETRAINED_FILE, "pretrained policy")
+
+
+def pretrained_timed_policy(env_config=None):
+    """The ``pretrained_timed`` entry of the named policies: PPO on the timed reference."""
+    return _shipped_policy(PRETRAINED_TIMED_FILE, "pretrained timed policy")
 
 
 def bc_clone_policy(env_config=None):

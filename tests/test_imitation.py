@@ -222,6 +222,19 @@ def test_mismatched_init_policy_is_refused_with_exit_2(train, tmp_path, capsys, 
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize("extra", [["--init-policy", "INIT"], ["--critic-warmup-steps", "1000"]])
+def test_the_jax_learner_refuses_a_warm_start_it_would_ignore(train, tmp_path, capsys, extra):
+    """The recipe's JAX learner has no warm start: it used to train from scratch without a word."""
+    init = _random_policy(22, (128, 128)).save(tmp_path / "init.npz")
+    extra = [str(init) if a == "INIT" else a for a in extra]
+    with pytest.raises(SystemExit) as exc:
+        train.main([*extra, "--out", str(tmp_path / "run")])  # the default recipe: --learner jax
+    assert exc.value.code == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert extra[0] in last and "--learner sb3" in last, last
+    assert not (tmp_path / "run").exists()
+
+
 def test_imitate_subcommand(train, tmp_path, capsys):
     out = tmp_path / "bc.npz"
     assert train.main(["imitate", "--out", str(out), "--trajectories", "line_x", "--rounds", "1",
