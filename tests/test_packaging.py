@@ -57,6 +57,7 @@ def test_the_wheel_maps_agents_and_data_into_the_package(wheel):
     names = set(wheel.namelist())
     for must in ("quad_envs/__init__.py", "quad_envs/agents/train.py", "quad_envs/agents/jax_learner.py",
                  "quad_envs/agents/pretrained/policy.npz", "quad_envs/agents/pretrained/run.json",
+                 "quad_envs/agents/pretrained/timed.npz", "quad_envs/agents/pretrained/timed.run.json",
                  "quad_envs/assets/quadrotor.xml", "quad_envs/assets/racer.xml",
                  "quad_envs/trajectory_data/index.json", "quad_envs/trajectory_data/circle.csv"):
         assert must in names, must
@@ -67,5 +68,6 @@ def test_the_wheel_declares_the_clis_and_the_named_policies(wheel):
     (ep_file,) = [n for n in wheel.namelist() if n.endswith(".dist-info/entry_points.txt")]
     text = wheel.read(ep_file).decode()
     for line in ("quadtrack-train = quad_envs.agents.train:main", "pretrained = quad_envs.agents.shipped:pretrained_policy",
-                 "baseline = quad_envs.agents.baseline:named_policy"):
+                 "baseline = quad_envs.agents.baseline:named_policy",
+                 "pretrained_timed = quad_envs.agents.shipped:pretrained_timed_policy"):
         assert line in text, line

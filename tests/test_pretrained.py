@@ -37,3 +37,16 @@ def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
     # One draw of the DR eval ranges (episode seed 3: measured completed, 0.72 cm; seeds 1-5 complete, 0 crashes).
     dr, = evaluate("pretrained", trajectories=["line_x"], episodes=1, seed=3, env_kwargs={"domain_randomization": "eval"})
     assert dr.completed and dr.crash_rate == 0
+
+
+def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
+    """``pretrained_timed`` (PPO from scratch on the timed reference only, agents/pretrained/timed.npz)
+    measured at 2 m/s: line_x 4.95 cm, circle 10.05 cm behind the moving target, both completed."""
+    results = evaluate("pretrained_timed", trajectories=["line_x", "circle"], episodes=1, seed=0,
+                       env_kwargs={"reference_mode": "timed", "reference_speed": 2.0})
+    bound = {"line_x": 6.0, "circle": 12.0}
+    for r in results:
+        row = r.to_row()
+        assert row["completed"] and row["crash_rate"] == 0, f"pretrained_timed on {r.name}: not completed"
+        assert row["schedule_error_mean_cm"] < bound[r.name], (r.name, row["schedule_error_mean_cm"])
+    assert results[0].timed and results[0].env_config["task"]["observe_reference_mode"]  # from the file's meta
