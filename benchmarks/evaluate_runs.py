@@ -25,7 +25,8 @@ SETS = {
     "timed": ["--trajectories", "common", "--reference-mode", "timed", "--speeds", "1,2"],
 }
 COLUMNS = ("env steps", "common completed", "beats Table II", "beats it at >= 1 m/s", "mean error", "mean speed",
-           "held-out completed, error", "DR completed", "timed 1 m/s within 3 cm", "timed 2 m/s within 3 cm (feasible)")
+           "held-out completed, error", "DR completed",
+           "timed 1 m/s: feasible within 3 cm (completed, mean schedule error on the feasible)", "timed 2 m/s: the same")
 
 
 def policy_of(path: Path) -> str:
@@ -62,7 +63,7 @@ def measures(path: Path, res: dict[str, dict]) -> dict[str, float]:
     run = path / "run.json"
     if run.exists():
         steps = json.loads(run.read_text()).get("env_steps")
-    return {
+    out = {
         "env_steps": steps,
         "common_completed": sum(bool(r["completed"]) for r in rows),
         "beats_table_ii": sum(bool(r.get("beats_table_ii")) for r in rows),
@@ -73,11 +74,15 @@ def measures(path: Path, res: dict[str, dict]) -> dict[str, float]:
         "held_total": len(held["rows"]),
         "held_cm": held["summary"]["mean_cm"],
         "dr_completed": res["dr"]["summary"]["completion_rate"],
-        "timed1_within": timed["1"]["completed_within_3cm_feasible"],
-        "timed1_feasible": timed["1"]["feasible_pairs"],
-        "timed2_within": timed["2"]["completed_within_3cm_feasible"],
-        "timed2_feasible": timed["2"]["feasible_pairs"],
     }
+    for speed in ("1", "2"):
+        rows_v = res["timed"]["results_by_speed"][speed]
+        feasible = [r for r in rows_v if r["feasible"]]
+        out[f"timed{speed}_within"] = timed[speed]["completed_within_3cm_feasible"]
+        out[f"timed{speed}_feasible"] = timed[speed]["feasible_pairs"]
+        out[f"timed{speed}_completed"] = sum(bool(r["completed"]) for r in rows_v)
+        out[f"timed{speed}_cm"] = statistics.fmean(r["schedule_error_mean_cm"] for r in feasible) if feasible else float("nan")
+    return out
 
 
 def row(name: str, m: dict[str, float]) -> str:
@@ -85,7 +90,8 @@ def row(name: str, m: dict[str, float]) -> str:
     cells = [steps, f"{m['common_completed']:g}/14", f"{m['beats_table_ii']:g}/14", f"{m['fast']:g}/14",
              f"{m['mean_cm']:.2f} cm", f"{m['mean_speed']:.2f} m/s",
              f"{m['held_completed']:g}/{m['held_total']:g}, {m['held_cm']:.2f} cm", f"{100 * m['dr_completed']:.0f}%",
-             f"{m['timed1_within']:g}/{m['timed1_feasible']:g}", f"{m['timed2_within']:g}/{m['timed2_feasible']:g}"]
+             *(f"{m[f'timed{v}_within']:g}/{m[f'timed{v}_feasible']:g} ({m[f'timed{v}_completed']:g}/14 completed, "
+               f"{m[f'timed{v}_cm']:.2f} cm)" for v in ("1", "2"))]
     return f"| {name} | " + " | ".join(cells) + " |"
 
 
