@@ -60,7 +60,11 @@ def measures(path: Path, res: dict[str, dict]) -> dict[str, float]:
     speeds = [r["mean_speed"] for r in rows if r.get("mean_speed") is not None]
     timed = res["timed"]["summary"]["by_speed"]
     steps = None
-    run = path / "run.json"
+    # the run record: in a run folder, beside a run's policy.npz, or NAME.run.json beside NAME.npz (shipped)
+    if path.is_dir():
+        run = path / "run.json"
+    else:
+        run = path.parent / "run.json" if path.name == "policy.npz" else path.with_suffix(".run.json")
     if run.exists():
         steps = json.loads(run.read_text()).get("env_steps")
     out = {
