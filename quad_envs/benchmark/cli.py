@@ -48,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default="baseline",
                    help="PATH to a weights-only .npz policy file, 'baseline' (classical controller), "
                         "'baseline_timed' (the same, with a feed-forward tracking controller in the timed mode), "
-                        "'pretrained' (the shipped PPO policy, trained from scratch), 'bc_clone' (the behaviour clone of the "
+                        "'pretrained' (the shipped PPO policy, trained from scratch), 'pretrained_timed' (the shipped PPO "
+                        "policy for --reference-mode timed), 'bc_clone' (the behaviour clone of the "
                         "baseline) or "
                         "another installed named policy (default: baseline); a .zip SB3 checkpoint needs "
                         "--trust-checkpoint")
