@@ -355,7 +355,7 @@ def test_the_agility_table_marks_what_is_beyond_each_vehicles_limit(capsys):
     tables = {}
     for vehicle in ("crazyflie", "racer"):
         assert bench.main(["--trajectories", "line_x,sin", "--reference-mode", "timed", "--speeds", "2",
-                           "--max-steps", "30", "--vehicle", vehicle]) == 0
+                           "--max-steps", "700", "--vehicle", vehicle]) == 0  # 7 s: both schedules end in time
         tables[vehicle] = capsys.readouterr().out
     sin = {v: next(line for line in t.splitlines() if line.startswith("| sin |")) for v, t in tables.items()}
     # each cell ends with the share of the path within the vehicle's limit; sin 8t at 2 m/s: 14 % over on the Crazyflie
