@@ -44,6 +44,7 @@ def main(argv=None) -> int:
     queue = [(f"{name}_s{seed}", extra, seed) for name, extra in args.config for seed in args.seeds]
     t0 = time.monotonic()
     running: dict[str, tuple[subprocess.Popen, float, list[str]]] = {}
+    logs: dict[str, object] = {}
     record: dict[str, dict] = {}
 
     def finish(name: str, proc: subprocess.Popen, started: float, cmd: list[str]) -> None:
@@ -62,14 +63,15 @@ def main(argv=None) -> int:
             if proc.poll() is not None:
                 finish(name, proc, started, cmd)
                 del running[name]
+                logs.pop(name).close()
         left = args.deadline - (time.monotonic() - t0)
         while queue and len(running) < args.parallel and left > 30:
             name, extra, seed = queue.pop(0)
             cmd = [sys.executable, "-m", "quad_envs.agents.train", *extra, "--seed", str(seed),
                    "--total-steps", str(args.total_steps), "--time-budget", str(int(left - 20)),
                    "--out", str(args.out / name), "--no-progress-bar", "--no-tensorboard"]
-            log = open(args.out / f"{name}.log", "w")
-            running[name] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), time.monotonic(), cmd)
+            logs[name] = open(args.out / f"{name}.log", "w")
+            running[name] = (subprocess.Popen(cmd, stdout=logs[name], stderr=subprocess.STDOUT), time.monotonic(), cmd)
             print(f"[sweep {time.monotonic() - t0:6.0f} s] start {name}: {shlex.join(extra)}", flush=True)
         if left <= 30:
             queue.clear()

@@ -25,6 +25,7 @@ import numpy as np
 
 from quad_envs import dataset
 from quad_envs.task.model import VehicleParams, load_model
+from quad_envs.task.timed import path_table
 
 WITHIN_CM = 3.0
 """A timed (trajectory, speed) pair counts as flown well when it completed with a mean schedule
@@ -59,9 +60,8 @@ def path_feasibility(points, speed: float, a_max: float, time_limit_s: float | N
     weights = np.gradient(s) if len(s) > 1 else np.ones_like(s)
     lateral = float(speed) ** 2 * kappa
     over = float(weights[lateral > a_max].sum() / weights.sum()) if weights.sum() > 0 else 0.0
-    pts = np.asarray(points, dtype=float)
-    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0
-    duration = schedule_duration(length, float(speed), float(accel))
+    _, arc = path_table(np.asarray(points, dtype=float), xp=np)  # the arc the timed env completes on
+    duration = schedule_duration(float(arc[-1]), float(speed), float(accel))
     within_time = time_limit_s is None or duration <= float(time_limit_s)
     return {"max_sideways_accel": float(lateral.max()) if len(lateral) else 0.0,
             "share_within_limit": 1.0 - over, "schedule_s": duration, "within_time": bool(within_time),
