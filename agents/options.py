@@ -131,7 +131,8 @@ class TrainOptions:
     reward_scales: tuple[tuple[str, float], ...] | None = _opt(None, "environment", type=reward_scales, metavar="TERM=W,...",
                                                                 default_text="the variant's own weights")
     """weights of some of the reward variant's terms, e.g. proximity=0,crash=-50 (the other terms keep the
-    variant's defaults; an unknown term is refused)"""
+    variant's defaults; an unknown term is refused); timed.TERM weights a term of the timed reference
+    (proximity, on_schedule, schedule_error, crash; with --timed-fraction), e.g. timed.schedule_error=-10"""
 
     # ---------------------------------------------------------------- warm start
     init_policy: str | None = _opt(None, "warm start", type=str, metavar="PATH.npz", default_text="none, a fresh actor")

@@ -46,6 +46,7 @@ from quad_envs.agents.run_folder import (CHECKPOINTS, LOCK, RUN_INFO, RunFolderE
                                          default_out, has_checkpoint, lock_run_folder, new_run_problem, read_json,
                                          resume_checkpoint)
 from quad_envs.agents.warm_start import init_policy_problem
+from quad_envs.task.config import TIMED_PREFIX
 
 
 def _jax_usable() -> bool:
@@ -124,6 +125,10 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
                      "add --learner sb3 (or --preset reference), or train the JAX learner from scratch")
     if opts.timed_fraction > 0 and opts.learner != "jax":
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
+    timed_terms = [k for k, _ in opts.reward_scales or () if k.startswith(TIMED_PREFIX)]
+    if timed_terms and opts.timed_fraction == 0:
+        parser.error(f"--reward-scales {','.join(timed_terms)} weight the timed reference, which no env flies "
+                     "without --timed-fraction")
     if 0 < opts.timed_fraction and round(opts.timed_fraction * opts.num_envs) < 1:  # 1: timed only
         parser.error(f"--timed-fraction {opts.timed_fraction} of {opts.num_envs} envs gives the timed reference no env")
     if opts.num_envs * opts.n_steps < opts.mini_batches:

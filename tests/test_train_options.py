@@ -112,6 +112,9 @@ def test_an_old_run_json_options_dict_is_read():
     (["--timed-fraction", "0.3", "--preset", "reference"], "--timed-fraction mixes reference modes in the JAX "
      "learner's batch; it needs --learner jax"),
     (["--timed-fraction", "0.0001", "--num-envs", "64"], "of 64 envs gives the timed reference no env"),
+    (["--reward-scales", "timed.schedule_error=-10"], "--reward-scales timed.schedule_error weight the timed "
+     "reference, which no env flies without --timed-fraction"),
+    (["--timed-fraction", "1", "--reward-scales", "timed.lag=1"], "unknown timed reward terms ['timed.lag']"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
     # issue 23 row 8: refused by the env's or the JAX learner's checks, now before anything is written
     (["--reward-scales", "bogus=1"], "unknown reward terms ['bogus']"),

@@ -83,6 +83,11 @@ REWARD_SCALES = {
     },
 }
 
+# The timed reference's terms (quad_envs.task.timed), whatever the variant.
+TIMED_SCALES = {"proximity": 1.0, "on_schedule": 1.0, "schedule_error": 0.0, "crash": -10.0}
+TIMED_PREFIX = "timed."
+"""``RewardConfig.scales`` keys ``timed.TERM`` weight the timed mode's ``TERM`` alone."""
+
 
 @dataclass(frozen=True)
 class Timing:
@@ -177,7 +182,8 @@ class RewardConfig:
     scales: Mapping[str, float] | None = None
     """Weights that override the variant's defaults (``REWARD_SCALES[variant]``) term by term:
     a term not named keeps its default weight, so ``{"access": 0.0}`` only drops the capture
-    bonus. A term the variant lacks is refused. Stored as a frozen copy: changing the caller's
+    bonus. A term the variant lacks is refused. ``timed.TERM`` keys weight a term of the timed
+    reference (``quad_envs.task.timed.TIMED_SCALES``) in that mode alone. Stored as a frozen copy: changing the caller's
     dict afterwards changes nothing."""
 
     def __post_init__(self):
@@ -187,10 +193,16 @@ class RewardConfig:
             return
         if not isinstance(self.scales, Mapping):
             raise ValueError(f"reward scales must be a mapping of term -> weight, got {type(self.scales).__name__}")
-        unknown = sorted(set(self.scales) - set(REWARD_SCALES[self.variant]))
+        timed = {k for k in self.scales if isinstance(k, str) and k.startswith(TIMED_PREFIX)}
+        unknown = sorted(set(self.scales) - timed - set(REWARD_SCALES[self.variant]), key=str)
         if unknown:
             raise ValueError(f"unknown reward terms {unknown} for variant {self.variant!r} "
-                             f"(its terms: {sorted(REWARD_SCALES[self.variant])})")
+                             f"(its terms: {sorted(REWARD_SCALES[self.variant])}; the timed reference's: "
+                             f"{', '.join(TIMED_PREFIX + k for k in TIMED_SCALES)})")
+        unknown = sorted(k for k in timed if k[len(TIMED_PREFIX):] not in TIMED_SCALES)
+        if unknown:
+            raise ValueError(f"unknown timed reward terms {unknown} (the timed reference's terms: "
+                             f"{', '.join(TIMED_PREFIX + k for k in TIMED_SCALES)})")
         bad = {k: v for k, v in self.scales.items()
                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)}
         if bad:
@@ -198,8 +210,10 @@ class RewardConfig:
         object.__setattr__(self, "scales", FrozenScales(self.scales))
 
     def resolved_scales(self) -> Mapping[str, float]:
-        """The weight of every term of the variant: its defaults, overridden by ``scales``."""
-        return FrozenScales({**REWARD_SCALES[self.variant], **(self.scales or {})})
+        """The weight of every term of the variant: its defaults, overridden by ``scales`` (its
+        ``timed.TERM`` keys aside, which weight the timed mode)."""
+        own = {k: v for k, v in (self.scales or {}).items() if not k.startswith(TIMED_PREFIX)}
+        return FrozenScales({**REWARD_SCALES[self.variant], **own})
 
 
 def speed_range(reference_speed) -> tuple[float, float]:

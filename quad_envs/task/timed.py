@@ -11,9 +11,10 @@ drone is farther than ``corridor_radius`` from the scheduled point or below the 
 
 The report's reward has no timed form; the timed mode uses its own terms (``TIMED_SCALES``):
 ``proximity`` = sum_i 1 / (1 + d_i^2) over the observed schedule points, ``on_schedule`` =
-1 / (1 + (e / capture_radius)^2) with e the tracking error, and ``crash`` = 1 on failure,
-weighted 1, 1 and -10. Weights given in ``RewardConfig.scales`` for terms of the same name
-(``proximity``, ``crash``) replace these (:func:`timed_scales`).
+1 / (1 + (e / capture_radius)^2) and ``schedule_error`` = e (m), with e the tracking error, and
+``crash`` = 1 on failure, weighted 1, 1, 0 and -10. Weights given in ``RewardConfig.scales`` for
+terms of the same name (``proximity``, ``crash``) replace these, and ``timed.TERM`` keys weight
+any of them in the timed mode alone (:func:`timed_scales`).
 
 Written on components as the waypoint mode (:mod:`quad_envs.task.xp`): the CPU env runs it on
 Python floats, the MJX env on JAX arrays.
@@ -25,7 +26,7 @@ from typing import Callable
 
 import numpy as np
 
-from quad_envs.task.config import speed_range
+from quad_envs.task.config import TIMED_PREFIX, TIMED_SCALES, speed_range
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import ObsLayout
 from quad_envs.task.step_records import StepResult, TaskState, finish_step, state_components
@@ -34,13 +35,12 @@ from quad_envs.task.xp import parts, scalar
 SCHEDULE_DT = 0.1
 """Time between consecutive observed schedule points (s)."""
 
-TIMED_SCALES = {"proximity": 1.0, "on_schedule": 1.0, "crash": -10.0}
-
-
 def timed_scales(config) -> dict[str, float]:
-    """The timed mode's weights: ``TIMED_SCALES``, with the ones ``config.reward.scales`` names."""
+    """The timed mode's weights: ``TIMED_SCALES``, then the shared names ``config.reward.scales``
+    gives (``proximity``, ``crash``), then its ``timed.TERM`` keys."""
     given = config.reward.scales or {}
-    return {k: float(given[k]) if k in given else v for k, v in TIMED_SCALES.items()}
+    pick = lambda k, v: given.get(TIMED_PREFIX + k, given.get(k, v))  # noqa: E731
+    return {k: float(pick(k, v)) for k, v in TIMED_SCALES.items()}
 
 
 def schedule_arc(t, speed, accel, *, xp):
@@ -99,7 +99,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
     accel = float(t.reference_accel)
     weights = timed_scales(config)
-    w_prox, w_sched, w_crash = (weights[k] for k in ("proximity", "on_schedule", "crash"))
+    w_prox, w_sched, w_err, w_crash = (weights[k] for k in ("proximity", "on_schedule", "schedule_error", "crash"))
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
         state = state_components(state)
@@ -125,6 +125,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         terms = {
             "proximity": w_prox * proximity,
             "on_schedule": w_sched / (1.0 + e * e),
+            "schedule_error": w_err * err,
             "crash": w_crash * xp.where(failed, 1.0, 0.0),
         }
         vx, vy, vz = state.vel
