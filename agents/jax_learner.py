@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from quad_envs._files import atomic_write, sha256_file, write_json
-from quad_envs.agents.options import TrainOptions
+from quad_envs.agents.options import DEFAULT_INIT_OBS_COUNT, TrainOptions
 from quad_envs.agents.ppo_jax import PPO, Runner, check_settings, to_policy, with_learning_rate
 from quad_envs.agents.run_folder import (JAX_CHECKPOINT, JAX_LATEST, POLICY, RUN_INFO, RunFolderError, hardware, now,
                                          read_json, read_verified, resume_checkpoint, verify_checkpoint, versions,
@@ -285,6 +285,14 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
 
     out.mkdir(parents=True, exist_ok=True)
     runner = ppo.init(jax.random.PRNGKey(s.seed))
+    warm = None
+    if s.init_policy and not resume:  # a resumed run's checkpoint holds the warm-started state
+        from quad_envs.benchmark.policy_file import load_policy
+
+        runner = ppo.warm_start(runner, load_policy(s.init_policy), s.init_log_std,
+                                s.init_obs_count or DEFAULT_INIT_OBS_COUNT)
+        warm = {"path": str(Path(s.init_policy).resolve()), "sha256": sha256_file(Path(s.init_policy))}
+        print(f"[quadtrack-train] actor initialised from {s.init_policy} (log std {s.init_log_std})", flush=True)
     if resume:
         runner = load_verified(out, checkpoint, runner, trust, steps_per_update)
         trim_progress(out / PROGRESS, int(runner.update) * steps_per_update)
@@ -297,6 +305,8 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
             run = {}
     run.setdefault("run_id", out.resolve().name)
     run.setdefault("created_at", now())
+    if warm:
+        run["init_policy"] = warm
     segments = run.get("segments") if isinstance(run.get("segments"), list) else []
     segment = {"index": len(segments), "started_at": now(), "command": list(command or sys.argv),
                "resume": bool(resume), "start_steps": start_update * steps_per_update}

@@ -136,9 +136,9 @@ class TrainOptions:
 
     # ---------------------------------------------------------------- warm start
     init_policy: str | None = _opt(None, "warm start", type=str, metavar="PATH.npz", default_text="none, a fresh actor")
-    """start SB3 PPO's actor from this weights-only policy file (e.g. from `imitate`; never unpickled): its layers
-    and observation statistics are copied in; architecture and observation size must match the run's (SB3
-    learner only: the JAX learner refuses it)"""
+    """start PPO's actor from this weights-only policy file (a policy to fine-tune, e.g. on wider DR ranges,
+    or a clone from `imitate`; never unpickled): its layers and observation statistics are copied in, the
+    critic starts fresh; architecture and observation size must match the run's (either learner)"""
     init_log_std: float | None = _opt(None, "warm start", type=finite_float, metavar="X",
                                       default_text=f"{DEFAULT_INIT_LOG_STD}, std 0.2, with --init-policy; SB3's 0 otherwise")
     """initial log std of PPO's Gaussian actions"""
@@ -149,7 +149,7 @@ class TrainOptions:
     practically fixed"""
     critic_warmup_steps: int = _opt(0, "warm start", type=nonneg_int, metavar="N")
     """keep the actor (and its log std) frozen for the PPO updates of the first N env steps, so the value
-    function fits before the policy moves (SB3 learner only)"""
+    function fits before the policy moves (either learner)"""
 
     # ---------------------------------------------------------------- PPO
     preset: str = _opt("reference", PPO, choices=("reference", "reference_script", "recipe"),

@@ -102,6 +102,10 @@ def init_params(key, obs_size: int, action_size: int, s: TrainOptions) -> dict:
             "log_std": log_std}
 
 
+ACTOR_PARAMS = ("pi", "trunk", "pi_head", "log_std")
+"""The parameters :attr:`TrainOptions.critic_warmup_steps` holds still (with a shared trunk, the trunk too)."""
+
+
 def _forward(layers, x, act):
     for layer in layers:
         x = act(x @ layer["w"] + layer["b"])
@@ -227,6 +231,29 @@ class PPO:
                         batch, key, jnp.asarray(0, jnp.int32))
         return self._shard(runner)
 
+    def warm_start(self, runner: Runner, policy, log_std: float | None, obs_count: float) -> Runner:
+        """``runner`` with the actor of an :class:`MLPPolicy` (its layers, then ``log_std``; with a
+        shared trunk the trunk too) and its observation statistics, credited with ``obs_count``
+        samples; the critic stays fresh. ValueError if the file's layers do not fit the actor's."""
+        s, params = self.s, dict(runner.params)
+        names = ["trunk" if s.shared_trunk else "pi"]
+        layers = list(params[names[0]]) + [params["pi_head"]]
+        want = [tuple(layer["w"].shape[::-1]) for layer in layers]
+        if [tuple(w.shape) for w in policy.weights] != want:
+            raise ValueError(f"policy layers {[tuple(w.shape) for w in policy.weights]} do not fit the actor's {want}")
+        new = [{"w": jnp.asarray(w.T, jnp.float32), "b": jnp.asarray(b, jnp.float32)}
+               for w, b in zip(policy.weights, policy.biases)]
+        params[names[0]], params["pi_head"] = new[:-1], new[-1]
+        if log_std is not None:
+            params["log_std"] = jnp.full_like(params["log_std"], float(log_std))
+        obs_stats = runner.obs_stats
+        if s.norm_obs != (policy.obs_mean is not None):
+            raise ValueError("the policy's observation statistics and the run's --norm-obs disagree")
+        if policy.obs_mean is not None:
+            obs_stats = RunningStats(jnp.asarray(policy.obs_mean, jnp.float32), jnp.asarray(policy.obs_var, jnp.float32),
+                                     jnp.asarray(obs_count, jnp.float32))
+        return self._shard(runner._replace(params=params, opt_state=self.optimizer.init(params), obs_stats=obs_stats))
+
     def rollout(self, runner: Runner):
         s = self.s
 
@@ -305,6 +332,10 @@ class PPO:
             params, opt_state, stopped = carry
             data = jax.tree.map(lambda x: x[idx], flat)
             (loss, aux), grads = grad_fn(params, data)
+            if s.critic_warmup_steps:  # the actor holds still while the critic fits (zero gradients leave Adam's step 0)
+                frozen = runner.update * n_batch < s.critic_warmup_steps
+                grads = {k: jax.tree.map(lambda g: jnp.where(frozen, 0.0, g), v) if k in ACTOR_PARAMS else v
+                         for k, v in grads.items()}
             updates, new_opt = self.optimizer.update(grads, opt_state, params)
             new_params = optax.apply_updates(params, updates)
             keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(stopped, b, a), new, old)  # noqa: E731

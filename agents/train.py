@@ -119,10 +119,6 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
         problem = warp_problem()
         if problem:
             parser.error(f"--mjx-impl warp: {problem}")
-    if opts.learner == "jax" and (warm or opts.critic_warmup_steps):  # SB3-only (agents/warm_start.py)
-        given = "--init-policy" if warm else "--critic-warmup-steps"
-        parser.error(f"{given} warm-starts SB3 PPO's actor; the JAX learner (the recipe's) has no warm start: "
-                     "add --learner sb3 (or --preset reference), or train the JAX learner from scratch")
     if opts.timed_fraction > 0 and opts.learner != "jax":
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
     timed_terms = [k for k, _ in opts.reward_scales or () if k.startswith(TIMED_PREFIX)]

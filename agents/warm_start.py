@@ -1,6 +1,7 @@
-"""Warm-starting SB3 PPO's actor from a weights-only policy file (``--init-policy``, e.g. the
-DAgger clone of ``quadtrack-train imitate``). The file is read with ``allow_pickle=False``:
-nothing is unpickled."""
+"""Warm-starting PPO's actor from a weights-only policy file (``--init-policy``: a trained policy
+to fine-tune, or the DAgger clone of ``quadtrack-train imitate``): the checks here serve both
+learners, the copy into SB3 is :func:`load_init_policy` (the JAX learner's is
+``PPO.warm_start``). The file is read with ``allow_pickle=False``: nothing is unpickled."""
 
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
     except (OSError, ValueError) as exc:
         return " ".join(str(exc).split())
     prev = bool(opts.observe_previous_target)
-    n_obs = ObsLayout(TaskConfig().n_targets, prev).size
+    mode = opts.timed_fraction > 0  # the JAX learner's mixed batch observes the reference mode
+    n_obs = ObsLayout(TaskConfig().n_targets, prev, observe_reference_mode=mode).size
     env_meta = policy.meta.get("env") or {}
     if policy.obs_size != n_obs:
         hint = ""
@@ -27,6 +29,9 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
             hint = " (it was made with observe_previous_target: add --observe-previous-target)"
         elif prev and env_meta.get("observe_previous_target") is False:
             hint = " (it was made without observe_previous_target: drop --observe-previous-target)"
+        elif bool(env_meta.get("observe_reference_mode")) != mode:
+            hint = (" (it was made without the reference-mode entry: drop --timed-fraction)" if mode
+                    else " (it observes the reference mode: add --timed-fraction)")
         return f"it takes observations of size {policy.obs_size}, the run's are {n_obs}{hint}"
     if policy.action_size != ACTION_SIZE:
         return f"it outputs {policy.action_size} actions, the run's action space has {ACTION_SIZE}"

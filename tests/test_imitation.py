@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import quad_envs
+from quad_envs._files import sha256_file
 from quad_envs.agents.baseline import BaselineController
 from quad_envs.bench import evaluate, policy_env_kwargs
 from quad_envs.runtimes.cpu_env import QuadTrackEnv
@@ -222,16 +223,38 @@ def test_mismatched_init_policy_is_refused_with_exit_2(train, tmp_path, capsys, 
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("extra", [["--init-policy", "INIT"], ["--critic-warmup-steps", "1000"]])
-def test_the_jax_learner_refuses_a_warm_start_it_would_ignore(train, tmp_path, capsys, extra):
-    """The recipe's JAX learner has no warm start: it used to train from scratch without a word."""
-    init = _random_policy(22, (128, 128)).save(tmp_path / "init.npz")
-    extra = [str(init) if a == "INIT" else a for a in extra]
+def test_the_jax_learner_fine_tunes_a_policy_file_and_holds_its_actor_while_the_critic_warms_up(train, tmp_path):
+    """The recipe's learner starts from --init-policy (it trained from scratch without a word
+    before): with the critic warm-up covering the whole run, the actor it writes is the file's."""
+    init = _random_policy(22, (32, 32)).save(tmp_path / "init.npz")
+    common = ["--trajectories", "line_x", "--num-envs", "32", "--n-steps", "8", "--net-arch", "32,32",
+              "--total-steps", "512", "--no-tensorboard", "--init-policy", str(init), "--init-log-std", "-2"]
+    assert train.main([*common, "--critic-warmup-steps", "1000000", "--out", str(tmp_path / "held")]) == 0
+    assert train.main([*common, "--out", str(tmp_path / "tuned")]) == 0
+    src, held, tuned = (load_policy(p) for p in (init, tmp_path / "held/policy.npz", tmp_path / "tuned/policy.npz"))
+    for a, b in zip(src.weights + src.biases, held.weights + held.biases):
+        np.testing.assert_allclose(b, a, atol=1e-6)  # float32 copies of the file's layers
+    np.testing.assert_allclose(held.obs_mean, src.obs_mean, atol=1e-4)  # statistics credited with 1e9 samples
+    assert any(np.abs(a - b).max() > 1e-4 for a, b in zip(src.weights, tuned.weights))  # without the warm-up it learns
+    run = json.loads((tmp_path / "held/run.json").read_text())
+    assert run["learner"] == "jax" and run["init_policy"]["sha256"] == sha256_file(init)
+    np.testing.assert_allclose(load_checkpoint_log_std(tmp_path / "held"), -2.0)
+
+
+def load_checkpoint_log_std(folder):
+    with np.load(folder / "jax_checkpoint.npz") as z:
+        paths = json.loads(bytes(z["paths"]).decode())
+        index = paths.index(".params['log_std']")
+        return z[f"leaf_{index:04d}"]
+
+
+def test_a_policy_file_that_does_not_fit_the_jax_run_is_refused_before_training(train, tmp_path, capsys):
+    init = _random_policy(22, (64, 64)).save(tmp_path / "init.npz")
     with pytest.raises(SystemExit) as exc:
-        train.main([*extra, "--out", str(tmp_path / "run")])  # the default recipe: --learner jax
+        train.main(["--init-policy", str(init), "--timed-fraction", "1", "--out", str(tmp_path / "run")])
     assert exc.value.code == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]
-    assert extra[0] in last and "--learner sb3" in last, last
+    assert "takes observations of size 22, the run's are 23" in last and "drop --timed-fraction" in last, last
     assert not (tmp_path / "run").exists()
 
 
