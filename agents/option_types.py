@@ -39,11 +39,18 @@ probability = _number_type(float, lambda v: 0.0 <= v <= 1.0, "a number", "a numb
 
 
 def dr_ranges(text: str) -> str | None:
-    """--domain-randomization: a range set's name (``DR_PRESETS``), or ``off`` (None)."""
+    """--domain-randomization: a range set's name (``DR_PRESETS``), optionally with fields changed
+    (``train,wind_force=0:0.06``: :func:`quad_envs.task.config.dr_from_spec`), or ``off`` (None)."""
+    from quad_envs.task.config import dr_from_spec
+
     if text == "off":
         return None
-    if text not in DR_PRESETS:
+    if text.split(",")[0].strip() not in DR_PRESETS:
         raise argparse.ArgumentTypeError(f"must be {', '.join(DR_PRESETS)} or off, got {text!r}")
+    try:
+        dr_from_spec(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return text
 
 

@@ -124,10 +124,11 @@ class TrainOptions:
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""
 
-    domain_randomization: str | None = _opt(None, "environment", type=dr_ranges, metavar="{" + ",".join([*DR_PRESETS, "off"]) + "}",
+    domain_randomization: str | None = _opt(None, "environment", type=dr_ranges, metavar="{" + ",".join([*DR_PRESETS, "off"]) + "}[,FIELD=LO:HI]",
                                             default_text="off")
     """per-episode draws of mass, inertia, thrust, drag, motor lag, action delay, observation noise, wind and a
-    push (train: the training ranges; eval: the wider evaluation ones; off: none; see docs/env.md)"""
+    push (train: the training ranges; eval: the wider evaluation ones; off: none; see docs/env.md); a set
+    with some fields changed: train,wind_force=0:0.06 (FIELD=LO:HI, or one number for the noise stds)"""
     reward_scales: tuple[tuple[str, float], ...] | None = _opt(None, "environment", type=reward_scales, metavar="TERM=W,...",
                                                                 default_text="the variant's own weights")
     """weights of some of the reward variant's terms, e.g. proximity=0,crash=-50 (the other terms keep the

@@ -103,6 +103,7 @@ def test_an_old_run_json_options_dict_is_read():
     (["--stall-steps", "-3"], "must be an integer >= 0"),
     (["--capture-radius", "0"], "must be a positive finite number"),
     (["--domain-randomization", "none"], "must be train, eval or off, got 'none'"),
+    (["--domain-randomization", "train,wind=0:1"], "'wind=0:1' is not FIELD=VALUE"),
     (["--trajectories", "nope"], "unknown trajectory"),
     (["--trajectories", "circle,"], "--trajectories 'circle,': 'circle,' has an empty entry"),
     (["--net-arch", "64,,64"], "layer widths"),

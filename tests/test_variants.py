@@ -3,7 +3,9 @@
 The CPU-vs-MJX parity of the variants is in tests/test_mjx.py.
 """
 
+import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -199,6 +201,21 @@ def test_bad_dr_ranges_get_clear_errors():
         dr.DRConfig(motor_tau=(-0.01, 0.0))
     with pytest.raises(ValueError, match="whole steps"):
         dr.DRConfig(action_delay=(0, 1.5))
+
+
+def test_a_dr_spec_changes_named_fields_of_a_preset_and_names_a_bad_item():
+    spec = dr.resolve_dr("train, wind_force=0:0.06, obs_noise_pos=0.004")
+    assert spec == dataclasses.replace(dr.DR_PRESETS["train"], wind_force=(0.0, 0.06), obs_noise_pos=0.004)
+    env = QuadTrackEnv(trajectory="circle", domain_randomization="train,wind_force=0.05:0.05")
+    env.reset(seed=0)
+    assert env._dr.wind_force == (0.05, 0.05)
+    for spec, message in [("train,wind=0:1", "'wind=0:1' is not FIELD=VALUE"), ("train,wind_force=0.06", "needs LO:HI"),
+                          ("train,action_delay=0:1.5", "needs LO:HI (whole steps)"), ("mild", "got 'mild'"),
+                          ("train,wind_force=0.1:0", "inverted")]:
+        with pytest.raises(ValueError, match=re.escape(message)):
+            dr.resolve_dr(spec)
+    with pytest.raises(ValueError, match="push_window"):  # a custom draw must act within the episode
+        QuadTrackEnv(trajectory="circle", domain_randomization="train,push_force=0.1:0.1", max_steps=50)
 
 
 def _check_random_start(points, pos, vel, first, max_speed):

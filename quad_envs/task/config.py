@@ -333,14 +333,42 @@ DR_PRESETS = {
 }
 
 
+def dr_from_spec(text: str) -> DRConfig:
+    """A range set from ``NAME[,FIELD=LO:HI|FIELD=V,...]``: the preset ``NAME`` of
+    :data:`DR_PRESETS` with the :class:`DRConfig` fields given replaced, e.g.
+    ``train,wind_force=0:0.06`` (ranges as LO:HI, the noise stds and push_steps as one number).
+    ValueError naming the item at fault."""
+    name, *items = [t.strip() for t in text.split(",")]
+    if name not in DR_PRESETS:
+        raise ValueError(f"domain_randomization must be None, {sorted(DR_PRESETS)} (optionally followed by "
+                         f",FIELD=LO:HI items) or a DRConfig, got {text!r}")
+    kinds = {f.name: f.type for f in dataclasses.fields(DRConfig)}
+    changes = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in kinds:
+            raise ValueError(f"domain randomisation {text!r}: {item!r} is not FIELD=VALUE with FIELD one of "
+                             f"{', '.join(kinds)}")
+        whole = key in ("action_delay", "push_window", "push_steps")
+        try:
+            numbers = [int(v) if whole else float(v) for v in value.split(":")]
+        except ValueError:
+            numbers = []
+        ranged = kinds[key].startswith("tuple")
+        if len(numbers) != (2 if ranged else 1):
+            need = ("LO:HI" if ranged else "one number") + (" (whole steps)" if whole else "")
+            raise ValueError(f"domain randomisation {text!r}: {item!r} needs {need}")
+        changes[key] = tuple(numbers) if ranged else numbers[0]
+    return dataclasses.replace(DR_PRESETS[name], **changes)
+
+
 def resolve_dr(value) -> DRConfig | None:
-    """None, "train", "eval" or a DRConfig -> a DRConfig (None when off or nominal)."""
+    """None, "train", "eval", a spec of :func:`dr_from_spec` or a DRConfig -> a DRConfig (None when
+    off or nominal)."""
     if value is None:
         return None
     if isinstance(value, str):
-        if value not in DR_PRESETS:
-            raise ValueError(f"domain_randomization must be None, {sorted(DR_PRESETS)} or a DRConfig, got {value!r}")
-        value = DR_PRESETS[value]
+        value = dr_from_spec(value)
     if not isinstance(value, DRConfig):
         raise ValueError(f"domain_randomization must be None, {sorted(DR_PRESETS)} or a DRConfig, got {value!r}")
     return None if value.is_nominal() else value
@@ -371,9 +399,10 @@ class EnvConfig:
         acc = self.task.reference_accel
         if isinstance(acc, bool) or not isinstance(acc, (int, float)) or not acc > 0 or acc != acc:
             raise ValueError(f"reference_accel must be a number > 0 (m/s^2; inf: no ramp), got {acc!r}")
-        resolve_dr(self.domain_randomization)
-        if isinstance(self.domain_randomization, DRConfig):  # a custom draw: it must act within the episode
-            self.domain_randomization.check_episode(check_int("max_steps", self.timing.max_steps, 1))
+        dr = resolve_dr(self.domain_randomization)
+        custom = isinstance(self.domain_randomization, DRConfig) or "," in str(self.domain_randomization)
+        if dr is not None and custom:  # a custom draw: it must act within the episode
+            dr.check_episode(check_int("max_steps", self.timing.max_steps, 1))
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.task.corridor_mode not in CORRIDOR_MODES:
