@@ -62,3 +62,26 @@ def test_sweep_trains_each_seed_to_the_step_count_and_evaluation_takes_the_media
         assert m["held_total"] == 1 and m["timed1_feasible"] == 1
     with pytest.raises(SystemExit):
         evaluate.main([str(tmp_path / "missing_run")])
+
+
+def test_dr_factors_isolates_each_eval_factor_and_its_none_row_is_the_nominal_bench(tmp_path):
+    factors = _script("dr_factors")
+    from quad_envs.task.config import DR_PRESETS, DRConfig
+
+    wind = factors.group_config(factors.GROUPS["wind"])
+    assert wind == DRConfig(wind_force=DR_PRESETS["eval"].wind_force)
+    fields = [f for g in factors.GROUPS.values() for f in g]
+    assert sorted(fields) == sorted(f.name for f in __import__("dataclasses").fields(DRConfig)
+                                    if getattr(DR_PRESETS["eval"], f.name) != getattr(DRConfig(), f.name))
+    out = tmp_path / "f.json"
+    assert factors.main(["--policy", "baseline", "--trajectories", "line_x", "--episodes", "1",
+                         "--groups", "wind", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert set(rows) == {"none", "all", "wind"}
+    from quad_envs.bench import evaluate
+
+    nominal = evaluate("baseline", "line_x", episodes=1, seed=0)[0].to_row()
+    assert rows["none"]["completed"] == nominal["completion_rate"] == 1.0
+    assert rows["none"]["mean_cm_completed"] == pytest.approx(nominal["mean_cm"])
+    with pytest.raises(SystemExit):
+        factors.main(["--groups", "gusts"])
