@@ -212,7 +212,8 @@ def policy_meta(options: TrainOptions, env, env_steps: int, out: Path) -> dict:
     config = env.config
     meta = {"env": dict(options.env_kwargs(), trajectories=options.trajectories, n_targets=config.task.n_targets,
                         action_mode=config.action_mode, observe_previous_target=config.task.observe_previous_target,
-                        observe_reference_mode=config.task.observe_reference_mode, vehicle=config.vehicle,
+                        observe_reference_mode=config.task.observe_reference_mode,
+                        observe_error_integral=config.task.observe_error_integral, vehicle=config.vehicle,
                         vehicle_sha256=vehicle_record(config.vehicle)["sha256"],
                         timed_fraction=float(options.timed_fraction), timed_speeds=list(options.timed_speeds)),
             "source": {"learner": "jax", "run": str(out), "env_steps": int(env_steps)}}

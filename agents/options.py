@@ -120,6 +120,9 @@ class TrainOptions:
     observe_previous_target: bool = _opt(False, "environment", flag="bool")
     """append previous target - position to the observation (22 numbers instead of the reference's 19; the
     start of the segment the tracking error is measured from)"""
+    observe_error_integral: bool = _opt(False, "environment", flag="bool")
+    """append the error vector low-passed over 0.5 s (3 numbers: an integral action against a constant
+    force such as wind; see docs/env.md)"""
     end_on_completion: bool = _opt(False, "environment", flag="bool")
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""

@@ -21,7 +21,8 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
         return " ".join(str(exc).split())
     prev = bool(opts.observe_previous_target)
     mode = opts.timed_fraction > 0  # the JAX learner's mixed batch observes the reference mode
-    n_obs = ObsLayout(TaskConfig().n_targets, prev, observe_reference_mode=mode).size
+    integral = bool(opts.observe_error_integral)
+    n_obs = ObsLayout(TaskConfig().n_targets, prev, observe_reference_mode=mode, observe_error_integral=integral).size
     env_meta = policy.meta.get("env") or {}
     if policy.obs_size != n_obs:
         hint = ""

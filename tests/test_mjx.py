@@ -286,6 +286,31 @@ def test_cpu_and_mjx_agree_with_domain_randomisation_in_timed_mode():
     assert info0["dr_push_start"] == 20 and info0["reference_speed"] == 0.5 and info0["dr_action_delay"] == 2
 
 
+@pytest.mark.parametrize("mode", ["waypoints", "timed"])
+def test_cpu_and_mjx_agree_on_the_error_integral_under_wind(mode):
+    """observe_error_integral: 3 more entries (before the mode flag), the same on both runtimes."""
+    from quad_envs.task.observation import ObsLayout
+
+    from quad_envs.task.randomization import DRConfig
+
+    kw = dict(max_steps=MAX_STEPS, domain_randomization=DRConfig(wind_force=(0.05, 0.05)), reference_mode=mode,
+              reference_speed=0.5, observe_error_integral=True, observe_previous_target=True, observe_reference_mode=True)
+    cpu = QuadTrackEnv(trajectory="circle", **kw)
+    cpu_obs, _ = cpu.reset(seed=0)
+    layout = ObsLayout.from_task(cpu.config.task)
+    assert cpu_obs.shape == (26,) and layout.error_integral == slice(22, 25)
+    np.testing.assert_array_equal(cpu_obs[22:25], 0.0)
+    env = MjxQuadTrack(["circle"], **kw)
+    s = env.reset(jax.random.PRNGKey(0), 0, cpu._dr_state.params)
+    step = jax.jit(env.step)
+    hover = CTBRController.from_model().hover_action()
+    for t in range(60):
+        s = step(s, jnp.asarray(hover))
+        obs, *_ = cpu.step(hover)
+        np.testing.assert_allclose(np.asarray(s.obs), obs, atol=OBS_ATOL, err_msg=str(t))
+    assert np.abs(obs[22:25]).max() > 0.05  # the wind pushed the hovering drone off the reference
+
+
 def test_batch_draws_procedural_paths_in_the_jitted_reset_and_auto_reset():
     from quad_envs.dataset.procedural import max_points
 

@@ -18,6 +18,7 @@ from quad_envs.runtimes.cpu_env import QuadTrackEnv
 from quad_envs.task import randomization as dr
 from quad_envs.task.config import make_config
 from quad_envs.task.control import CTBRController
+from quad_envs.task.observation import ObsLayout
 from quad_envs.task.timed import SCHEDULE_DT
 
 
@@ -360,6 +361,28 @@ def test_given_reward_weights_of_the_same_name_weight_the_timed_terms():
             break
     assert term and info["out_of_corridor"]
     assert info["reward_crash"] == -50.0 and reward == pytest.approx(info["reward_on_schedule"] - 50.0, abs=1e-6)
+
+
+def test_the_error_integral_is_the_low_pass_of_the_error_vector():
+    """Hovering at the start of line_x in the timed mode, the scheduled point runs ahead along the
+    line: the entry follows m <- m + (dt / tau) (e - m) of the error (scheduled point - position), x 10."""
+    env = QuadTrackEnv(trajectory="line_x", reference_mode="timed", reference_speed=1.0, observe_error_integral=True)
+    obs, _ = env.reset(seed=0)
+    k = env.ctrl_dt / env.config.task.error_integral_tau
+    sl = ObsLayout.from_task(env.config.task).error_integral
+    assert sl == slice(19, 22) and obs.shape == (22,)
+    points = np.asarray(env._point_list)
+    along = (points[1] - points[0]) / np.linalg.norm(points[1] - points[0])
+    hover = CTBRController.from_model().hover_action()
+    m = np.zeros(3)
+    for _ in range(30):
+        obs, _, term, _, info = env.step(hover)
+        m = m + k * (info["tracking_error"] * along - m)  # the drone hovers, the point moves on
+        np.testing.assert_allclose(obs[sl] / 10.0, m, atol=2e-3)
+    assert m @ along > 0.02 and not term
+    with pytest.raises(ValueError, match="error_integral_tau must be a positive"):
+        QuadTrackEnv(trajectory="line_x", observe_error_integral=True, config=dataclasses.replace(
+            make_config(), task=dataclasses.replace(make_config().task, error_integral_tau=0.0)))
 
 
 def test_timed_keys_weight_the_timed_terms_alone_and_the_reward_is_their_sum():

@@ -96,7 +96,8 @@ def load_policy_spec(policy, env_config=None, trust_checkpoint: bool = False) ->
     return load_policy(path), f"policy file {path}"
 
 
-POLICY_ENV_KEYS = ("action_mode", "n_targets", "observe_previous_target", "observe_reference_mode")
+POLICY_ENV_KEYS = ("action_mode", "n_targets", "observe_previous_target", "observe_reference_mode",
+                   "observe_error_integral")
 """Settings of a policy file's ``meta["env"]`` that the evaluation env is built with."""
 
 

@@ -146,7 +146,8 @@ class QuadTrackEnv(gym.Env):
         self.data.qvel[3:6] = state.ang_vel
         mujoco.mj_forward(self.model, self.data)
         state = QuadState(*(v.tolist() for v in state))
-        self._task = initial_task_state(state.pos, speed, first, xp=scalar)
+        self._task = initial_task_state(state.pos, speed, first, xp=scalar,
+                                        error_integral=self.config.task.observe_error_integral)
         self._step_refused = None
         obs = reset_observation(self._point_list, self._n_points, state, self.config, speed, first, xp=scalar)
         info = {"trajectory": self.trajectory.name, "target_index": first, "tracking_error": 0.0}

@@ -229,7 +229,7 @@ class MjxQuadTrack:
         return EnvState(
             qpos=qpos,
             qvel=qvel,
-            task=initial_task_state(state.pos, speed, first, xp=jnp),
+            task=initial_task_state(state.pos, speed, first, xp=jnp, error_integral=self.config.task.observe_error_integral),
             traj_id=traj_id,
             obs=self._clip(reset_observation(points, n_points, state, self.config, speed, first, xp=jnp, path_arc=arc)
                            + obs_noise),

@@ -145,6 +145,14 @@ class TaskConfig:
     observe_previous_target: bool = False
     """Append previous target - position (3 numbers) to the observation: the start of the
     segment the tracking error is measured from, which the reference's 19 numbers lack."""
+    observe_error_integral: bool = False
+    """Append the leaky mean of the error vector (3 numbers): target point - position, low-passed
+    with time constant ``error_integral_tau``, x 10 (a steady 5 cm offset reads 0.5). The error is
+    the tracking error's: to the nearest point of the line previous -> first target (waypoints),
+    or to the scheduled point (timed). An integral action for a memoryless policy: a constant
+    force (wind) leaves a constant offset, which this entry accumulates."""
+    error_integral_tau: float = 0.5
+    """Time constant of ``observe_error_integral``'s low-pass (s)."""
     obs_pos_scale: float = 1.0 / 3.0
     obs_vel_scale: float = 0.5
     obs_ang_vel_scale: float = 1.0 / math.pi
@@ -410,8 +418,11 @@ class EnvConfig:
         for name, value in (("n_substeps", self.timing.n_substeps), ("max_steps", self.timing.max_steps),
                             ("n_targets", self.task.n_targets)):
             check_int(name, value, 1)
-        for name in ("end_on_completion", "observe_previous_target", "observe_reference_mode"):
+        for name in ("end_on_completion", "observe_previous_target", "observe_reference_mode", "observe_error_integral"):
             check_bool(name, getattr(self.task, name))
+        tau = self.task.error_integral_tau
+        if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
+            raise ValueError(f"error_integral_tau must be a positive finite number of seconds, got {tau!r}")
         rs, rs_speed = self.task.random_start, self.task.random_start_speed
         if isinstance(rs, bool) or not isinstance(rs, (int, float)) or not 0.0 <= rs <= 1.0:
             raise ValueError(f"random_start must be a probability in [0, 1], got {rs!r}")
@@ -460,6 +471,7 @@ CONFIG_SHORTCUTS = {
     "reference_speed": ("task", _speed),
     "reference_accel": ("task", _keep),
     "observe_reference_mode": ("task", check_bool),
+    "observe_error_integral": ("task", check_bool),
     "vehicle": (None, lambda name, value: str(value)),  # a pathlib.Path becomes its text
 }
 """The keyword shortcuts of :func:`make_config` (and of the env constructors): each sets the

@@ -37,6 +37,10 @@ class ObsParts(NamedTuple):
     previous: object  # (..., 3) previous target - position, m; None when not observed
 
 
+ERROR_INTEGRAL_SCALE = 10.0
+"""Observed units per metre of the error integral (``TaskConfig.observe_error_integral``)."""
+
+
 @dataclass(frozen=True)
 class ObsLayout:
     """Where each part of the observation lives, and its scale."""
@@ -49,6 +53,7 @@ class ObsLayout:
     observe_reference_mode: bool = False
     timed: bool = False
     """The reference mode the observation's mode entry shows (with ``observe_reference_mode``)."""
+    observe_error_integral: bool = False
 
     def __post_init__(self):
         if int(self.n_targets) < 1:
@@ -58,7 +63,8 @@ class ObsLayout:
     def from_task(cls, task) -> "ObsLayout":
         """The layout of a :class:`quad_envs.task.config.TaskConfig`."""
         return cls(task.n_targets, task.observe_previous_target, task.obs_pos_scale, task.obs_vel_scale,
-                   task.obs_ang_vel_scale, task.observe_reference_mode, task.reference_mode == "timed")
+                   task.obs_ang_vel_scale, task.observe_reference_mode, task.reference_mode == "timed",
+                   getattr(task, "observe_error_integral", False))
 
     # -------------------------------------------------------------- slices
     @property
@@ -86,16 +92,24 @@ class ObsLayout:
         return slice(k + 10, k + 13) if self.observe_previous_target else None
 
     @property
+    def error_integral(self) -> slice | None:
+        k = 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
+        return slice(k, k + 3) if self.observe_error_integral else None
+
+    @property
     def size(self) -> int:
-        return 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0) + int(self.observe_reference_mode)
+        return (3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
+                + (3 if self.observe_error_integral else 0) + int(self.observe_reference_mode))
 
     # -------------------------------------------------------------- build / decode
-    def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None, mode_value=None) -> list:
+    def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None, mode_value=None,
+              error_integral=None) -> list:
         """The clipped observation as a list of entries, from physical parts as components
         (:mod:`quad_envs.task.xp`): ``targets_rel`` is k triples (or a (k, 3) array). Non-finite
         entries become 0, a check skipped when ``finite`` is the Python bool True (the inputs
         are known finite).
-        ``mode_value`` overrides the reference-mode entry (observation noise passes 0)."""
+        ``mode_value`` overrides the reference-mode entry (observation noise passes 0);
+        ``error_integral`` (m, with ``observe_error_integral``) is observed x ERROR_INTEGRAL_SCALE."""
         ps, vs, ws = self.pos_scale, self.vel_scale, self.ang_vel_scale
         entries = []
         for r in targets_rel:
@@ -104,6 +118,8 @@ class ObsLayout:
         entries += (vel[0] * vs, vel[1] * vs, vel[2] * vs, ang_vel[0] * ws, ang_vel[1] * ws, ang_vel[2] * ws)
         if self.observe_previous_target:
             entries += (previous_rel[0] * ps, previous_rel[1] * ps, previous_rel[2] * ps)
+        if self.observe_error_integral:
+            entries += tuple(e * ERROR_INTEGRAL_SCALE for e in error_integral)
         if not known_true(finite):
             where, isfinite = xp.where, xp.isfinite
             entries = [where(isfinite(o), o, 0.0) for o in entries]
@@ -129,4 +145,4 @@ class ObsLayout:
         )
 
 
-__all__ = ["OBS_BOUND", "ObsLayout", "ObsParts"]
+__all__ = ["ERROR_INTEGRAL_SCALE", "OBS_BOUND", "ObsLayout", "ObsParts"]

@@ -17,6 +17,7 @@ class TaskState(NamedTuple):
     completed: object  # the last waypoint has been reached
     speed: object = 0.0  # timed mode: the reference's speed along the path (m/s)
     last_advance: object = 0  # the step at which the targets last advanced (0 at the start)
+    err_integral: object = None  # (3,) leaky mean of the error vector (observe_error_integral), else None
 
 
 class StepResult(NamedTuple):
@@ -59,3 +60,18 @@ def finish_step(task: TaskState, obs, terms: dict, terminated, finite, *, err, d
     }
     truncated = (task.step >= max_steps) & xp.logical_not(terminated)
     return StepResult(task, obs, sum(terms.values()), terms, terminated, truncated, metrics)
+
+
+def error_integral_step(config, ctrl_dt: float | None):
+    """``update(task.err_integral, error_vector, *, xp)``: one policy step of the low-pass of
+    ``TaskConfig.observe_error_integral`` (None when it is off: the state keeps None)."""
+    if not config.task.observe_error_integral:
+        return lambda integral, error, *, xp: integral
+    if ctrl_dt is None:
+        raise ValueError("observe_error_integral needs the policy step ctrl_dt")
+    k = min(1.0, float(ctrl_dt) / float(config.task.error_integral_tau))
+
+    def update(integral, error, *, xp):
+        return xp.stack([m + k * (e - m) for m, e in zip(parts(integral), error)], axis=-1)
+
+    return update

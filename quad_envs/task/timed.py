@@ -29,7 +29,7 @@ import numpy as np
 from quad_envs.task.config import TIMED_PREFIX, TIMED_SCALES, speed_range
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import ObsLayout
-from quad_envs.task.step_records import StepResult, TaskState, finish_step, state_components
+from quad_envs.task.step_records import StepResult, TaskState, error_integral_step, finish_step, state_components
 from quad_envs.task.xp import parts, scalar
 
 SCHEDULE_DT = 0.1
@@ -99,6 +99,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
     accel = float(t.reference_accel)
     weights = timed_scales(config)
+    integrate = error_integral_step(config, ctrl_dt)
     w_prox, w_sched, w_err, w_crash = (weights[k] for k in ("proximity", "on_schedule", "schedule_error", "crash"))
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
@@ -132,8 +133,11 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         speed = sqrt(vx * vx + vy * vy + vz * vz)
         completed = task.completed | (arc_now >= table[1][n_points - 1])
         terminated = failed | completed
-        new_task = TaskState(xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed, task.last_advance)
-        obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite), axis=-1)
+        integral = integrate(task.err_integral, (ex, ey, ez), xp=xp)
+        new_task = TaskState(xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed, task.last_advance,
+                             integral)
+        obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite,
+                             error_integral=None if integral is None else parts(integral)), axis=-1)
         return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=err, speed=speed,
                            captured=err < capture_radius, below_floor=below_floor, out_of_corridor=out,
                            max_steps=max_steps, xp=xp)

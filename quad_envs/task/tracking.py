@@ -18,7 +18,7 @@ from quad_envs.task.config import REWARD_SCALES, EnvConfig
 from quad_envs.task.control import body_z_up
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
-from quad_envs.task.step_records import StepResult, TaskState, finish_step, state_components
+from quad_envs.task.step_records import StepResult, TaskState, error_integral_step, finish_step, state_components
 from quad_envs.task.timed import TIMED_SCALES, draw_speed, make_timed_task_step, timed_reset_targets
 from quad_envs.task.xp import clamped_rows, known_false, parts
 
@@ -142,6 +142,15 @@ def line_and_segment_distance(pos, a, b, *, xp):
     return xp.sqrt(lx * lx + ly * ly + lz * lz), xp.sqrt(sx * sx + sy * sy + sz * sz)
 
 
+def line_offset(pos, a, b):
+    """Nearest point of the line through a and b minus ``pos`` (components)."""
+    abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    apx, apy, apz = pos[0] - a[0], pos[1] - a[1], pos[2] - a[2]
+    n2 = abx * abx + aby * aby + abz * abz
+    t = (apx * abx + apy * aby + apz * abz) / (n2 + 1e-12)
+    return t * abx - apx, t * aby - apy, t * abz - apz
+
+
 def tracking_error(pos, previous_target, first_target, *, xp):
     """Table II's metric: perpendicular distance to the line previous -> first target (m).
     The points are 3-vectors: components, or arrays with the vector on the last axis."""
@@ -157,17 +166,23 @@ def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, f
     px, py, pz = state.pos
     rel = [(q[0] - px, q[1] - py, q[2] - pz) for q in targets]
     prev_rel = (previous[0] - px, previous[1] - py, previous[2] - pz)
-    return xp.stack(layout.build(rel, state.quat, state.vel, state.ang_vel, prev_rel, xp=xp, finite=finite), axis=-1)
+    zero = px * 0.0  # the error integral starts at 0
+    return xp.stack(layout.build(rel, state.quat, state.vel, state.ang_vel, prev_rel, xp=xp, finite=finite,
+                                 error_integral=(zero, zero, zero)), axis=-1)
 
 
-def initial_task_state(start_pos, speed=0.0, target_idx=1, *, xp) -> TaskState:
+def initial_task_state(start_pos, speed=0.0, target_idx=1, *, xp, error_integral: bool = False) -> TaskState:
+    """The task state at reset; ``error_integral``: hold the low-pass of
+    ``TaskConfig.observe_error_integral``, from 0."""
+    dtype = getattr(start_pos, "dtype", float)
     return TaskState(
         target_idx=xp.asarray(target_idx, dtype=xp.int32),
         prev_pos=start_pos,
         step=xp.asarray(0, dtype=xp.int32),
         completed=xp.asarray(False),
-        speed=xp.asarray(speed, dtype=getattr(start_pos, "dtype", float)),
+        speed=xp.asarray(speed, dtype=dtype),
         last_advance=xp.asarray(0, dtype=xp.int32),
+        err_integral=xp.stack([xp.asarray(0.0, dtype=dtype)] * 3, axis=-1) if error_integral else None,
     )
 
 
@@ -309,12 +324,13 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     layout = ObsLayout.from_task(t)
     build = layout.build
     observe_previous = t.observe_previous_target
+    integrate = error_integral_step(config, ctrl_dt)
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
         state = state_components(state)  # path_arc: used by the timed mode only
         pos, quat, vel, ang_vel = state
         px, py, pz = pos
-        idx, prev_pos, step, was_completed, ref_speed, last_advance = task
+        idx, prev_pos, step, was_completed, ref_speed, last_advance, err_integral = task
         sqrt = xp.sqrt
         targets = target_rows(points, n_points, idx, n_targets, xp=xp)
         offsets, d = [], []
@@ -347,12 +363,14 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         new_idx = xp.int32(xp.where(captured, xp.minimum(idx + 1, last), idx))
         step = step + 1
         last_advance = xp.int32(xp.where(captured, step, last_advance))
-        new_task = TaskState(new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed, last_advance)
+        err_integral = integrate(err_integral, line_offset(pos, previous, first), xp=xp)
+        new_task = TaskState(new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed, last_advance, err_integral)
         if not known_false(captured):  # the targets may have advanced: observe the new ones
             offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in target_rows(points, n_points, new_idx, n_targets, xp=xp)]
             previous = parts(points[new_idx - 1])
         previous_rel = (previous[0] - px, previous[1] - py, previous[2] - pz) if observe_previous else None
-        obs = xp.stack(build(offsets, quat, vel, ang_vel, previous_rel, xp=xp, finite=finite), axis=-1)
+        obs = xp.stack(build(offsets, quat, vel, ang_vel, previous_rel, xp=xp, finite=finite,
+                             error_integral=None if err_integral is None else parts(err_integral)), axis=-1)
         return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=d0, speed=speed, captured=captured,
                            below_floor=below_floor, out_of_corridor=out_of_corridor, max_steps=max_steps, xp=xp)
 
