@@ -173,7 +173,10 @@ def summary(runs: list[Run]) -> dict:
             "final_over_runs": stats, "units": units}
 
 
-def plot(runs: list[Run], out: Path, title: str | None = None, smooth: int = 1) -> None:
+def plot(runs: list[Run], out: Path, title: str | None = None, smooth: int = 1, show_mean: bool = True) -> list[str]:
+    """One column per panel, env steps and wall-clock rows; with several runs and ``show_mean``
+    (seeds of one recipe) their mean and min-max band too; without (different configs) not.
+    Returns the first panel's legend labels."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -192,7 +195,7 @@ def plot(runs: list[Run], out: Path, title: str | None = None, smooth: int = 1) 
                             color=colors[i % len(colors)], label=run.label)
             if not any(run.points(axis, panel)[0].size for run in runs):
                 ax.text(0.5, 0.5, "not logged", transform=ax.transAxes, ha="center", color="0.5")
-            stats = mean_curve(runs, axis, panel, smooth=smooth) if several else None
+            stats = mean_curve(runs, axis, panel, smooth=smooth) if several and show_mean else None
             if stats is not None:
                 grid, mean, lo, hi = stats
                 ax.fill_between(grid * xscale, lo, hi, color="0.5", alpha=0.25, lw=0, label="min-max")
@@ -205,11 +208,13 @@ def plot(runs: list[Run], out: Path, title: str | None = None, smooth: int = 1) 
     steps = [r.final()["env_steps"] or 0 for r in runs]
     default = (f"{runs[0].label}: {steps[0] / 1e6:.1f} M env steps" if not several
                else f"{len(runs)} runs, {min(steps) / 1e6:.1f}-{max(steps) / 1e6:.1f} M env steps")
+    labels = axes[0][0].get_legend_handles_labels()[1]
     fig.suptitle(title or default, fontsize=11)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     plt.close(fig)
+    return labels
 
 
 def main(argv=None):
@@ -222,6 +227,8 @@ def main(argv=None):
     p.add_argument("--smooth", type=int, default=1, metavar="K",
                    help="plot each curve as the trailing mean of K logged points (default 1: raw)")
     p.add_argument("--title", default=None)
+    p.add_argument("--no-mean", action="store_true",
+                   help="runs of different configs: draw each, without the mean and min-max band of seeds")
     args = p.parse_args(argv)
     if args.label is not None and len(args.label) != len(args.runs):
         p.error(f"got {len(args.label)} --label for {len(args.runs)} runs; give one per run or none")
@@ -230,7 +237,7 @@ def main(argv=None):
     runs = [read_run(path, args.label[i] if args.label else None) for i, path in enumerate(args.runs)]
     if args.smooth < 1:
         p.error(f"--smooth must be >= 1, got {args.smooth}")
-    plot(runs, args.out, args.title, args.smooth)
+    plot(runs, args.out, args.title, args.smooth, show_mean=not args.no_mean)
     print(f"wrote {args.out} ({len(runs)} run{'s' * (len(runs) > 1)}: {', '.join(r.label for r in runs)})")
     if args.json:
         from quad_envs._files import write_json

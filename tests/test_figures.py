@@ -108,6 +108,13 @@ def test_mean_of_two_runs_on_the_common_grid(tmp_path):
     np.testing.assert_allclose(mean, np.linspace(0, 60, 31), atol=1e-9)
 
 
+def test_configs_are_drawn_without_the_mean_of_seeds(tmp_path):
+    runs = [plc.read_run(jax_run(tmp_path / name, slope=s), name) for name, s in (("a", 1.0), ("b", 2.0))]
+    assert plc.plot(runs, tmp_path / "seeds.png") == ["a", "b", "min-max", "mean of 2"]
+    assert plc.plot(runs, tmp_path / "configs.png", show_mean=False) == ["a", "b"]
+    assert plc.main([str(tmp_path / "a"), str(tmp_path / "b"), "--no-mean", "--out", str(tmp_path / "c.png")]) == 0
+
+
 def test_cli_writes_png_and_json(tmp_path, capsys):
     runs = [jax_run(tmp_path / f"seed{i}", slope=1.0 + i).parent for i in range(2)]
     sb3 = sb3_run(tmp_path / "sb3" / "progress.csv")
