@@ -236,14 +236,14 @@ class PPO:
         shared trunk the trunk too) and its observation statistics, credited with ``obs_count``
         samples; the critic stays fresh. ValueError if the file's layers do not fit the actor's."""
         s, params = self.s, dict(runner.params)
-        names = ["trunk" if s.shared_trunk else "pi"]
-        layers = list(params[names[0]]) + [params["pi_head"]]
+        body = "trunk" if s.shared_trunk else "pi"
+        layers = list(params[body]) + [params["pi_head"]]
         want = [tuple(layer["w"].shape[::-1]) for layer in layers]
         if [tuple(w.shape) for w in policy.weights] != want:
             raise ValueError(f"policy layers {[tuple(w.shape) for w in policy.weights]} do not fit the actor's {want}")
         new = [{"w": jnp.asarray(w.T, jnp.float32), "b": jnp.asarray(b, jnp.float32)}
                for w, b in zip(policy.weights, policy.biases)]
-        params[names[0]], params["pi_head"] = new[:-1], new[-1]
+        params[body], params["pi_head"] = new[:-1], new[-1]
         if log_std is not None:
             params["log_std"] = jnp.full_like(params["log_std"], float(log_std))
         obs_stats = runner.obs_stats
