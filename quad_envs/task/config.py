@@ -194,8 +194,8 @@ class RewardConfig:
     """Weights that override the variant's defaults (``REWARD_SCALES[variant]``) term by term:
     a term not named keeps its default weight, so ``{"access": 0.0}`` only drops the capture
     bonus. A term the variant lacks is refused. ``timed.TERM`` keys weight a term of the timed
-    reference (``quad_envs.task.timed.TIMED_SCALES``) in that mode alone. Stored as a frozen copy: changing the caller's
-    dict afterwards changes nothing."""
+    reference (:data:`TIMED_SCALES`) in that mode alone. Stored as a frozen copy: changing the
+    caller's dict afterwards changes nothing."""
 
     def __post_init__(self):
         if self.variant not in REWARD_VARIANTS:

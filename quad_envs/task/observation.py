@@ -64,7 +64,7 @@ class ObsLayout:
         """The layout of a :class:`quad_envs.task.config.TaskConfig`."""
         return cls(task.n_targets, task.observe_previous_target, task.obs_pos_scale, task.obs_vel_scale,
                    task.obs_ang_vel_scale, task.observe_reference_mode, task.reference_mode == "timed",
-                   getattr(task, "observe_error_integral", False))
+                   task.observe_error_integral)
 
     # -------------------------------------------------------------- slices
     @property

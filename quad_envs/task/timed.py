@@ -39,8 +39,7 @@ def timed_scales(config) -> dict[str, float]:
     """The timed mode's weights: ``TIMED_SCALES``, then the shared names ``config.reward.scales``
     gives (``proximity``, ``crash``), then its ``timed.TERM`` keys."""
     given = config.reward.scales or {}
-    pick = lambda k, v: given.get(TIMED_PREFIX + k, given.get(k, v))  # noqa: E731
-    return {k: float(pick(k, v)) for k, v in TIMED_SCALES.items()}
+    return {k: float(given.get(TIMED_PREFIX + k, given.get(k, v))) for k, v in TIMED_SCALES.items()}
 
 
 def schedule_arc(t, speed, accel, *, xp):

@@ -126,29 +126,30 @@ def target_rows(points, n_points, target_idx, n_targets, *, xp) -> list:
     return clamped_rows(points, target_idx, n_targets, n_points - 1, xp=xp)
 
 
-def line_and_segment_distance(pos, a, b, *, xp):
-    """Distances from ``pos`` to the line through a and b, and to the segment a-b (3-vectors
-    as components).
+def line_and_segment_offsets(pos, a, b, *, xp):
+    """``pos`` minus its nearest point on the line through a and b, and on the segment a-b
+    (3-vectors as components).
 
     With ab = b - a, ap = pos - a and t = (ap . ab) / |ab|^2, the line's nearest point is
-    a + t ab, the segment's a + clip(t, 0, 1) ab. If a == b both are the distance to a.
+    a + t ab, the segment's a + clip(t, 0, 1) ab. If a == b both are pos - a.
     """
     abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     apx, apy, apz = pos[0] - a[0], pos[1] - a[1], pos[2] - a[2]
     t = (apx * abx + apy * aby + apz * abz) / xp.maximum(abx * abx + aby * aby + abz * abz, 1e-12)
     t_seg = xp.clip(t, 0.0, 1.0)
-    lx, ly, lz = apx - t * abx, apy - t * aby, apz - t * abz  # ap - t ab
-    sx, sy, sz = apx - t_seg * abx, apy - t_seg * aby, apz - t_seg * abz
-    return xp.sqrt(lx * lx + ly * ly + lz * lz), xp.sqrt(sx * sx + sy * sy + sz * sz)
+    line = (apx - t * abx, apy - t * aby, apz - t * abz)  # ap - t ab
+    return line, (apx - t_seg * abx, apy - t_seg * aby, apz - t_seg * abz)
 
 
-def line_offset(pos, a, b):
-    """Nearest point of the line through a and b minus ``pos`` (components)."""
-    abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-    apx, apy, apz = pos[0] - a[0], pos[1] - a[1], pos[2] - a[2]
-    n2 = abx * abx + aby * aby + abz * abz
-    t = (apx * abx + apy * aby + apz * abz) / (n2 + 1e-12)
-    return t * abx - apx, t * aby - apy, t * abz - apz
+def _norm(v, *, xp):
+    return xp.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def line_and_segment_distance(pos, a, b, *, xp):
+    """Distances from ``pos`` to the line through a and b, and to the segment a-b (see
+    :func:`line_and_segment_offsets`)."""
+    line, seg = line_and_segment_offsets(pos, a, b, xp=xp)
+    return _norm(line, xp=xp), _norm(seg, xp=xp)
 
 
 def tracking_error(pos, previous_target, first_target, *, xp):
@@ -341,7 +342,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         first = targets[0]
         previous = parts(points[idx - 1])
         d0 = d[0]
-        err, seg = line_and_segment_distance(pos, previous, first, xp=xp)
+        off_line, off_seg = line_and_segment_offsets(pos, previous, first, xp=xp)
+        err, seg = _norm(off_line, xp=xp), _norm(off_seg, xp=xp)
         corridor = seg if segment_corridor else d0
         below_floor = pz < floor_height
         out_of_corridor = corridor > corridor_radius
@@ -363,7 +365,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         new_idx = xp.int32(xp.where(captured, xp.minimum(idx + 1, last), idx))
         step = step + 1
         last_advance = xp.int32(xp.where(captured, step, last_advance))
-        err_integral = integrate(err_integral, line_offset(pos, previous, first), xp=xp)
+        err_integral = integrate(err_integral, [-o for o in off_line], xp=xp)  # nearest point - position
         new_task = TaskState(new_idx, xp.stack(pos, axis=-1), step, completed, ref_speed, last_advance, err_integral)
         if not known_false(captured):  # the targets may have advanced: observe the new ones
             offsets = [(q[0] - px, q[1] - py, q[2] - pz) for q in target_rows(points, n_points, new_idx, n_targets, xp=xp)]
