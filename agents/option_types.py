@@ -36,6 +36,7 @@ nonneg_float = _number_type(float, lambda v: v >= 0 and math.isfinite(v), "a num
 
 
 probability = _number_type(float, lambda v: 0.0 <= v <= 1.0, "a number", "a number in [0, 1]")
+share_before_end = _number_type(float, lambda v: 0.0 <= v < 1.0, "a number", "a number in [0, 1)")
 
 
 def dr_ranges(text: str) -> str | None:

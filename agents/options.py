@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping, Sequence
 from quad_envs._cli import OneLineParser
 from quad_envs.agents.option_types import (dr_ranges, finite_float, layer_sizes, nonneg_float, nonneg_int,
                                            positive_float, positive_int, probability, reward_scales,
-                                           speed_range_text, unit_float, vehicle_spec)
+                                           share_before_end, speed_range_text, unit_float, vehicle_spec)
 from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
 from quad_envs.task.config import CONFIG_SHORTCUTS, TaskConfig
 from quad_envs.task.randomization import DR_PRESETS
@@ -172,8 +172,12 @@ class TrainOptions:
     learning_rate: float = _opt(3e-4, PPO, type=positive_float, metavar="LR")
     """Adam learning rate"""
     lr_schedule: str = _opt("constant", PPO, choices=LR_SCHEDULES)
-    """constant; kl_adaptive: skrl-style, after each update; linear: from --learning-rate down to 0 at the end
-    of the run (--total-steps or --time-budget, whichever comes first)"""
+    """constant; kl_adaptive: skrl-style, after each update; linear: from --learning-rate down to
+    --lr-final at the end of the run (--total-steps or --time-budget, whichever comes first)"""
+    lr_decay_start: float = _opt(0.0, PPO, type=share_before_end, metavar="SHARE")
+    """linear: the share of the run flown at --learning-rate before the decay starts"""
+    lr_final: float = _opt(0.0, PPO, type=probability, metavar="SHARE")
+    """linear: the rate at the end of the run, as a share of --learning-rate"""
     kl_threshold: float = _opt(0.016, PPO, type=positive_float)
     """KL-adaptive target: lr / 1.5 above 2x, lr x 1.5 below 1/2 of it"""
     ent_coef: float = _opt(0.01, PPO, type=nonneg_float)
@@ -269,12 +273,14 @@ class TrainOptions:
 
     def learning_rate_at(self, env_steps: int, elapsed_s: float) -> float:
         """The ``linear`` schedule's rate after ``env_steps`` in all and ``elapsed_s`` of this
-        invocation: ``learning_rate`` times the share of the run left (by steps or by the time
-        budget, whichever is further on)."""
+        invocation: ``learning_rate`` until the share ``lr_decay_start`` of the run is done (by
+        steps or by the time budget, whichever is further on), then falling linearly to
+        ``lr_final * learning_rate`` at its end."""
         done = env_steps / self.total_steps
         if self.time_budget is not None:
             done = max(done, elapsed_s / self.time_budget)
-        return self.learning_rate * max(0.0, 1.0 - done)
+        decayed = min(1.0, max(0.0, done - self.lr_decay_start) / (1.0 - self.lr_decay_start))
+        return self.learning_rate * (1.0 - (1.0 - self.lr_final) * decayed)
 
     def env_kwargs(self) -> dict[str, Any]:
         """The env keywords of these options (:data:`ENV_OPTIONS`), the same for both learners and

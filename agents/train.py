@@ -125,6 +125,8 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
     if timed_terms and opts.timed_fraction == 0:
         parser.error(f"--reward-scales {','.join(timed_terms)} weight the timed reference, which no env flies "
                      "without --timed-fraction")
+    if (opts.lr_decay_start, opts.lr_final) != (0.0, 0.0) and opts.lr_schedule != "linear":
+        parser.error(f"--lr-decay-start and --lr-final shape the linear schedule; --lr-schedule is {opts.lr_schedule}")
     if 0 < opts.timed_fraction and round(opts.timed_fraction * opts.num_envs) < 1:  # 1: timed only
         parser.error(f"--timed-fraction {opts.timed_fraction} of {opts.num_envs} envs gives the timed reference no env")
     if opts.num_envs * opts.n_steps < opts.mini_batches:

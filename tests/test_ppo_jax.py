@@ -241,6 +241,10 @@ def test_the_linear_schedule_anneals_the_learning_rate_to_zero_over_the_run(tmp_
     timed = dataclasses.replace(opts, total_steps=10**9, time_budget=100.0)
     assert timed.learning_rate_at(0, 25.0) == pytest.approx(7.5e-4)  # by time, when the budget ends first
     assert timed.learning_rate_at(10**9 // 2, 25.0) == pytest.approx(5e-4)  # by steps, when they are further on
+    tail = dataclasses.replace(timed, lr_decay_start=0.6, lr_final=0.1)  # held, then down to a floor
+    assert tail.learning_rate_at(0, 59.0) == tail.learning_rate_at(0, 60.0) == 1e-3
+    assert tail.learning_rate_at(0, 80.0) == pytest.approx(1e-3 * (1 - 0.9 * 0.5))
+    assert tail.learning_rate_at(0, 100.0) == tail.learning_rate_at(0, 150.0) == pytest.approx(1e-4)
     jax_learner.train(opts, tmp_path / "run")
     import csv
 

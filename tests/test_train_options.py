@@ -116,6 +116,9 @@ def test_an_old_run_json_options_dict_is_read():
     (["--reward-scales", "timed.schedule_error=-10"], "--reward-scales timed.schedule_error weight the timed "
      "reference, which no env flies without --timed-fraction"),
     (["--timed-fraction", "1", "--reward-scales", "timed.lag=1"], "unknown timed reward terms ['timed.lag']"),
+    (["--lr-decay-start", "0.5"], "--lr-decay-start and --lr-final shape the linear schedule; --lr-schedule is constant"),
+    (["--lr-schedule", "linear", "--lr-decay-start", "1"], "--lr-decay-start: must be a number in [0, 1), got 1"),
+    (["--lr-schedule", "linear", "--lr-final", "nan"], "--lr-final: must be a number in [0, 1], got nan"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
     # issue 23 row 8: refused by the env's or the JAX learner's checks, now before anything is written
     (["--reward-scales", "bogus=1"], "unknown reward terms ['bogus']"),
