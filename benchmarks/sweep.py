@@ -8,7 +8,8 @@ wall-clock deadline. Evaluate the run folders afterwards with ``benchmarks/evalu
 Each ``--config NAME=ARGS`` adds ``quadtrack-train`` options to the default recipe. Runs start in
 the order given (configs, then seeds), ``--parallel`` at a time; each gets ``--time-budget`` of what
 is left of the deadline, so a run cut short still writes its policy. ``OUT/sweep.json`` records
-every run's command, exit status, wall time and env steps.
+every run's command, exit status, wall time and env steps, written as each run ends; a second
+sweep into the same folder adds its runs to it.
 """
 
 from __future__ import annotations
@@ -45,7 +46,11 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     running: dict[str, tuple[subprocess.Popen, float, list[str]]] = {}
     logs: dict[str, object] = {}
-    record: dict[str, dict] = {}
+    summary = args.out / "sweep.json"
+    try:
+        record: dict[str, dict] = json.loads(summary.read_text()) if summary.exists() else {}
+    except ValueError:
+        p.error(f"{summary} is not JSON; move it away or pick another folder")
 
     def finish(name: str, proc: subprocess.Popen, started: float, cmd: list[str]) -> None:
         run = {}
@@ -57,6 +62,7 @@ def main(argv=None) -> int:
                         "env_steps": run.get("env_steps"), "policy": (args.out / name / "policy.npz").exists()}
         print(f"[sweep {time.monotonic() - t0:6.0f} s] {name}: rc {proc.returncode}, "
               f"{record[name]['env_steps']} steps in {record[name]['wall_s']} s", flush=True)
+        summary.write_text(json.dumps(record, indent=2) + "\n")
 
     while queue or running:
         for name, (proc, started, cmd) in list(running.items()):
@@ -79,7 +85,7 @@ def main(argv=None) -> int:
             for proc, _, _ in running.values():
                 proc.kill()
         time.sleep(1.0)
-    (args.out / "sweep.json").write_text(json.dumps(record, indent=2) + "\n")
+    summary.write_text(json.dumps(record, indent=2) + "\n")
     return 0
 
 

@@ -33,13 +33,17 @@ def test_sweep_config_names_are_checked():
 
 def test_sweep_trains_each_seed_to_the_step_count_and_evaluation_takes_the_median(tmp_path):
     out = tmp_path / "sw"
+    out.mkdir()
+    earlier = {"earlier_s0": {"command": ["an", "earlier", "sweep"], "returncode": 0}}
+    (out / "sweep.json").write_text(json.dumps(earlier))  # a sweep before this one, into the same folder
     res = subprocess.run([sys.executable, str(REPO / "benchmarks" / "sweep.py"), str(out), "--seeds", "0", "1",
                           "--total-steps", "4096", "--parallel", "2", "--deadline", "600",
                           "--config", "tiny=--num-envs 16 --trajectories line_x"],
                          capture_output=True, text=True, timeout=900, cwd=REPO)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     record = json.loads((out / "sweep.json").read_text())
-    assert set(record) == {"tiny_s0", "tiny_s1"}
+    assert set(record) == {"earlier_s0", "tiny_s0", "tiny_s1"} and record["earlier_s0"] == earlier["earlier_s0"]
+    del record["earlier_s0"]
     for name, r in record.items():
         assert r["returncode"] == 0 and r["policy"], (name, r)
         assert 4096 <= r["env_steps"] < 4096 + 16 * 512  # stopped at the first update past the count
@@ -62,6 +66,14 @@ def test_sweep_trains_each_seed_to_the_step_count_and_evaluation_takes_the_media
         assert m["held_total"] == 1 and m["timed1_feasible"] == 1
     with pytest.raises(SystemExit):
         evaluate.main([str(tmp_path / "missing_run")])
+
+
+def test_sweep_refuses_a_folder_whose_sweep_json_it_cannot_read(tmp_path):
+    (tmp_path / "sweep.json").write_text("{not json")
+    res = subprocess.run([sys.executable, str(REPO / "benchmarks" / "sweep.py"), str(tmp_path), "--total-steps", "1",
+                          "--deadline", "60", "--config", "a="], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "sweep.json is not JSON; move it away or pick another folder" in res.stderr
+    assert not list(tmp_path.glob("a_s*"))
 
 
 def test_dr_factors_isolates_each_eval_factor_and_its_none_row_is_the_nominal_bench(tmp_path):
