@@ -208,16 +208,14 @@ class _Logger:
 
 # ------------------------------------------------------------------ the policy file
 def policy_meta(options: TrainOptions, env, env_steps: int, out: Path) -> dict:
-    """The policy file's ``meta``: the env it flies (as built) and where it came from."""
+    """The policy file's ``meta``: the env options it was trained with, what the built env adds
+    (its target count, the reference-mode entry, the vehicle file's digest) and where it came from."""
     config = env.config
-    meta = {"env": dict(options.env_kwargs(), trajectories=options.trajectories, n_targets=config.task.n_targets,
-                        action_mode=config.action_mode, observe_previous_target=config.task.observe_previous_target,
+    return {"env": dict(options.env_kwargs(), trajectories=options.trajectories, n_targets=config.task.n_targets,
                         observe_reference_mode=config.task.observe_reference_mode,
-                        observe_error_integral=config.task.observe_error_integral, vehicle=config.vehicle,
                         vehicle_sha256=vehicle_record(config.vehicle)["sha256"],
                         timed_fraction=float(options.timed_fraction), timed_speeds=list(options.timed_speeds)),
             "source": {"learner": "jax", "run": str(out), "env_steps": int(env_steps)}}
-    return meta
 
 
 def export_run(folder: str | os.PathLike, out: str | os.PathLike | None = None, trust: bool = False) -> Path:

@@ -144,7 +144,8 @@ class TrainOptions:
     or a clone from `imitate`; never unpickled): its layers and observation statistics are copied in, the
     critic starts fresh; architecture and observation size must match the run's (either learner)"""
     init_log_std: float | None = _opt(None, "warm start", type=finite_float, metavar="X",
-                                      default_text=f"{DEFAULT_INIT_LOG_STD}, std 0.2, with --init-policy; SB3's 0 otherwise")
+                                      default_text=f"{DEFAULT_INIT_LOG_STD}, std 0.2, with --init-policy; else the preset's "
+                                      "(recipe -0.7), SB3's 0 without one")
     """initial log std of PPO's Gaussian actions"""
     init_obs_count: float | None = _opt(None, "warm start", type=positive_float, metavar="N",
                                         default_text=f"{DEFAULT_INIT_OBS_COUNT:g} with --init-policy")
@@ -419,8 +420,12 @@ def given_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def options_from_given(given: Mapping[str, Any]) -> TrainOptions:
-    """The defaults, the preset given (or the default one), then the options given; not resolved."""
+    """The defaults, the preset given (or the default one), then the options given; not resolved.
+    A warm start (``init_policy``) without ``init_log_std`` takes the warm-start default
+    (:data:`DEFAULT_INIT_LOG_STD`), not the preset's from-scratch one."""
     values = {k: v for k, v in given.items()}
+    if values.get("init_policy") is not None and "init_log_std" not in values:
+        values["init_log_std"] = None
     return preset_options(values.pop("preset", DEFAULT_PRESET), **values)
 
 

@@ -82,6 +82,13 @@ def test_options_are_frozen_and_round_trip_through_run_json():
     assert TrainOptions.from_record(record) == dataclasses.replace(opts, out=None)
 
 
+def test_a_warm_start_takes_the_warm_start_std_unless_one_is_given():
+    assert parse([]).init_log_std == PRESETS["recipe"]["init_log_std"] == -0.7  # from scratch: the preset's
+    assert parse(["--init-policy", "bc.npz"]).init_log_std is None  # resolved to DEFAULT_INIT_LOG_STD
+    assert parse(["--init-policy", "bc.npz", "--init-log-std", "-2"]).init_log_std == -2.0
+    assert parse(["--init-log-std", "-1"]).init_log_std == -1.0
+
+
 def test_an_old_run_json_options_dict_is_read():
     """run.json as written before the options dataclass: a plain dict, lists, no learner field."""
     old = {"backend": "cpu", "num_envs": 2, "trajectories": "line_x", "trajectory_names": ["line_x"],
