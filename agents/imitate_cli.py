@@ -11,7 +11,7 @@ from typing import Any, Sequence
 
 from quad_envs._cli import OneLineParser, comma_items
 from quad_envs.agents.option_types import (layer_sizes, nonneg_float, nonneg_int, positive_float, positive_int,
-                                           trajectory_spec)
+                                           trajectory_spec, vehicle_spec)
 from quad_envs.agents.options import PROG
 from quad_envs.benchmark.policy_file import ACTIVATIONS
 
@@ -67,6 +67,9 @@ def build_imitate_parser() -> argparse.ArgumentParser:
                    help=f"hidden widths, as PPO's --net-arch (default: {arch})")
     p.add_argument("--activation", choices=tuple(ACTIVATIONS), default=d["activation"],
                    help=f"hidden activation (default: {d['activation']})")
+    p.add_argument("--vehicle", type=vehicle_spec, default="crazyflie", metavar="NAME|PATH.xml",
+                   help="the vehicle the classical controller flies and the clone is for: a built-in name or "
+                   "an MJCF file; train with the same --vehicle then (default: crazyflie)")
     p.add_argument("--seed", type=nonneg_int, default=d["seed"], help=f"seed of the episodes and the fits (default: {d['seed']})")
     p.add_argument("--torch-threads", type=positive_int, default=d["torch_threads"], metavar="N",
                    help=f"torch CPU threads for the fits (default: {d['torch_threads']})")
@@ -98,7 +101,7 @@ def run_imitate(argv: Sequence[str]) -> int:
         dagger_episodes_per_trajectory=args.dagger_episodes, betas=betas, action_noise=args.action_noise,
         reset_noise=args.reset_noise, seed=args.seed, observe_previous_target=args.observe_previous_target,
         hidden=args.net_arch, activation=args.activation, epochs=args.epochs, refit_epochs=args.refit_epochs,
-        lr=args.lr, torch_threads=args.torch_threads, log=lambda msg: print(msg, flush=True),
+        lr=args.lr, torch_threads=args.torch_threads, vehicle=args.vehicle, log=lambda msg: print(msg, flush=True),
     )
     policy.meta["source"]["command"] = [PROG, "imitate", *argv]
     path = policy.save(args.out)

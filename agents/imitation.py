@@ -118,6 +118,7 @@ def collect_dagger(
     noise_correlation: float = 0.9,
     expert=None,
     stats: dict | None = None,
+    vehicle: str = "crazyflie",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fly every trajectory ``episodes_per_trajectory`` times; return (obs (N, n), actions (N, 4)).
 
@@ -138,6 +139,7 @@ def collect_dagger(
         learner: a callable on the full observation (e.g. an :class:`MLPPolicy`).
         expert: the controller (default ``BaselineController.from_env_config(env.config)``).
         stats: if a dict, receives counts (episodes, completed, crashed, steps, seconds).
+        vehicle: the vehicle flown (a built-in name or an MJCF path); the expert is tuned for it.
 
     Episode ``k`` of trajectory ``i`` resets with seed ``seed + 1000 i + k``: deterministic.
     """
@@ -152,7 +154,7 @@ def collect_dagger(
         raise ValueError(f"noise_correlation must be in [0, 1), got {noise_correlation}")
     specs = resolve_trajectories(trajectories)
     env = QuadTrackEnv(trajectories=specs, reset_noise=reset_noise, max_steps=max_steps,
-                       observe_previous_target=observe_previous_target)
+                       observe_previous_target=observe_previous_target, vehicle=vehicle)
     if expert is None:
         expert = BaselineController.from_env_config(env.config)
     actor = DaggerActor(expert, learner, np.random.default_rng(seed), action_noise, noise_correlation)
@@ -323,6 +325,7 @@ def behaviour_clone(
     lr: float = 2e-3,
     batch_size: int = 1024,
     torch_threads: int | None = 1,
+    vehicle: str = "crazyflie",
     log: Callable[[str], None] | None = print,
 ) -> MLPPolicy:
     """DAgger on ``trajectories``: ``rounds`` collect-fit rounds; return the last fit.
@@ -362,6 +365,7 @@ def behaviour_clone(
             learner=policy if r else None,
             noise_correlation=noise_correlation,
             stats=stats,
+            vehicle=vehicle,
         )
         data_obs.append(obs)
         data_act.append(act)
@@ -384,6 +388,7 @@ def behaviour_clone(
                if "learner_mse_on_new_data" in stats else ""))
     from quad_envs.dataset import resolve_trajectories
     from quad_envs.task.config import TaskConfig
+    from quad_envs.task.model import vehicle_record
 
     policy.meta = {
         "env": {
@@ -392,6 +397,8 @@ def behaviour_clone(
             "action_mode": "ctbr",  # collect_dagger's env: the default action mode
             "trajectories": resolve_trajectories(trajectories),
             "reset_noise": reset_noise,
+            "vehicle": vehicle,
+            "vehicle_sha256": vehicle_record(vehicle)["sha256"],
         },
         "source": {
             "kind": "dagger",

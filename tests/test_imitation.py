@@ -269,3 +269,22 @@ def test_imitate_subcommand(train, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         train.main(["imitate", "--out", str(tmp_path / "bc.zip")])
     assert exc.value.code == 2
+
+
+def test_imitate_clones_the_controller_of_the_vehicle_named_and_a_warm_start_checks_it(train, tmp_path, capsys):
+    from quad_envs.task.model import vehicle_record
+
+    out = tmp_path / "racer.npz"
+    assert train.main(["imitate", "--out", str(out), "--vehicle", "racer", "--trajectories", "line_x",
+                       "--rounds", "1", "--episodes", "1", "--epochs", "1", "--net-arch", "32,32"]) == 0
+    env = load_policy(out).meta["env"]
+    assert env["vehicle"] == "racer" and env["vehicle_sha256"] == vehicle_record("racer")["sha256"]
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:  # cloned on the racer: not a warm start for the Crazyflie
+        train.main(["--init-policy", str(out), "--net-arch", "32,32", "--out", str(tmp_path / "run")])
+    assert exc.value.code == 2
+    assert "it was made for vehicle 'racer', the run's --vehicle is 'crazyflie'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+    with pytest.raises(SystemExit) as exc:
+        train.main(["imitate", "--out", str(tmp_path / "x.npz"), "--vehicle", "no_such_vehicle"])
+    assert exc.value.code == 2 and "--vehicle" in capsys.readouterr().err
