@@ -3,6 +3,7 @@ everything an installed QuadTrack needs (agents/ as quad_envs.agents, its pretra
 MJCFs, the trajectory data, the entry points of the CLIs and of the named policies), since no
 source-checkout fallback exists for any of them."""
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -44,8 +45,13 @@ def test_envs_work_from_another_directory(tmp_path):
 def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("wheel")
     build = tmp_path_factory.mktemp("build")
-    res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
-                          "-w", str(out), str(REPO)], capture_output=True, text=True, cwd=build)
+    leftovers = [p for p in (REPO / "build", REPO / "quadtrack.egg-info") if not p.exists()]
+    try:  # setuptools builds in the source tree: what it leaves there that was not there before goes
+        res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
+                              "-w", str(out), str(REPO)], capture_output=True, text=True, cwd=build)
+    finally:
+        for p in leftovers:
+            shutil.rmtree(p, ignore_errors=True)
     if res.returncode != 0 and "No module named" in res.stderr:
         pytest.skip(f"cannot build a wheel here: {res.stderr.strip().splitlines()[-1]}")
     assert res.returncode == 0, res.stderr[-2000:]
