@@ -100,12 +100,14 @@ def test_cloned_policy_matches_the_expert_on_held_out_states():
     """DAgger on line_x: the clone's actions on states of other (noisy) flights are close to
     the expert's there, and the clone completes line_x below Table II's error."""
     from quad_envs.agents.imitation import behaviour_clone, collect_dagger
+    from quad_envs.task.model import vehicle_record
 
     policy = behaviour_clone(["line_x"], rounds=2, episodes_per_trajectory=3, action_noise=0.1, reset_noise=0.02,
                              hidden=(64, 64), epochs=60, refit_epochs=30, lr=3e-3, batch_size=128, seed=1, log=None)
     meta = policy.meta
     assert meta["env"] == {"observe_previous_target": True, "n_targets": 3, "action_mode": "ctbr",
-                           "trajectories": ["line_x"], "reset_noise": 0.02}
+                           "trajectories": ["line_x"], "reset_noise": 0.02, "vehicle": "crazyflie",
+                           "vehicle_sha256": vehicle_record("crazyflie")["sha256"]}
     assert meta["source"]["kind"] == "dagger" and meta["source"]["samples"] > 300
     obs, act = collect_dagger(["line_x"], episodes_per_trajectory=2, action_noise=0.05, reset_noise=0.02, seed=99)
     err = ((policy(obs) - act) ** 2).mean(0)
