@@ -10,11 +10,10 @@ from quad_envs.agents.options import DEFAULT_INIT_LOG_STD, DEFAULT_INIT_OBS_COUN
 
 def init_policy_problem(path, opts: TrainOptions) -> str | None:
     """Why the policy file at ``path`` cannot start this run's actor, or None if it can."""
-    from quad_envs.benchmark.policies import policy_vehicle
+    from quad_envs.benchmark.policies import vehicles_differ
     from quad_envs.benchmark.policy_file import load_policy
     from quad_envs.task.config import TaskConfig
     from quad_envs.task.control import ACTION_SIZE
-    from quad_envs.task.model import vehicle_record
     from quad_envs.task.observation import ObsLayout
 
     try:
@@ -45,9 +44,9 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
         return f"its activation is {policy.activation}, the run's --activation is {opts.activation}"
     if env_meta.get("action_mode") not in (None, opts.action_mode):
         return f"it was made for action mode {env_meta['action_mode']!r}, the run's is {opts.action_mode!r}"
-    trained = policy_vehicle(policy)
-    if trained is not None and trained["sha256"] not in (None, vehicle_record(opts.vehicle)["sha256"]):
-        return f"it was made for vehicle {trained['name']!r}, the run's --vehicle is {opts.vehicle!r}"
+    differ = vehicles_differ(policy, opts.vehicle)
+    if differ:
+        return f"it was made for vehicle {differ[0]!r}, the run's --vehicle is {opts.vehicle!r}"
     if env_meta.get("observe_previous_target") is not None and bool(env_meta["observe_previous_target"]) != prev:
         return f"it was made with observe_previous_target={env_meta['observe_previous_target']}, the run has {prev}"
     if (policy.obs_mean is not None) != bool(opts.norm_obs):

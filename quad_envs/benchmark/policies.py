@@ -126,10 +126,10 @@ def policy_vehicle(policy) -> dict[str, str | None] | None:
     return {"name": env.get("vehicle") or DEFAULT_VEHICLE, "sha256": env.get("vehicle_sha256")}
 
 
-def vehicle_mismatch(policy, vehicle: str) -> str | None:
-    """Why ``policy`` should not fly ``vehicle`` (another vehicle than it was trained on), or None.
-    Equal MJCF digests count as the same vehicle whatever their names; without a recorded digest
-    the names are compared."""
+def vehicles_differ(policy, vehicle: str) -> tuple[str, str] | None:
+    """(trained, flown) vehicle names if ``policy`` was trained on another vehicle than
+    ``vehicle``, else None. Equal MJCF digests count as the same vehicle whatever their names;
+    without a recorded digest the names are compared."""
     from quad_envs.task.model import vehicle_record
 
     trained = policy_vehicle(policy)
@@ -137,10 +137,18 @@ def vehicle_mismatch(policy, vehicle: str) -> str | None:
         return None
     flown = vehicle_record(vehicle)
     same = trained["sha256"] == flown["sha256"] if trained["sha256"] else trained["name"] == flown["name"]
-    if same:
+    return None if same else (trained["name"], flown["name"])
+
+
+def vehicle_mismatch(policy, vehicle: str) -> str | None:
+    """Why ``policy`` should not fly ``vehicle`` (another vehicle than it was trained on, by
+    :func:`vehicles_differ`), or None."""
+    differ = vehicles_differ(policy, vehicle)
+    if differ is None:
         return None
-    return (f"the policy was trained on vehicle {trained['name']!r}, not {flown['name']!r}; fly it on its own with "
-            f"--vehicle {trained['name']}, or pass --allow-vehicle-mismatch to fly it anyway (the result then "
+    trained, flown = differ
+    return (f"the policy was trained on vehicle {trained!r}, not {flown!r}; fly it on its own with "
+            f"--vehicle {trained}, or pass --allow-vehicle-mismatch to fly it anyway (the result then "
             "records both)")
 
 
