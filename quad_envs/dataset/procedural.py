@@ -193,7 +193,32 @@ def procedural_path(u, config: ProceduralConfig = ProceduralConfig(), *, xp):
     return points, n, family
 
 
+class _LibmNumpy:
+    """numpy with ``sin``, ``cos`` and ``arctan2`` taken elementwise from the C library (``math``).
+    numpy's own SIMD versions differ in the last bit between CPUs (with AVX-512 or without), and
+    a path rounded to millimetres then differs too: the procedural test set's digests are pinned
+    by the benchmark version, so the numpy draw must give the same path on every machine."""
+
+    _sin, _cos, _atan2 = np.frompyfunc(math.sin, 1, 1), np.frompyfunc(math.cos, 1, 1), np.frompyfunc(math.atan2, 2, 1)
+
+    def __getattr__(self, name):
+        return getattr(np, name)
+
+    def sin(self, x):
+        return np.asarray(self._sin(x), dtype=np.float64)
+
+    def cos(self, x):
+        return np.asarray(self._cos(x), dtype=np.float64)
+
+    def arctan2(self, y, x):
+        return np.asarray(self._atan2(y, x), dtype=np.float64)
+
+
+LIBM_NUMPY = _LibmNumpy()
+"""The namespace of the numpy draw (:func:`draw`): numpy, its transcendental functions the C library's."""
+
+
 def draw(rng: np.random.Generator, config: ProceduralConfig = ProceduralConfig()):
-    """A numpy draw: (points (n, 3), family name)."""
-    points, n, family = procedural_path(rng.uniform(size=N_UNIFORMS), config, xp=np)
+    """A numpy draw: (points (n, 3), family name); the same on every CPU (:data:`LIBM_NUMPY`)."""
+    points, n, family = procedural_path(rng.uniform(size=N_UNIFORMS), config, xp=LIBM_NUMPY)
     return points[: int(n)], FAMILIES[int(family)]
