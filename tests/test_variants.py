@@ -62,6 +62,21 @@ def test_procedural_numpy_and_jax_give_the_same_path():
         np.testing.assert_allclose(np.asarray(p_j)[: int(n_np)], p_np[: int(n_np)], atol=2e-3)
 
 
+def test_the_numpy_draw_takes_sin_cos_and_atan2_from_the_c_library_bit_for_bit():
+    """numpy's SIMD sin, cos and arctan2 differ in the last bit between CPUs (AVX-512 or not),
+    which moved a path of the procedural test set by 1 mm on an Intel Xeon; its digests are
+    pinned (tests/test_versioning.py), so the numpy draw uses the C library's functions."""
+    from quad_envs.dataset.procedural import LIBM_NUMPY
+
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(-40.0, 40.0, 20_000), rng.uniform(-3.0, 3.0, 20_000)
+    assert LIBM_NUMPY.sin(x).tolist() == [math.sin(v) for v in x.tolist()]
+    assert LIBM_NUMPY.cos(x).tolist() == [math.cos(v) for v in x.tolist()]
+    assert LIBM_NUMPY.arctan2(y, x).tolist() == [math.atan2(a, b) for a, b in zip(y.tolist(), x.tolist())]
+    assert LIBM_NUMPY.sin(np.float64(0.5)).shape == () and LIBM_NUMPY.sin(x.reshape(100, 200)).shape == (100, 200)
+    assert LIBM_NUMPY.stack is np.stack  # the rest is numpy
+
+
 def test_procedural_specs_resolve_and_reset_a_fresh_path():
     assert resolve_trajectories("procedural") == ["procedural"]
     fixed, fraction = split_pool(resolve_trajectories("train+procedural"))
