@@ -123,6 +123,9 @@ class TrainOptions:
     observe_error_integral: bool = _opt(False, "environment", flag="bool")
     """append the error vector low-passed over 0.5 s (3 numbers: an integral action against a constant
     force such as wind; see docs/env.md)"""
+    observe_previous_action: bool = _opt(False, "environment", flag="bool")
+    """append the policy's previous action (4 numbers, clipped; zeros at reset) to the observation: what it
+    commanded before motor lag and action delay show it in the state"""
     end_on_completion: bool = _opt(False, "environment", flag="bool")
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""

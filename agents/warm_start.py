@@ -23,7 +23,8 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
     prev = bool(opts.observe_previous_target)
     mode = opts.timed_fraction > 0  # the JAX learner's mixed batch observes the reference mode
     integral = bool(opts.observe_error_integral)
-    n_obs = ObsLayout(TaskConfig().n_targets, prev, observe_reference_mode=mode, observe_error_integral=integral).size
+    n_obs = ObsLayout(TaskConfig().n_targets, prev, observe_reference_mode=mode, observe_error_integral=integral,
+                      observe_previous_action=bool(opts.observe_previous_action)).size
     env_meta = policy.meta.get("env") or {}
     if policy.obs_size != n_obs:
         hint = ""
@@ -47,8 +48,9 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
     differ = vehicles_differ(policy, opts.vehicle)
     if differ:
         return f"it was made for vehicle {differ[0]!r}, the run's --vehicle is {opts.vehicle!r}"
-    if env_meta.get("observe_previous_target") is not None and bool(env_meta["observe_previous_target"]) != prev:
-        return f"it was made with observe_previous_target={env_meta['observe_previous_target']}, the run has {prev}"
+    for key in ("observe_previous_target", "observe_error_integral", "observe_previous_action"):
+        if env_meta.get(key) is not None and bool(env_meta[key]) != bool(getattr(opts, key)):
+            return f"it was made with {key}={env_meta[key]}, the run has {bool(getattr(opts, key))}"
     if (policy.obs_mean is not None) != bool(opts.norm_obs):
         return ("it has observation statistics but the run has --no-norm-obs" if policy.obs_mean is not None
                 else "it has no observation statistics but the run normalises observations (--norm-obs)")

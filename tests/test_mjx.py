@@ -311,6 +311,32 @@ def test_cpu_and_mjx_agree_on_the_error_integral_under_wind(mode):
     assert np.abs(obs[22:25]).max() > 0.05  # the wind pushed the hovering drone off the reference
 
 
+@pytest.mark.parametrize("mode", ["waypoints", "timed"])
+def test_cpu_and_mjx_agree_on_the_previous_action_under_an_action_delay(mode):
+    """observe_previous_action: 4 more entries after the error integral, the commanded action
+    (not the delayed one), the same on both runtimes; zeros at reset."""
+    from quad_envs.task.observation import ObsLayout
+    from quad_envs.task.randomization import DRConfig
+
+    kw = dict(max_steps=MAX_STEPS, domain_randomization=DRConfig(action_delay=(2, 2), motor_tau=(0.02, 0.02)),
+              reference_mode=mode, reference_speed=0.5, observe_previous_action=True, observe_error_integral=True,
+              observe_previous_target=True)
+    cpu = QuadTrackEnv(trajectory="circle", **kw)
+    cpu_obs, _ = cpu.reset(seed=0)
+    sl = ObsLayout.from_task(cpu.config.task).previous_action
+    assert cpu_obs.shape == (29,) and sl == slice(25, 29)
+    np.testing.assert_array_equal(cpu_obs[sl], 0.0)
+    env = MjxQuadTrack(["circle"], **kw)
+    s = env.reset(jax.random.PRNGKey(0), 0, cpu._dr_state.params)
+    np.testing.assert_allclose(np.asarray(s.obs), cpu_obs, atol=1e-6)
+    step = jax.jit(env.step)
+    for t, a in enumerate(action_sequences(1, 40)[:, 0]):
+        s = step(s, jnp.asarray(a))
+        obs, *_ = cpu.step(a)
+        np.testing.assert_allclose(np.asarray(s.obs), obs, atol=OBS_ATOL, err_msg=str(t))
+        np.testing.assert_allclose(obs[sl], np.clip(a, -1.0, 1.0), atol=1e-6)  # this step's, not the delayed one
+
+
 def test_batch_draws_procedural_paths_in_the_jitted_reset_and_auto_reset():
     from quad_envs.dataset.procedural import max_points
 

@@ -167,6 +167,24 @@ def test_timed_fraction_mixes_reference_modes_in_one_batch_and_the_policy_observ
     assert np.all(np.isfinite(policy(obs)))
 
 
+def test_the_previous_action_entry_travels_in_the_policy_file_and_a_warm_start_checks_it(tmp_path):
+    from quad_envs.agents.warm_start import init_policy_problem
+    from quad_envs.benchmark.policies import policy_env_kwargs
+    from quad_envs.runtimes.cpu_env import QuadTrackEnv
+
+    opts = small(observe_previous_action=True, total_steps=STEPS_PER_UPDATE)
+    jax_learner.train(opts, tmp_path / "run")
+    path = tmp_path / "run" / "policy.npz"
+    policy = load_policy(path)
+    assert policy.meta["env"]["observe_previous_action"] is True and policy.obs_size == 26  # 22 + 4
+    obs, _ = QuadTrackEnv(trajectory="line_x", **policy_env_kwargs(policy)).reset(seed=0)
+    assert obs.shape == (26,) and np.all(obs[22:26] == 0.0)
+    assert init_policy_problem(path, opts) is None
+    # the error integral and the mode flag add 4 entries too: the same size, other entries
+    other = dataclasses.replace(opts, observe_previous_action=False, observe_error_integral=True, timed_fraction=0.25)
+    assert init_policy_problem(path, other) == "it was made with observe_error_integral=False, the run has True"
+
+
 def test_a_mixed_batch_refuses_parts_of_other_sizes_and_a_wrong_count():
     from quad_envs.runtimes.mjx_env import MjxQuadTrack, mixed_batched
 

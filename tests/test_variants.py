@@ -400,6 +400,29 @@ def test_the_error_integral_is_the_low_pass_of_the_error_vector():
             make_config(), task=dataclasses.replace(make_config().task, error_integral_tau=0.0)))
 
 
+@pytest.mark.parametrize("mode", ["waypoints", "timed"])
+def test_the_previous_action_entry_is_the_clean_action_of_the_last_step(mode):
+    """observe_previous_action: zeros at reset, then the step's action as the env applied it
+    (clipped to [-1, 1], NaN as 0), before the mode flag; observation noise leaves it exact."""
+    from quad_envs.task.randomization import DRConfig
+
+    env = QuadTrackEnv(trajectory="circle", reference_mode=mode, observe_previous_action=True, observe_reference_mode=True,
+                       domain_randomization=DRConfig(obs_noise_pos=0.01, obs_noise_vel=0.05))
+    obs, _ = env.reset(seed=0)
+    sl = ObsLayout.from_task(env.config.task).previous_action
+    assert sl == slice(19, 23) and obs.shape == (24,)
+    np.testing.assert_array_equal(obs[sl], 0.0)
+    hover = CTBRController.from_model().hover_action()
+    obs, *_ = env.step(hover)
+    np.testing.assert_allclose(obs[sl], hover, atol=1e-6)
+    assert obs[-1] == (1.0 if mode == "timed" else 0.0)  # the mode flag stays last
+    obs, _, _, _, info = env.step(np.array([0.5, -3.0, np.nan, hover[3]], np.float32))
+    np.testing.assert_allclose(obs[sl], [0.5, -1.0, 0.0, hover[3]], atol=1e-6)
+    assert info["nonfinite_action"]
+    with pytest.raises(ValueError, match="observe_previous_action must be"):
+        QuadTrackEnv(trajectory="circle", observe_previous_action="yes")
+
+
 def test_timed_keys_weight_the_timed_terms_alone_and_the_reward_is_their_sum():
     scales = {"proximity": 0.0, "timed.proximity": 0.5, "timed.schedule_error": -10.0, "timed.on_schedule": 2.0}
     env = QuadTrackEnv(trajectory="circle", reference_mode="timed", reward_variant="shaped", reward_scales=scales)

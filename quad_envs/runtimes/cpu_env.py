@@ -198,7 +198,7 @@ class QuadTrackEnv(gym.Env):
             applied, self._dr_state = dr.delayed_action(np.array(action), self._dr_state, xp=np)
             state, finite = self._simulate(applied.tolist())
         task, obs, reward, terms, terminated, truncated, metrics = self._task_step(
-            self._point_list, self._n_points, self._task, state, finite, xp=scalar)
+            self._point_list, self._n_points, self._task, state, finite, xp=scalar, action=action)
         if self._dr is not None:
             obs = self._noisy(obs)
         self._task = task

@@ -298,8 +298,8 @@ class MjxQuadTrack:
         action = as_array(clean, xp=jnp)
         key, dr_state = state.key, state.dr
         if dr_state is not None:
-            action, dr_state = dr.delayed_action(action, dr_state, xp=jnp)
-            qpos, qvel, dr_state = self.physics(state.qpos, state.qvel, action, dr_state, state.task.step)
+            applied, dr_state = dr.delayed_action(action, dr_state, xp=jnp)
+            qpos, qvel, dr_state = self.physics(state.qpos, state.qvel, applied, dr_state, state.task.step)
         else:
             qpos, qvel = self.physics(state.qpos, state.qvel, action)
         finite = jnp.isfinite(qpos).all() & jnp.isfinite(qvel).all()
@@ -309,7 +309,7 @@ class MjxQuadTrack:
             t = state.traj_id
             points, n_points, arc = self.table.points[t], self.table.n_points[t], self.table.arc[t]
         res = self._task_step(points, n_points, state.task, state_from_qpos_qvel(qpos, qvel), finite, xp=jnp,
-                              path_arc=arc)
+                              path_arc=arc, action=clean)
         obs = res.obs
         if dr_state is not None:
             key, k_obs = jax.random.split(key)

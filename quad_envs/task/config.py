@@ -154,6 +154,10 @@ class TaskConfig:
     the tracking error's: to the nearest point of the line previous -> first target (waypoints),
     or to the scheduled point (timed). An integral action for a memoryless policy: a constant
     force (wind) leaves a constant offset, which this entry accumulates."""
+    observe_previous_action: bool = False
+    """Append the policy's previous action (4 numbers) as the env applied it: clipped to [-1, 1],
+    NaN as 0, zeros at reset; before any action delay. Lets a memoryless policy see what it
+    commanded while motor lag and delay have not yet shown it in the state."""
     error_integral_tau: float = 0.5
     """Time constant of ``observe_error_integral``'s low-pass (s)."""
     obs_pos_scale: float = 1.0 / 3.0
@@ -278,7 +282,8 @@ class EnvConfig:
         for name, value in (("n_substeps", self.timing.n_substeps), ("max_steps", self.timing.max_steps),
                             ("n_targets", self.task.n_targets)):
             check_int(name, value, 1)
-        for name in ("end_on_completion", "observe_previous_target", "observe_reference_mode", "observe_error_integral"):
+        for name in ("end_on_completion", "observe_previous_target", "observe_reference_mode", "observe_error_integral",
+                     "observe_previous_action"):
             check_bool(name, getattr(self.task, name))
         tau = self.task.error_integral_tau
         if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
@@ -332,6 +337,7 @@ CONFIG_SHORTCUTS = {
     "reference_accel": ("task", _keep),
     "observe_reference_mode": ("task", check_bool),
     "observe_error_integral": ("task", check_bool),
+    "observe_previous_action": ("task", check_bool),
     "vehicle": (None, lambda name, value: str(value)),  # a pathlib.Path becomes its text
 }
 """The keyword shortcuts of :func:`make_config` (and of the env constructors): each sets the

@@ -9,6 +9,11 @@ Layout (``n_targets`` = k = 3 gives 19 numbers)::
     ang_vel        [3k+7 : 3k+10]  body angular velocity times ang_vel_scale (1/pi)
     previous       [3k+10 : 3k+13] previous target - position, times pos_scale (only with
                                    observe_previous_target; the reference observes it not)
+    error_integral [next 3]        low-pass of the error vector x ERROR_INTEGRAL_SCALE (only with
+                                   observe_error_integral)
+    previous_action [next 4]       the policy's last action as the env applied it (clipped to
+                                   [-1, 1], NaN -> 0), zeros at reset (only with
+                                   observe_previous_action)
     reference_mode [last]          1.0 for the timed reference, 0.0 for waypoints (only with
                                    observe_reference_mode)
 
@@ -21,6 +26,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from quad_envs.task.control import ACTION_SIZE
 from quad_envs.task.xp import clip_each, known_true, namespace
 
 OBS_BOUND = 10.0
@@ -54,6 +60,7 @@ class ObsLayout:
     timed: bool = False
     """The reference mode the observation's mode entry shows (with ``observe_reference_mode``)."""
     observe_error_integral: bool = False
+    observe_previous_action: bool = False
 
     def __post_init__(self):
         if int(self.n_targets) < 1:
@@ -64,7 +71,7 @@ class ObsLayout:
         """The layout of a :class:`quad_envs.task.config.TaskConfig`."""
         return cls(task.n_targets, task.observe_previous_target, task.obs_pos_scale, task.obs_vel_scale,
                    task.obs_ang_vel_scale, task.observe_reference_mode, task.reference_mode == "timed",
-                   task.observe_error_integral)
+                   task.observe_error_integral, task.observe_previous_action)
 
     # -------------------------------------------------------------- slices
     @property
@@ -97,19 +104,27 @@ class ObsLayout:
         return slice(k, k + 3) if self.observe_error_integral else None
 
     @property
+    def previous_action(self) -> slice | None:
+        k = 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0) + (3 if self.observe_error_integral else 0)
+        return slice(k, k + ACTION_SIZE) if self.observe_previous_action else None
+
+    @property
     def size(self) -> int:
         return (3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
-                + (3 if self.observe_error_integral else 0) + int(self.observe_reference_mode))
+                + (3 if self.observe_error_integral else 0) + (ACTION_SIZE if self.observe_previous_action else 0)
+                + int(self.observe_reference_mode))
 
     # -------------------------------------------------------------- build / decode
     def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None, mode_value=None,
-              error_integral=None) -> list:
+              error_integral=None, previous_action=None) -> list:
         """The clipped observation as a list of entries, from physical parts as components
         (:mod:`quad_envs.task.xp`): ``targets_rel`` is k triples (or a (k, 3) array). Non-finite
         entries become 0, a check skipped when ``finite`` is the Python bool True (the inputs
         are known finite).
         ``mode_value`` overrides the reference-mode entry (observation noise passes 0);
-        ``error_integral`` (m, with ``observe_error_integral``) is observed x ERROR_INTEGRAL_SCALE."""
+        ``error_integral`` (m, with ``observe_error_integral``) is observed x ERROR_INTEGRAL_SCALE;
+        ``previous_action`` (4 entries, with ``observe_previous_action``; None reads as zeros, the
+        value at reset) as given."""
         ps, vs, ws = self.pos_scale, self.vel_scale, self.ang_vel_scale
         entries = []
         for r in targets_rel:
@@ -120,6 +135,9 @@ class ObsLayout:
             entries += (previous_rel[0] * ps, previous_rel[1] * ps, previous_rel[2] * ps)
         if self.observe_error_integral:
             entries += tuple(e * ERROR_INTEGRAL_SCALE for e in error_integral)
+        if self.observe_previous_action:
+            zero = entries[0] * 0.0  # same type and batch shape as the others
+            entries += tuple(zero + a for a in previous_action) if previous_action is not None else (zero,) * ACTION_SIZE
         if not known_true(finite):
             where, isfinite = xp.where, xp.isfinite
             entries = [where(isfinite(o), o, 0.0) for o in entries]

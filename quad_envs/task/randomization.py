@@ -193,7 +193,8 @@ def observation_noise(normals, cfg: DRConfig, layout: ObsLayout, *, xp):
     noise = layout.build([pos] * layout.n_targets, [n[3] * sa, n[4] * sa, n[5] * sa, n[6] * sa],
                          (n[7] * sv, n[8] * sv, n[9] * sv), (n[10] * sr, n[11] * sr, n[12] * sr), pos, xp=xp,
                          finite=True, mode_value=0.0,  # normal draws are finite
-                         error_integral=(0.0, 0.0, 0.0))  # a low-pass of the true error: its noise averages out
+                         error_integral=(0.0, 0.0, 0.0),  # a low-pass of the true error: its noise averages out
+                         previous_action=(0.0, 0.0, 0.0, 0.0))  # the policy knows its own action
     return xp.stack(noise, axis=-1)
 
 

@@ -101,7 +101,8 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     integrate = error_integral_step(config, ctrl_dt)
     w_prox, w_sched, w_err, w_crash = (weights[k] for k in ("proximity", "on_schedule", "schedule_error", "crash"))
 
-    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
+    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None,
+                  action=None) -> StepResult:
         state = state_components(state)
         px, py, pz = state.pos
         table = path_table(points, xp=xp) if path_arc is None else table_from_arc(path_arc, xp=xp)
@@ -136,7 +137,8 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         new_task = TaskState(xp.int32(idx), xp.stack(state.pos, axis=-1), step, completed, task.speed, task.last_advance,
                              integral)
         obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite,
-                             error_integral=None if integral is None else parts(integral)), axis=-1)
+                             error_integral=None if integral is None else parts(integral),
+                             previous_action=None if action is None else parts(action)), axis=-1)
         return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=err, speed=speed,
                            captured=err < capture_radius, below_floor=below_floor, out_of_corridor=out,
                            max_steps=max_steps, xp=xp)

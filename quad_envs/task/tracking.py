@@ -295,7 +295,8 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
 
 
 def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
-    """Build ``task_step(points, n_points, task, state, finite, *, xp) -> StepResult``.
+    """Build ``task_step(points, n_points, task, state, finite, *, xp, action=None) -> StepResult``
+(``action``: the clean action of the step, observed with ``observe_previous_action``).
 
     The timed reference mode (:mod:`quad_envs.task.timed`) needs the policy step ``ctrl_dt``;
     it runs on arrays (numpy or JAX).
@@ -327,7 +328,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
     observe_previous = t.observe_previous_target
     integrate = error_integral_step(config, ctrl_dt)
 
-    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None) -> StepResult:
+    def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None,
+                  action=None) -> StepResult:
         state = state_components(state)  # path_arc: used by the timed mode only
         pos, quat, vel, ang_vel = state
         px, py, pz = pos
@@ -372,7 +374,8 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
             previous = parts(points[new_idx - 1])
         previous_rel = (previous[0] - px, previous[1] - py, previous[2] - pz) if observe_previous else None
         obs = xp.stack(build(offsets, quat, vel, ang_vel, previous_rel, xp=xp, finite=finite,
-                             error_integral=None if err_integral is None else parts(err_integral)), axis=-1)
+                             error_integral=None if err_integral is None else parts(err_integral),
+                             previous_action=None if action is None else parts(action)), axis=-1)
         return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=d0, speed=speed, captured=captured,
                            below_floor=below_floor, out_of_corridor=out_of_corridor, max_steps=max_steps, xp=xp)
 
