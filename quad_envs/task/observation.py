@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from quad_envs.task.control import ACTION_SIZE
-from quad_envs.task.xp import clip_each, known_true, namespace
+from quad_envs.task.xp import clip_each, known_true, namespace, parts
 
 OBS_BOUND = 10.0
 """Every observation entry is clipped to [-OBS_BOUND, OBS_BOUND]; non-finite entries become 0."""
@@ -99,19 +99,26 @@ class ObsLayout:
         return slice(k + 10, k + 13) if self.observe_previous_target else None
 
     @property
+    def _integral_start(self) -> int:
+        return 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
+
+    @property
+    def _action_start(self) -> int:
+        return self._integral_start + (3 if self.observe_error_integral else 0)
+
+    @property
     def error_integral(self) -> slice | None:
-        k = 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
+        k = self._integral_start
         return slice(k, k + 3) if self.observe_error_integral else None
 
     @property
     def previous_action(self) -> slice | None:
-        k = 3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0) + (3 if self.observe_error_integral else 0)
+        k = self._action_start
         return slice(k, k + ACTION_SIZE) if self.observe_previous_action else None
 
     @property
     def size(self) -> int:
-        return (3 * self.n_targets + 10 + (3 if self.observe_previous_target else 0)
-                + (3 if self.observe_error_integral else 0) + (ACTION_SIZE if self.observe_previous_action else 0)
+        return (self._action_start + (ACTION_SIZE if self.observe_previous_action else 0)
                 + int(self.observe_reference_mode))
 
     # -------------------------------------------------------------- build / decode
@@ -123,8 +130,8 @@ class ObsLayout:
         are known finite).
         ``mode_value`` overrides the reference-mode entry (observation noise passes 0);
         ``error_integral`` (m, with ``observe_error_integral``) is observed x ERROR_INTEGRAL_SCALE;
-        ``previous_action`` (4 entries, with ``observe_previous_action``; None reads as zeros, the
-        value at reset) as given."""
+        ``previous_action`` (4 components or a (..., 4) array, with ``observe_previous_action``;
+        None reads as zeros, the value at reset) as given."""
         ps, vs, ws = self.pos_scale, self.vel_scale, self.ang_vel_scale
         entries = []
         for r in targets_rel:
@@ -137,7 +144,7 @@ class ObsLayout:
             entries += tuple(e * ERROR_INTEGRAL_SCALE for e in error_integral)
         if self.observe_previous_action:
             zero = entries[0] * 0.0  # same type and batch shape as the others
-            entries += tuple(zero + a for a in previous_action) if previous_action is not None else (zero,) * ACTION_SIZE
+            entries += tuple(zero + a for a in parts(previous_action)) if previous_action is not None else (zero,) * ACTION_SIZE
         if not known_true(finite):
             where, isfinite = xp.where, xp.isfinite
             entries = [where(isfinite(o), o, 0.0) for o in entries]

@@ -138,7 +138,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
                              integral)
         obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite,
                              error_integral=None if integral is None else parts(integral),
-                             previous_action=None if action is None else parts(action)), axis=-1)
+                             previous_action=action), axis=-1)
         return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=err, speed=speed,
                            captured=err < capture_radius, below_floor=below_floor, out_of_corridor=out,
                            max_steps=max_steps, xp=xp)

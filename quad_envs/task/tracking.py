@@ -295,8 +295,8 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
 
 
 def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
-    """Build ``task_step(points, n_points, task, state, finite, *, xp, action=None) -> StepResult``
-(``action``: the clean action of the step, observed with ``observe_previous_action``).
+    """Build ``task_step(points, n_points, task, state, finite, *, xp, action=None) -> StepResult``;
+    ``action`` is the step's clean action, observed with ``observe_previous_action``.
 
     The timed reference mode (:mod:`quad_envs.task.timed`) needs the policy step ``ctrl_dt``;
     it runs on arrays (numpy or JAX).
@@ -375,7 +375,7 @@ def make_task_step(config: EnvConfig, ctrl_dt: float | None = None) -> Callable:
         previous_rel = (previous[0] - px, previous[1] - py, previous[2] - pz) if observe_previous else None
         obs = xp.stack(build(offsets, quat, vel, ang_vel, previous_rel, xp=xp, finite=finite,
                              error_integral=None if err_integral is None else parts(err_integral),
-                             previous_action=None if action is None else parts(action)), axis=-1)
+                             previous_action=action), axis=-1)
         return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=d0, speed=speed, captured=captured,
                            below_floor=below_floor, out_of_corridor=out_of_corridor, max_steps=max_steps, xp=xp)
 
