@@ -59,7 +59,7 @@ def make_learner(options, devices: int | None = None):
     s = _options(options)
     check_settings(s)
     env_kwargs = {k: v for k, v in s.env_kwargs().items() if v is not None}
-    physics = dict(physics=s.physics, mjx_impl=s.mjx_impl)
+    physics = dict(physics=s.physics, mjx_impl=s.mjx_impl, dr_curriculum_end=s.dr_curriculum)
     trajectories = s.trajectory_names or s.trajectories
     if s.timed_fraction > 0:  # a share of the batch flies the timed reference; the observation says which
         n_timed = round(s.timed_fraction * s.num_envs)
@@ -317,7 +317,11 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
                env_steps=start_update * steps_per_update)
     write_json(out / RUN_INFO, run)  # from now on the folder resumes (once a checkpoint is written)
 
+    from quad_envs.runtimes.mjx_env import with_dr_level
+
     rollout = jax.jit(ppo.rollout, donate_argnums=0)
+    set_dr_level = jax.jit(lambda r, level: r._replace(batch=with_dr_level(r.batch, level)), donate_argnums=0)
+    dr_level = None
     update = jax.jit(ppo.update, donate_argnums=0)
     logger = _Logger(out, s.tensorboard)
     report = ConsoleReport(out, "jax", f"{devs[0].platform} x{n_dev}", start_update * steps_per_update,
@@ -380,6 +384,9 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
         while int(runner.update) < n_updates:
             first = split["compile_s"] == 0.0
             t0 = time.perf_counter()
+            if s.dr_curriculum is not None:  # the envs that reset during this rollout draw from these ranges
+                dr_level = s.dr_level_at(int(runner.update) * steps_per_update, t0 - t_start)
+                runner = set_dr_level(runner, jnp.float32(dr_level))
             runner, traj, last_value, roll = rollout(runner)
             jax.block_until_ready(last_value)
             t1 = time.perf_counter()
@@ -394,7 +401,8 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
             else:
                 split["rollout_s"] += t1 - t0
                 split["update_s"] += t2 - t1
-            pending.append((int(runner.update) * steps_per_update, {**roll, **upd}))
+            pending.append((int(runner.update) * steps_per_update,
+                            {**roll, **upd, **({} if dr_level is None else {"dr_level": dr_level})}))
             u = int(runner.update)
             if len(pending) >= log_every or u >= n_updates:
                 flush_log()

@@ -82,6 +82,17 @@ def comma_list(text: str) -> list[str]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def run_span(text: str) -> tuple[float, float]:
+    """START,END: shares of a run, 0 <= START < END <= 1."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 2 or not 0.0 <= values[0] < values[1] <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be START,END shares of the run with 0 <= START < END <= 1, got {text!r}")
+    return values
+
+
 def speed_range_text(text: str) -> tuple[float, float]:
     """LO,HI in m/s, 0 < LO <= HI (one number: a single speed)."""
     try:
@@ -128,5 +139,5 @@ def trajectory_spec(text: str) -> str | list[str]:
 
 
 __all__ = ["comma_list", "dr_ranges", "finite_float", "layer_sizes", "nonneg_float", "nonneg_int", "positive_float",
-           "positive_int", "probability", "reward_scales", "speed_range_text", "trajectory_spec", "unit_float",
+           "positive_int", "probability", "reward_scales", "run_span", "speed_range_text", "trajectory_spec", "unit_float",
            "vehicle_spec"]

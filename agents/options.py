@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping, Sequence
 from quad_envs._cli import OneLineParser
 from quad_envs.agents.option_types import (dr_ranges, finite_float, layer_sizes, nonneg_float, nonneg_int,
                                            positive_float, positive_int, probability, reward_scales,
-                                           share_before_end, speed_range_text, unit_float, vehicle_spec)
+                                           run_span, share_before_end, speed_range_text, unit_float, vehicle_spec)
 from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
 from quad_envs.task.config import CONFIG_SHORTCUTS, TaskConfig
 from quad_envs.task.randomization import DR_PRESETS
@@ -135,6 +135,13 @@ class TrainOptions:
     """per-episode draws of mass, inertia, thrust, drag, motor lag, action delay, observation noise, wind and a
     push (train: the training ranges; eval: the wider evaluation ones; off: none; see docs/env.md); a set
     with some fields changed: train,wind_force=0:0.06 (FIELD=LO:HI, or one number for the noise stds)"""
+    dr_curriculum: str | None = _opt(None, "environment", type=dr_ranges, metavar="{" + ",".join(DR_PRESETS) + "}[,FIELD=LO:HI]",
+                                     default_text="none")
+    """a DR curriculum's end: the ranges move linearly from --domain-randomization's (nominal when off) to these
+    over --dr-curriculum-span of the run, observation noise too, e.g. eval (JAX learner only)"""
+    dr_curriculum_span: tuple[float, float] = _opt((0.0, 1.0), "environment", type=run_span, metavar="START,END")
+    """shares of the run (by steps or by the time budget, as --lr-schedule linear) at which the curriculum
+    leaves the start ranges and reaches the end ones"""
     reward_scales: tuple[tuple[str, float], ...] | None = _opt(None, "environment", type=reward_scales, metavar="TERM=W,...",
                                                                 default_text="the variant's own weights")
     """weights of some of the reward variant's terms, e.g. proximity=0,crash=-50 (the other terms keep the
@@ -280,11 +287,20 @@ class TrainOptions:
         invocation: ``learning_rate`` until the share ``lr_decay_start`` of the run is done (by
         steps or by the time budget, whichever is further on), then falling linearly to
         ``lr_final * learning_rate`` at its end."""
+        decayed = min(1.0, max(0.0, self.progress(env_steps, elapsed_s) - self.lr_decay_start) / (1.0 - self.lr_decay_start))
+        return self.learning_rate * (1.0 - (1.0 - self.lr_final) * decayed)
+
+    def progress(self, env_steps: int, elapsed_s: float) -> float:
+        """The share of the run done: of --total-steps, or of --time-budget when further on."""
         done = env_steps / self.total_steps
         if self.time_budget is not None:
             done = max(done, elapsed_s / self.time_budget)
-        decayed = min(1.0, max(0.0, done - self.lr_decay_start) / (1.0 - self.lr_decay_start))
-        return self.learning_rate * (1.0 - (1.0 - self.lr_final) * decayed)
+        return done
+
+    def dr_level_at(self, env_steps: int, elapsed_s: float) -> float:
+        """The DR curriculum's level (0: --domain-randomization's ranges, 1: --dr-curriculum's)."""
+        start, end = self.dr_curriculum_span
+        return min(1.0, max(0.0, (self.progress(env_steps, elapsed_s) - start) / (end - start)))
 
     def env_kwargs(self) -> dict[str, Any]:
         """The env keywords of these options (:data:`ENV_OPTIONS`), the same for both learners and

@@ -47,6 +47,7 @@ from quad_envs.agents.run_folder import (CHECKPOINTS, LOCK, RUN_INFO, RunFolderE
                                          resume_checkpoint)
 from quad_envs.agents.warm_start import init_policy_problem
 from quad_envs.task.config import TIMED_PREFIX
+from quad_envs.task.randomization import curriculum_ranges, resolve_dr
 
 
 def _jax_usable() -> bool:
@@ -121,6 +122,13 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
             parser.error(f"--mjx-impl warp: {problem}")
     if opts.timed_fraction > 0 and opts.learner != "jax":
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
+    if opts.dr_curriculum is not None and opts.learner != "jax":
+        parser.error("--dr-curriculum moves the JAX learner's DR ranges during the run; it needs --learner jax")
+    if opts.dr_curriculum is not None and resolve_dr(opts.dr_curriculum) is not None:
+        try:
+            curriculum_ranges(resolve_dr(opts.domain_randomization), resolve_dr(opts.dr_curriculum))
+        except ValueError as exc:
+            parser.error(f"--dr-curriculum {opts.dr_curriculum}: {exc}")
     timed_terms = [k for k, _ in opts.reward_scales or () if k.startswith(TIMED_PREFIX)]
     if timed_terms and opts.timed_fraction == 0:
         parser.error(f"--reward-scales {','.join(timed_terms)} weight the timed reference, which no env flies "

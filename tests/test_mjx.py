@@ -357,3 +357,31 @@ def test_batch_draws_procedural_paths_in_the_jitted_reset_and_auto_reset():
     assert all(not np.array_equal(a, c) for a, c in zip(first, second))
     assert len({p.tobytes() for p in second}) == 4  # the pool holds >= 16 paths: no sharing here
     np.testing.assert_allclose(np.asarray(b.env.qpos[:, :3]), second[:, 0], atol=1e-6)  # started at point 0
+
+
+def test_a_dr_curriculum_draws_from_the_start_ranges_at_level_0_and_the_end_ranges_at_level_1():
+    from quad_envs.runtimes.mjx_env import with_dr_level
+
+    cur = MjxQuadTrack("circle", physics="rigid_body", domain_randomization="train", dr_curriculum_end="eval")
+    train = MjxQuadTrack("circle", physics="rigid_body", domain_randomization="train")
+    ev = MjxQuadTrack("circle", physics="rigid_body", domain_randomization="eval")
+    key = jax.random.PRNGKey(4)
+    for level, plain in ((0.0, train), (1.0, ev)):  # the same key: the same episode as the plain env's
+        a, b = cur.reset(key, dr_level=level), plain.reset(key)
+        np.testing.assert_allclose(a.obs, b.obs, rtol=1e-6, atol=1e-7)  # the observation noise's stds follow
+        for name in a.dr.params._fields:
+            np.testing.assert_allclose(getattr(a.dr.params, name), getattr(b.dr.params, name), rtol=1e-6)
+        a, b = cur.step(a, jnp.zeros(4)), plain.step(b, jnp.zeros(4))
+        np.testing.assert_allclose(a.obs, b.obs, rtol=1e-5, atol=1e-6)
+    # in the batch: auto-resets draw at the level the learner set (zero actions crash every env)
+    reset, step = batched(cur)
+    batch = reset(jax.random.PRNGKey(0), 64)
+    drag = lambda bt: np.asarray(bt.env.dr.params.drag_scale)  # noqa: E731
+    assert (0.5 <= drag(batch)).all() and (drag(batch) <= 2.0).all()
+    batch = jax.jit(with_dr_level)(batch, jnp.float32(1.0))
+    for _ in range(300):
+        batch = step(batch, jnp.zeros((64, 4)))
+    np.testing.assert_array_equal(np.asarray(batch.env.dr_level), 1.0)
+    assert ((drag(batch) < 0.5) | (drag(batch) > 2.0)).any() and (np.asarray(batch.env.dr.params.action_delay) == 2).any()
+    with pytest.raises(ValueError, match="push_steps"):
+        MjxQuadTrack("circle", physics="rigid_body", domain_randomization="train", dr_curriculum_end="eval,push_steps=5")

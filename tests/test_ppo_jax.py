@@ -268,3 +268,22 @@ def test_the_linear_schedule_anneals_the_learning_rate_to_zero_over_the_run(tmp_
 
     rows = list(csv.DictReader(open(tmp_path / "run" / "progress.csv")))
     np.testing.assert_allclose([float(r["learning_rate"]) for r in rows], [1e-3, 7.5e-4, 5e-4, 2.5e-4], rtol=1e-5)
+
+
+def test_the_dr_curriculum_moves_the_ranges_over_its_span_and_logs_the_level(tmp_path):
+    opts = small(domain_randomization="train", dr_curriculum="eval", dr_curriculum_span=(0.25, 0.75),
+                 total_steps=4 * STEPS_PER_UPDATE, log_every=1)
+    half = 2 * STEPS_PER_UPDATE
+    assert opts.dr_level_at(0, 0.0) == 0.0 and opts.dr_level_at(STEPS_PER_UPDATE, 0.0) == 0.0
+    assert opts.dr_level_at(half, 0.0) == pytest.approx(0.5) and opts.dr_level_at(4 * STEPS_PER_UPDATE, 0.0) == 1.0
+    ppo, env = jax_learner.make_learner(opts, devices=1)
+    runner = ppo.init(jax.random.PRNGKey(0))
+    assert env._dr_queue.max_delay == 2  # eval's delay fits the queue from the start
+    np.testing.assert_array_equal(np.asarray(runner.batch.env.dr_level), 0.0)
+    jax_learner.train(opts, tmp_path / "run")
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "run" / "progress.csv")))
+    # the level each rollout flew at: at 0, 1/4, 2/4 and 3/4 of the run
+    np.testing.assert_allclose([float(r["dr_level"]) for r in rows], [0.0, 0.0, 0.5, 1.0], atol=1e-6)
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["options"]["dr_curriculum"] == "eval"

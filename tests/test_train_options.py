@@ -126,6 +126,10 @@ def test_an_old_run_json_options_dict_is_read():
     (["--lr-decay-start", "0.5"], "--lr-decay-start and --lr-final shape the linear schedule; --lr-schedule is constant"),
     (["--lr-schedule", "linear", "--lr-decay-start", "1"], "--lr-decay-start: must be a number in [0, 1), got 1"),
     (["--lr-schedule", "linear", "--lr-final", "nan"], "--lr-final: must be a number in [0, 1], got nan"),
+    (["--dr-curriculum", "hard"], "--dr-curriculum: must be train, eval or off, got 'hard'"),
+    (["--dr-curriculum-span", "0.8,0.2"], "must be START,END shares of the run with 0 <= START < END <= 1, got '0.8,0.2'"),
+    (["--dr-curriculum", "eval", "--preset", "reference"], "--dr-curriculum moves the JAX learner's DR ranges"),
+    (["--dr-curriculum", "eval,push_steps=5"], "a DR curriculum keeps push_steps (20); its end has 5"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
     # issue 23 row 8: refused by the env's or the JAX learner's checks, now before anything is written
     (["--reward-scales", "bogus=1"], "unknown reward terms ['bogus']"),

@@ -105,6 +105,29 @@ def test_dr_draws_lie_in_their_ranges_and_repeat_from_the_seed():
     assert i1 == i2 and "dr_mass_scale" in i1 and i1 != env.reset(seed=6)[1]
 
 
+def test_a_curriculum_draw_moves_every_range_end_linearly_from_start_to_end():
+    train, ev = dr.DR_PRESETS["train"], dr.DR_PRESETS["eval"]
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        u = rng.uniform(size=dr.N_DR_UNIFORMS)
+        for level, cfg in ((0.0, train), (1.0, ev)):  # the ends are the plain draws, exactly
+            for got, want in zip(dr.draw_params_between(u, train, ev, level, xp=np), dr.draw_params(u, cfg, xp=np)):
+                np.testing.assert_array_equal(got, want)
+    # halfway: the draw of the ranges halfway, the delay's included ((0, 0) -> (0, 2) passes (0, 1))
+    start = dataclasses.replace(train, action_delay=(0, 0))
+    middle = dr.DRConfig(**{name: tuple((a + b) / 2 for a, b in zip(getattr(start, name), getattr(ev, name)))
+                            for name in dr.RANGED if name not in ("action_delay", "push_window")},
+                         action_delay=(0, 1), push_window=ev.push_window)
+    delays = set()
+    for _ in range(200):
+        u = rng.uniform(size=dr.N_DR_UNIFORMS)
+        got, want = dr.draw_params_between(u, start, ev, 0.5, xp=np), dr.draw_params(u, middle, xp=np)
+        for name, g, w in zip(dr.DRParams._fields, got, want):
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-15, err_msg=name)
+        delays.add(int(got.action_delay))
+    assert delays == {0, 1}
+
+
 def test_eval_ranges_contain_the_train_ranges():
     train, ev = dr.DR_PRESETS["train"], dr.DR_PRESETS["eval"]
     for name in ("mass_scale", "inertia_scale", "thrust_scale", "drag_scale", "motor_tau", "action_delay",

@@ -108,6 +108,7 @@ class EnvState(NamedTuple):
     path: tuple | None = None  # (points (P, 3), n_points, arc (P,)) when the pool has procedural paths
     dr: DRState | None = None  # domain-randomisation draw, motor and action-queue state
     random_start: jax.Array | None = None  # () bool: this episode started at a random point (random_start_used)
+    dr_level: jax.Array | None = None  # () float: where the DR ranges stand between start and end (a curriculum)
 
 
 class TrajectoryTable(NamedTuple):
@@ -142,12 +143,17 @@ class MjxQuadTrack:
         physics: str = "mjx",
         mjx_impl: str = "jax",
         mjx_jacobian: str = "sparse",
+        dr_curriculum_end=None,
         **overrides,
     ):
         """``physics="rigid_body"`` swaps mjx.step for the hand-written step of
         :mod:`quad_envs.task.rigid_body` (the benchmark's ceiling); everything else is the same.
         ``mjx_impl`` picks MJX's implementation ("jax", or "warp": MuJoCo Warp), ``mjx_jacobian``
-        the JAX implementation's mass-matrix form (see :func:`put_physics_model`)."""
+        the JAX implementation's mass-matrix form (see :func:`put_physics_model`).
+        ``dr_curriculum_end`` (a DR spec or DRConfig) makes the DR ranges a curriculum: each env
+        draws from the ranges ``EnvState.dr_level`` of the way from ``domain_randomization``'s
+        (nominal when off) to these, its observation noise too; the level starts at 0 and the
+        learner moves it (:func:`with_dr_level`)."""
         if physics not in ("mjx", "rigid_body"):
             raise ValueError(f"physics must be 'mjx' or 'rigid_body', got {physics!r}")
         self.physics_kind = physics
@@ -168,6 +174,10 @@ class MjxQuadTrack:
         self._task_step = make_task_step(self.config, self.ctrl_dt)
         self._timed = self.config.task.reference_mode == "timed"
         self._dr = dr.resolve_dr(self.config.domain_randomization)
+        self._dr_end = dr.resolve_dr(dr_curriculum_end) if dr_curriculum_end is not None else None
+        self._dr_queue = self._dr
+        if self._dr_end is not None:
+            self._dr, self._dr_queue = dr.curriculum_ranges(self._dr, self._dr_end)
         if self._dr is not None:
             self._apply_dr = dr.make_randomized_actuation(
                 self._actuation, self._dr, self.config.task.drag_coefficient, self.vehicle, self.vehicle.sim_dt)
@@ -185,9 +195,10 @@ class MjxQuadTrack:
         return drawn, n_drawn, path_table(drawn, xp=jnp)[1]
 
     def reset(self, key: jax.Array, traj_id: jax.Array | None = None, dr_params: dr.DRParams | None = None,
-              path: tuple | None = None) -> EnvState:
+              path: tuple | None = None, dr_level=None) -> EnvState:
         """``dr_params`` fixes the domain-randomisation draw (the parity test passes the CPU env's);
-        ``path`` a procedural path from :meth:`draw_path` (the batch passes pre-drawn ones)."""
+        ``path`` a procedural path from :meth:`draw_path` (the batch passes pre-drawn ones);
+        ``dr_level`` the curriculum's level (0 when None; ignored without a curriculum)."""
         key, k_traj, k_noise = jax.random.split(key, 3)
         if traj_id is None and self._procedural_fraction and self._n_fixed:
             k_traj, k_mix = jax.random.split(k_traj)
@@ -216,12 +227,19 @@ class MjxQuadTrack:
         state, first, speed, at_random = episode_start(points, n_points, task, noise_draws, start_draws, speed_draw,
                                                        xp=jnp)
         dr_state, obs_noise = None, 0.0
+        if self._dr_end is not None:
+            dr_level = jnp.asarray(0.0 if dr_level is None else dr_level, jnp.float32)
+        else:
+            dr_level = None
         if self._dr is not None:
             key, k_dr, k_obs = jax.random.split(key, 3)
             if dr_params is None:
-                dr_params = dr.draw_params(jax.random.uniform(k_dr, (dr.N_DR_UNIFORMS,)), self._dr, xp=jnp)
-            dr_state = dr.initial_dr_state(dr.DRParams(*(jnp.asarray(v) for v in dr_params)), self._dr, self.vehicle, xp=jnp)
-            obs_noise = self._obs_noise(k_obs)
+                u = jax.random.uniform(k_dr, (dr.N_DR_UNIFORMS,))
+                dr_params = dr.draw_params(u, self._dr, xp=jnp) if dr_level is None else \
+                    dr.draw_params_between(u, self._dr, self._dr_end, dr_level, xp=jnp)
+            dr_state = dr.initial_dr_state(dr.DRParams(*(jnp.asarray(v) for v in dr_params)), self._dr_queue,
+                                           self.vehicle, xp=jnp)
+            obs_noise = self._obs_noise(k_obs, dr_level)
         qpos, qvel = qpos_qvel_from_state(state, xp=jnp)
         zero = jnp.zeros(())
         metrics = {k: jnp.zeros((), bool) if k in BOOL_METRICS else zero for k in METRIC_KEYS}
@@ -242,10 +260,16 @@ class MjxQuadTrack:
             path=(points, n_points, arc) if self._procedural_fraction else None,
             dr=dr_state,
             random_start=jnp.asarray(at_random, bool),
+            dr_level=dr_level,
         )
 
-    def _obs_noise(self, key):
-        return dr.observation_noise(jax.random.normal(key, (dr.N_DR_NORMALS,)), self._dr, self._layout, xp=jnp)
+    def _obs_noise(self, key, level=None):
+        normals = jax.random.normal(key, (dr.N_DR_NORMALS,))
+        noise = dr.observation_noise(normals, self._dr, self._layout, xp=jnp)
+        if level is None:
+            return noise
+        # linear in the stds: the noise of the stds level of the way to the end's
+        return noise + level * (dr.observation_noise(normals, self._dr_end, self._layout, xp=jnp) - noise)
 
     @staticmethod
     def _clip(obs):
@@ -313,7 +337,7 @@ class MjxQuadTrack:
         obs = res.obs
         if dr_state is not None:
             key, k_obs = jax.random.split(key)
-            obs = obs + self._obs_noise(k_obs)
+            obs = obs + self._obs_noise(k_obs, state.dr_level)
         metrics = dict(res.metrics, nonfinite_action=nonfinite_action, nonfinite_state=~finite)
         return state._replace(
             qpos=qpos,
@@ -354,8 +378,8 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
     untouched by it.
     """
 
-    def reset_one(key):
-        return env.reset(key, fixed_traj_id)
+    def reset_one(key, dr_level=None):
+        return env.reset(key, fixed_traj_id, dr_level=dr_level)
 
     procedural = bool(env._procedural_fraction)
 
@@ -377,8 +401,8 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         keys = jax.vmap(jax.random.split)(s.key)
         points, n_points, arc, pool_key = b.path_pool
         slot = (jnp.cumsum(done) - 1) % points.shape[0]
-        fresh = jax.vmap(lambda k, p, n, a: env.reset(k, fixed_traj_id, path=(p, n, a)))(
-            keys[:, 1], points[slot], n_points[slot], arc[slot])
+        fresh = jax.vmap(lambda k, p, n, a, lv: env.reset(k, fixed_traj_id, path=(p, n, a), dr_level=lv))(
+            keys[:, 1], points[slot], n_points[slot], arc[slot], s.dr_level)
         restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
                                path=fresh.path, dr=fresh.dr, random_start=fresh.random_start)
         where = jax.vmap(lambda d, a, c: jax.tree.map(lambda x, y: jnp.where(d, x, y), a, c))
@@ -389,7 +413,7 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         s = env.step(s, action)
         done = s.terminated | s.truncated
         key, k_reset = jax.random.split(s.key)
-        fresh = reset_one(k_reset)
+        fresh = reset_one(k_reset, s.dr_level)
         # Keep this step's outputs (reward, flags, metrics); restart the dynamic state.
         restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
                                path=fresh.path, dr=fresh.dr, random_start=fresh.random_start)
@@ -417,6 +441,18 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         )
 
     return jax.jit(reset, static_argnums=1), jax.jit(step)
+
+
+def with_dr_level(batch, level):
+    """``batch`` (a :class:`BatchState` or :class:`MixedBatch`) with every env's DR curriculum
+    level set to ``level``: its next episodes draw from those ranges (jit it with the rollout's
+    sharding; a batch without a curriculum is returned as it is)."""
+    if isinstance(batch, MixedBatch):
+        return MixedBatch(tuple(with_dr_level(p, level) for p in batch.parts))
+    if batch.env.dr_level is None:
+        return batch
+    lv = jnp.broadcast_to(jnp.asarray(level, batch.env.dr_level.dtype), batch.env.dr_level.shape)
+    return batch._replace(env=batch.env._replace(dr_level=lv))
 
 
 class BatchView(NamedTuple):

@@ -73,21 +73,47 @@ def _direction(u_z, u_phi, *, xp):
     return xp.stack([r * xp.cos(phi), r * xp.sin(phi), z])
 
 
+RANGED = ("mass_scale", "inertia_scale", "thrust_scale", "drag_scale", "motor_tau", "action_delay", "wind_force",
+          "push_force", "push_window")
+"""The :class:`DRConfig` fields that :func:`draw_params` draws from, each a (lo, hi) pair."""
+
+
 def draw_params(u, cfg: DRConfig, *, xp) -> DRParams:
     """An episode's parameters from ``N_DR_UNIFORMS`` uniforms in [0, 1)."""
+    return _draw(u, {name: getattr(cfg, name) for name in RANGED}, xp=xp)
 
+
+def draw_params_between(u, start: DRConfig, end: DRConfig, level, *, xp) -> DRParams:
+    """The draw from the ranges ``level`` of the way from ``start``'s to ``end``'s (0: start's,
+    1: end's; ``level`` may be traced): each range end moves linearly, the action delay's and the
+    push window's too, their draws rounded down to whole steps as in :func:`draw_params`."""
+    ranges = {name: tuple(a + level * (b - a) for a, b in zip(getattr(start, name), getattr(end, name)))
+              for name in RANGED}
+    return _draw(u, ranges, xp=xp)
+
+
+def curriculum_ranges(start: DRConfig | None, end: DRConfig) -> tuple[DRConfig, DRConfig]:
+    """(start, the one whose action queue fits both) of a curriculum from ``start`` (nominal when
+    None) to ``end``; ValueError when they differ in what stays fixed (push_steps)."""
+    start = start or DRConfig()
+    if end.push_steps != start.push_steps:
+        raise ValueError(f"a DR curriculum keeps push_steps ({start.push_steps}); its end has {end.push_steps}")
+    return start, max(start, end, key=lambda c: c.max_delay)
+
+
+def _draw(u, r: dict, *, xp) -> DRParams:
     def between(i, lo_hi):
         return lo_hi[0] + (lo_hi[1] - lo_hi[0]) * u[i]
 
-    lo, hi = cfg.action_delay
-    delay = xp.minimum(xp.floor(lo + (hi - lo + 1) * u[5]), hi).astype(xp.int32)
-    wlo, whi = cfg.push_window
+    lo, hi = r["action_delay"]
+    delay = xp.minimum(xp.floor(lo + (hi - lo + 1) * u[5]), xp.floor(hi)).astype(xp.int32)
+    wlo, whi = r["push_window"]
     return DRParams(
-        mass_scale=between(0, cfg.mass_scale), inertia_scale=between(1, cfg.inertia_scale),
-        thrust_scale=between(2, cfg.thrust_scale), drag_scale=between(3, cfg.drag_scale),
-        motor_tau=between(4, cfg.motor_tau), action_delay=delay,
-        wind=between(6, cfg.wind_force) * _direction(u[7], u[8], xp=xp),
-        push=between(9, cfg.push_force) * _direction(u[10], u[11], xp=xp),
+        mass_scale=between(0, r["mass_scale"]), inertia_scale=between(1, r["inertia_scale"]),
+        thrust_scale=between(2, r["thrust_scale"]), drag_scale=between(3, r["drag_scale"]),
+        motor_tau=between(4, r["motor_tau"]), action_delay=delay,
+        wind=between(6, r["wind_force"]) * _direction(u[7], u[8], xp=xp),
+        push=between(9, r["push_force"]) * _direction(u[10], u[11], xp=xp),
         push_start=xp.floor(wlo + (whi - wlo) * u[12]).astype(xp.int32),
     )
 
