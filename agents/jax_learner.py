@@ -54,7 +54,8 @@ def _options(options) -> TrainOptions:
 def make_learner(options, devices: int | None = None):
     """(PPO, env) for the options: the MJX batch (``physics`` "mjx" or "rigid_body") and the
     device mesh over ``devices`` local devices (all by default)."""
-    from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched, mixed_batched
+    from quad_envs.runtimes.mjx_env import MjxQuadTrack, batched
+    from quad_envs.runtimes.mjx_mixed import mixed_batched
 
     s = _options(options)
     check_settings(s)
@@ -317,7 +318,7 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
                env_steps=start_update * steps_per_update)
     write_json(out / RUN_INFO, run)  # from now on the folder resumes (once a checkpoint is written)
 
-    from quad_envs.runtimes.mjx_env import with_dr_level
+    from quad_envs.runtimes.mjx_mixed import with_dr_level
 
     rollout = jax.jit(ppo.rollout, donate_argnums=0)
     set_dr_level = jax.jit(lambda r, level: r._replace(batch=with_dr_level(r.batch, level)), donate_argnums=0)

@@ -360,7 +360,7 @@ def test_batch_draws_procedural_paths_in_the_jitted_reset_and_auto_reset():
 
 
 def test_a_dr_curriculum_draws_from_the_start_ranges_at_level_0_and_the_end_ranges_at_level_1():
-    from quad_envs.runtimes.mjx_env import with_dr_level
+    from quad_envs.runtimes.mjx_mixed import with_dr_level
 
     cur = MjxQuadTrack("circle", physics="rigid_body", domain_randomization="train", dr_curriculum_end="eval")
     train = MjxQuadTrack("circle", physics="rigid_body", domain_randomization="train")

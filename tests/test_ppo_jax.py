@@ -186,7 +186,8 @@ def test_the_previous_action_entry_travels_in_the_policy_file_and_a_warm_start_c
 
 
 def test_a_mixed_batch_refuses_parts_of_other_sizes_and_a_wrong_count():
-    from quad_envs.runtimes.mjx_env import MjxQuadTrack, mixed_batched
+    from quad_envs.runtimes.mjx_env import MjxQuadTrack
+    from quad_envs.runtimes.mjx_mixed import mixed_batched
 
     three = MjxQuadTrack("line_x", physics="rigid_body")
     four = MjxQuadTrack("line_x", physics="rigid_body", n_targets=4)
