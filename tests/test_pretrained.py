@@ -11,7 +11,7 @@ import pytest
 from quad_envs.bench import TABLE_II, evaluate
 
 GUARDED = {
-    "pretrained": ("line_x", "sin", "spiral_v"),  # 1.10, 1.10, 0.75 cm at 1.38, 1.27, 1.41 m/s
+    "pretrained": ("line_x", "sin", "spiral_v"),  # 1.22, 0.79, 0.61 cm at 1.39, 1.16, 1.22 m/s
     "bc_clone": ("line_x", "circle", "ouroboros_z", "spiral_v"),  # 0.43, 0.55, 0.79, 0.24 cm
 }
 
@@ -32,9 +32,9 @@ def test_shipped_policy_completes_under_table_ii_at_1_m_s(shipped):
 
 
 def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
-    held, = evaluate("pretrained", trajectories=["circle_tilted"], episodes=1, seed=0)  # measured 2.36 cm, 1.06 m/s
+    held, = evaluate("pretrained", trajectories=["circle_tilted"], episodes=1, seed=0)  # measured 0.97 cm, 1.13 m/s
     assert "held_out" in held.tags and held.completed and held.mean_cm < 3.5
-    # One draw of the DR eval ranges (episode seed 3: measured completed, 0.72 cm; seeds 1-5 complete, 0 crashes).
+    # One draw of the DR eval ranges (episode seed 3: measured completed, 1.03 cm; of seeds 1-5, 2-5 complete).
     dr, = evaluate("pretrained", trajectories=["line_x"], episodes=1, seed=3, env_kwargs={"domain_randomization": "eval"})
     assert dr.completed and dr.crash_rate == 0
 

@@ -42,7 +42,7 @@ def exit_2(argv, capsys) -> str:
 def test_parser_defaults_are_the_dataclass_defaults():
     assert parse(["--preset", "reference"]) == TrainOptions()
     # without --preset, a run takes the recipe; its DR is switched off by name
-    assert parse([]).domain_randomization == "train" and parse(["--domain-randomization", "off"]).domain_randomization is None
+    assert parse([]).domain_randomization == "train,wind_force=0:0.06" and parse(["--domain-randomization", "off"]).domain_randomization is None
     assert options_module.DEFAULT_PRESET == "recipe" and parse([]) == options_module.preset_options("recipe")
     assert parse([]).learner == "jax" and TrainOptions().learner == "sb3"
     parser = build_train_parser()
@@ -123,7 +123,7 @@ def test_an_old_run_json_options_dict_is_read():
     (["--reward-scales", "timed.schedule_error=-10"], "--reward-scales timed.schedule_error weight the timed "
      "reference, which no env flies without --timed-fraction"),
     (["--timed-fraction", "1", "--reward-scales", "timed.lag=1"], "unknown timed reward terms ['timed.lag']"),
-    (["--lr-decay-start", "0.5"], "--lr-decay-start and --lr-final shape the linear schedule; --lr-schedule is constant"),
+    (["--lr-schedule", "constant", "--lr-decay-start", "0.5"], "--lr-decay-start and --lr-final shape the linear schedule; --lr-schedule is constant"),
     (["--lr-schedule", "linear", "--lr-decay-start", "1"], "--lr-decay-start: must be a number in [0, 1), got 1"),
     (["--lr-schedule", "linear", "--lr-final", "nan"], "--lr-final: must be a number in [0, 1], got nan"),
     (["--dr-curriculum", "hard"], "--dr-curriculum: must be train, eval or off, got 'hard'"),
