@@ -8,6 +8,10 @@ from __future__ import annotations
 from quad_envs.agents.options import DEFAULT_INIT_LOG_STD, DEFAULT_INIT_OBS_COUNT, TrainOptions
 
 
+LAYOUT_FLAGS = ("observe_previous_target", "observe_error_integral", "observe_previous_action")
+"""The observation entries a run and a policy file must agree on (besides the reference mode)."""
+
+
 def init_policy_problem(path, opts: TrainOptions) -> str | None:
     """Why the policy file at ``path`` cannot start this run's actor, or None if it can."""
     from quad_envs.benchmark.policies import vehicles_differ
@@ -27,14 +31,14 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
                       observe_previous_action=bool(opts.observe_previous_action)).size
     env_meta = policy.meta.get("env") or {}
     if policy.obs_size != n_obs:
-        hint = ""
-        if env_meta.get("observe_previous_target") and not prev:
-            hint = " (it was made with observe_previous_target: add --observe-previous-target)"
-        elif prev and env_meta.get("observe_previous_target") is False:
-            hint = " (it was made without observe_previous_target: drop --observe-previous-target)"
-        elif bool(env_meta.get("observe_reference_mode")) != mode:
-            hint = (" (it was made without the reference-mode entry: drop --timed-fraction)" if mode
-                    else " (it observes the reference mode: add --timed-fraction)")
+        fixes = []  # what makes the run's layout the file's, entry by entry
+        for key in LAYOUT_FLAGS:  # a file older than an entry was made without it
+            made = bool(env_meta.get(key))
+            if made != bool(getattr(opts, key)):
+                fixes.append(f"--{'' if made else 'no-'}{key.replace('_', '-')}")
+        if bool(env_meta.get("observe_reference_mode")) != mode:
+            fixes.append("--timed-fraction 0" if mode else "--timed-fraction F")
+        hint = f" (it was made for another layout; the run needs {' '.join(fixes)})" if fixes else ""
         return f"it takes observations of size {policy.obs_size}, the run's are {n_obs}{hint}"
     if policy.action_size != ACTION_SIZE:
         return f"it outputs {policy.action_size} actions, the run's action space has {ACTION_SIZE}"
@@ -48,7 +52,7 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
     differ = vehicles_differ(policy, opts.vehicle)
     if differ:
         return f"it was made for vehicle {differ[0]!r}, the run's --vehicle is {opts.vehicle!r}"
-    for key in ("observe_previous_target", "observe_error_integral", "observe_previous_action"):
+    for key in LAYOUT_FLAGS:
         if env_meta.get(key) is not None and bool(env_meta[key]) != bool(getattr(opts, key)):
             return f"it was made with {key}={env_meta[key]}, the run has {bool(getattr(opts, key))}"
     if (policy.obs_mean is not None) != bool(opts.norm_obs):

@@ -211,7 +211,7 @@ def test_init_policy_and_critic_warmup_end_to_end(train, tmp_path, capsys):
 
 @pytest.mark.parametrize("n_obs, hidden, extra, message", [
     (22, (64, 64), ["--observe-previous-target"], "hidden layers are [64, 64]"),
-    (22, (128, 256, 128), [], "add --observe-previous-target"),
+    (22, (128, 256, 128), [], "it was made for another layout; the run needs --observe-previous-target)"),
     (19, (128, 256, 128), ["--observe-previous-target"], "observations of size 19"),
 ])
 def test_mismatched_init_policy_is_refused_with_exit_2(train, tmp_path, capsys, n_obs, hidden, extra, message):
@@ -230,7 +230,8 @@ def test_the_jax_learner_fine_tunes_a_policy_file_and_holds_its_actor_while_the_
     before): with the critic warm-up covering the whole run, the actor it writes is the file's."""
     init = _random_policy(22, (32, 32)).save(tmp_path / "init.npz")
     common = ["--trajectories", "line_x", "--num-envs", "32", "--n-steps", "8", "--net-arch", "32,32",
-              "--total-steps", "512", "--no-tensorboard", "--init-policy", str(init), "--init-log-std", "-2"]
+              "--total-steps", "512", "--no-tensorboard", "--init-policy", str(init), "--init-log-std", "-2",
+              "--no-observe-error-integral", "--no-observe-previous-action"]  # the file's 22-entry layout
     assert train.main([*common, "--critic-warmup-steps", "1000000", "--out", str(tmp_path / "held")]) == 0
     assert train.main([*common, "--out", str(tmp_path / "tuned")]) == 0
     src, held, tuned = (load_policy(p) for p in (init, tmp_path / "held/policy.npz", tmp_path / "tuned/policy.npz"))
@@ -256,7 +257,8 @@ def test_a_policy_file_that_does_not_fit_the_jax_run_is_refused_before_training(
         train.main(["--init-policy", str(init), "--timed-fraction", "1", "--out", str(tmp_path / "run")])
     assert exc.value.code == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "takes observations of size 22, the run's are 23" in last and "drop --timed-fraction" in last, last
+    assert "takes observations of size 22, the run's are 30" in last, last  # the recipe's 29, and the mode entry
+    assert "the run needs --no-observe-error-integral --no-observe-previous-action --timed-fraction 0)" in last, last
     assert not (tmp_path / "run").exists()
 
 
@@ -283,7 +285,8 @@ def test_imitate_clones_the_controller_of_the_vehicle_named_and_a_warm_start_che
     assert env["vehicle"] == "racer" and env["vehicle_sha256"] == vehicle_record("racer")["sha256"]
     capsys.readouterr()
     with pytest.raises(SystemExit) as exc:  # cloned on the racer: not a warm start for the Crazyflie
-        train.main(["--init-policy", str(out), "--net-arch", "32,32", "--out", str(tmp_path / "run")])
+        train.main(["--init-policy", str(out), "--net-arch", "32,32", "--no-observe-error-integral",
+                    "--no-observe-previous-action", "--out", str(tmp_path / "run")])
     assert exc.value.code == 2
     assert "it was made for vehicle 'racer', the run's --vehicle is 'crazyflie'" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
