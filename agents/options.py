@@ -287,7 +287,7 @@ class TrainOptions:
         invocation: ``learning_rate`` until the share ``lr_decay_start`` of the run is done (by
         steps or by the time budget, whichever is further on), then falling linearly to
         ``lr_final * learning_rate`` at its end."""
-        decayed = min(1.0, max(0.0, self.progress(env_steps, elapsed_s) - self.lr_decay_start) / (1.0 - self.lr_decay_start))
+        decayed = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
         return self.learning_rate * (1.0 - (1.0 - self.lr_final) * decayed)
 
     def progress(self, env_steps: int, elapsed_s: float) -> float:
@@ -299,7 +299,10 @@ class TrainOptions:
 
     def dr_level_at(self, env_steps: int, elapsed_s: float) -> float:
         """The DR curriculum's level (0: --domain-randomization's ranges, 1: --dr-curriculum's)."""
-        start, end = self.dr_curriculum_span
+        return self._ramp(env_steps, elapsed_s, *self.dr_curriculum_span)
+
+    def _ramp(self, env_steps: int, elapsed_s: float, start: float, end: float) -> float:
+        """0 until the share ``start`` of the run, then linear to 1 at ``end``."""
         return min(1.0, max(0.0, (self.progress(env_steps, elapsed_s) - start) / (end - start)))
 
     def env_kwargs(self) -> dict[str, Any]:

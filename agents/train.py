@@ -124,9 +124,10 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
     if opts.dr_curriculum is not None and opts.learner != "jax":
         parser.error("--dr-curriculum moves the JAX learner's DR ranges during the run; it needs --learner jax")
-    if opts.dr_curriculum is not None and resolve_dr(opts.dr_curriculum) is not None:
+    curriculum_end = resolve_dr(opts.dr_curriculum)
+    if curriculum_end is not None:
         try:
-            curriculum_ranges(resolve_dr(opts.domain_randomization), resolve_dr(opts.dr_curriculum))
+            curriculum_ranges(resolve_dr(opts.domain_randomization), curriculum_end)
         except ValueError as exc:
             parser.error(f"--dr-curriculum {opts.dr_curriculum}: {exc}")
     timed_terms = [k for k, _ in opts.reward_scales or () if k.startswith(TIMED_PREFIX)]
