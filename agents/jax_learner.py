@@ -68,12 +68,12 @@ def make_learner(options, devices: int | None = None):
         timed_kwargs = dict(env_kwargs, random_start=0.0, stall_steps=0)
         timed = MjxQuadTrack(trajectories, **physics, observe_reference_mode=True, reference_mode="timed",
                              reference_speed=tuple(s.timed_speeds), **timed_kwargs)
-        reset_fn, step_fn = mixed_batched([(env, s.num_envs - n_timed), (timed, n_timed)])
+        reset_fn, step_fn = mixed_batched([(env, s.num_envs - n_timed), (timed, n_timed)], privileged=s.privileged_critic)
         if n_timed == s.num_envs:
             env = timed
     else:
         env = MjxQuadTrack(trajectories, **physics, **env_kwargs)
-        reset_fn, step_fn = batched(env)
+        reset_fn, step_fn = batched(env, privileged=s.privileged_critic)
     n_dev = devices or s.devices or len(jax.local_devices())
     if n_dev > len(jax.local_devices()):
         raise ValueError(f"--devices {n_dev}: only {len(jax.local_devices())} local JAX devices")

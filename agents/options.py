@@ -230,6 +230,9 @@ class TrainOptions:
     MuJoCo Warp through MJX (pip install '.[warp]'; a CUDA GPU, or the CPU for tests)"""
     shared_trunk: bool = _opt(False, "JAX learner", flag="bool")
     """one trunk (net_arch) for policy and value, with two linear heads, as the reference's skrl model"""
+    privileged_critic: bool = _opt(False, "JAX learner", flag="bool")
+    """asymmetric actor-critic: the critic also sees the episode's DR draw and the hidden actuator state
+    (motor thrusts, queued actions); the actor, and so the policy file, is unchanged. Needs domain randomisation"""
     value_norm: bool = _opt(False, "JAX learner", flag="bool")
     """running standardiser for value targets (skrl's value preprocessor)"""
     devices: int | None = _opt(None, "JAX learner", type=positive_int, metavar="N", default_text="all local devices")

@@ -87,9 +87,10 @@ def _mlp_init(key, sizes, gain=math.sqrt(2.0)):
     return [_dense(k, a, b, gain) for k, a, b in zip(keys, sizes[:-1], sizes[1:])]
 
 
-def init_params(key, obs_size: int, action_size: int, s: TrainOptions) -> dict:
+def init_params(key, obs_size: int, action_size: int, s: TrainOptions, privileged_size: int = 0) -> dict:
     """SB3's initialisation: orthogonal, gain sqrt 2 for hidden layers, 0.01 for the action
-    head, 1 for the value head; log std ``init_log_std`` (0 by default)."""
+    head, 1 for the value head; log std ``init_log_std`` (0 by default). The critic's input has
+    ``privileged_size`` more entries (an asymmetric critic)."""
     k_pi, k_vf, k_pih, k_vfh = jax.random.split(key, 4)
     hidden = list(s.net_arch)
     log_std = jnp.full(action_size, 0.0 if s.init_log_std is None else s.init_log_std, jnp.float32)
@@ -98,7 +99,7 @@ def init_params(key, obs_size: int, action_size: int, s: TrainOptions) -> dict:
                 "pi_head": _dense(k_pih, hidden[-1], action_size, 0.01),
                 "vf_head": _dense(k_vfh, hidden[-1], 1, 1.0), "log_std": log_std}
     return {"pi": _mlp_init(k_pi, [obs_size] + hidden), "pi_head": _dense(k_pih, hidden[-1], action_size, 0.01),
-            "vf": _mlp_init(k_vf, [obs_size] + hidden), "vf_head": _dense(k_vfh, hidden[-1], 1, 1.0),
+            "vf": _mlp_init(k_vf, [obs_size + privileged_size] + hidden), "vf_head": _dense(k_vfh, hidden[-1], 1, 1.0),
             "log_std": log_std}
 
 
@@ -112,14 +113,16 @@ def _forward(layers, x, act):
     return x
 
 
-def apply(params: dict, obs, s: TrainOptions):
-    """(action mean, value) for normalised observations."""
+def apply(params: dict, obs, s: TrainOptions, privileged=None):
+    """(action mean, value) for normalised observations; ``privileged`` (the batch's
+    ``privileged`` entries) goes to the critic only (``--privileged-critic``)."""
     act = ACTIVATIONS[s.activation]
     if s.shared_trunk:
         h = _forward(params["trunk"], obs, act)
         h_pi = h_vf = h
     else:
-        h_pi, h_vf = _forward(params["pi"], obs, act), _forward(params["vf"], obs, act)
+        critic_in = obs if privileged is None else jnp.concatenate([obs, privileged], axis=-1)
+        h_pi, h_vf = _forward(params["pi"], obs, act), _forward(params["vf"], critic_in, act)
     mean = h_pi @ params["pi_head"]["w"] + params["pi_head"]["b"]
     value = (h_vf @ params["vf_head"]["w"] + params["vf_head"]["b"])[..., 0]
     return mean, value
@@ -168,6 +171,7 @@ class Transition(NamedTuple):
     value: jax.Array  # in return units (de-standardised)
     reward: jax.Array  # scaled, with the truncation bootstrap added
     done: jax.Array
+    privileged: jax.Array | None = None  # what the critic sees beyond obs (--privileged-critic)
 
 
 def make_optimizer(s: TrainOptions):
@@ -200,6 +204,7 @@ class PPO:
         self.step_fn, self.reset_fn = step_fn, reset_fn
         self.mesh = mesh
         self.obs_size, self.action_size = env.obs_size, env.action_size
+        self.privileged_size = env.privileged_size if settings.privileged_critic else 0
         self.optimizer = make_optimizer(settings)
 
     # ---- values in and out of the critic's units
@@ -224,7 +229,7 @@ class PPO:
 
     def init(self, key) -> Runner:
         k_params, k_env, key = jax.random.split(key, 3)
-        params = init_params(k_params, self.obs_size, self.action_size, self.s)
+        params = init_params(k_params, self.obs_size, self.action_size, self.s, self.privileged_size)
         batch = self.reset_fn(k_env, self.s.num_envs)
         runner = Runner(params, self.optimizer.init(params), RunningStats.create((self.obs_size,)),
                         RunningStats.create(), RunningStats.create(), jnp.zeros(self.s.num_envs, jnp.float32),
@@ -263,7 +268,8 @@ class PPO:
             obs_stats = r.obs_stats.update(obs) if s.norm_obs else r.obs_stats
             obs_n = obs_stats.normalize(obs, s.clip_obs) if s.norm_obs else obs
             key, k_act = jax.random.split(r.key)
-            mean, v_raw = apply(r.params, obs_n, s)
+            priv = r.batch.privileged if self.privileged_size else None
+            mean, v_raw = apply(r.params, obs_n, s, priv)
             action = mean + jnp.exp(r.params["log_std"]) * jax.random.normal(k_act, mean.shape)
             logp = log_prob(mean, r.params["log_std"], action)
             started_at_random = r.batch.env.random_start  # of the episode this step continues
@@ -277,14 +283,15 @@ class PPO:
                 reward = jnp.clip(reward / jnp.sqrt(ret_stats.var + NORM_EPS), -s.clip_obs, s.clip_obs)
             # time-limit bootstrap: a truncation (not a termination) continues in value
             term_n = obs_stats.normalize(batch.terminal_obs, s.clip_obs) if s.norm_obs else batch.terminal_obs
-            v_term = self._value(r.value_stats, apply(r.params, term_n, s)[1])
+            priv_term = batch.terminal_privileged if self.privileged_size else None
+            v_term = self._value(r.value_stats, apply(r.params, term_n, s, priv_term)[1])
             reward = reward + s.gamma * jnp.where(env.truncated & ~env.terminated, v_term, 0.0)
             info = {"reward": env.reward, "done": done, "final_return": jnp.where(done, batch.final_return, 0.0),
                     "final_length": jnp.where(done, batch.final_length, 0),
                     **{f"reward_{k}": v for k, v in env.terms.items()},
                     "random_start": started_at_random,
                     **{k: env.metrics[k] for k in ("tracking_error", "speed", "completed")}}
-            t = Transition(obs_n, action, logp, self._value(r.value_stats, v_raw), reward, done)
+            t = Transition(obs_n, action, logp, self._value(r.value_stats, v_raw), reward, done, priv)
             r = r._replace(obs_stats=obs_stats, ret_stats=ret_stats, discounted_return=jnp.where(done, 0.0, ret),
                            batch=batch, key=key)
             return r, (t, info)
@@ -292,7 +299,8 @@ class PPO:
         runner, (traj, info) = jax.lax.scan(one_step, runner, None, length=s.n_steps)
         obs = runner.batch.env.obs
         obs_n = runner.obs_stats.normalize(obs, s.clip_obs) if s.norm_obs else obs
-        last_value = self._value(runner.value_stats, apply(runner.params, obs_n, s)[1])
+        priv = runner.batch.privileged if self.privileged_size else None
+        last_value = self._value(runner.value_stats, apply(runner.params, obs_n, s, priv)[1])
         return runner, traj, last_value, rollout_metrics(info)
 
     def update(self, runner: Runner, traj: Transition, last_value):
@@ -305,13 +313,14 @@ class PPO:
 
         # (T, N, ...) -> (N * T, ...), env-major so each device keeps its envs' samples
         flat = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1).reshape((-1,) + x.shape[2:]),
-                            (traj.obs, traj.action, traj.log_prob, to_critic(traj.value), adv, to_critic(returns)))
+                            (traj.obs, traj.action, traj.log_prob, to_critic(traj.value), adv, to_critic(returns),
+                             traj.privileged))
         n_batch = s.num_envs * s.n_steps
         mb = n_batch // s.mini_batches
 
         def loss_fn(params, data):
-            obs, action, old_logp, old_v, a, ret = data
-            mean, v = apply(params, obs, s)
+            obs, action, old_logp, old_v, a, ret, priv = data
+            mean, v = apply(params, obs, s, priv)
             logp = log_prob(mean, params["log_std"], action)
             a = (a - a.mean()) / (a.std() + 1e-8)
             log_ratio = logp - old_logp

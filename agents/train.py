@@ -124,6 +124,14 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
     if opts.dr_curriculum is not None and opts.learner != "jax":
         parser.error("--dr-curriculum moves the JAX learner's DR ranges during the run; it needs --learner jax")
+    if opts.privileged_critic:
+        if opts.learner != "jax":
+            parser.error("--privileged-critic is an option of the JAX learner; it needs --learner jax")
+        if opts.shared_trunk:
+            parser.error("--privileged-critic gives the critic inputs the actor lacks; it cannot share a trunk "
+                         "(--shared-trunk)")
+        if opts.domain_randomization is None and opts.dr_curriculum is None:
+            parser.error("--privileged-critic shows the critic the DR draw; it needs --domain-randomization")
     curriculum_end = resolve_dr(opts.dr_curriculum)
     if curriculum_end is not None:
         try:

@@ -288,3 +288,42 @@ def test_the_dr_curriculum_moves_the_ranges_over_its_span_and_logs_the_level(tmp
     # the level each rollout flew at: at 0, 1/4, 2/4 and 3/4 of the run
     np.testing.assert_allclose([float(r["dr_level"]) for r in rows], [0.0, 0.0, 0.5, 1.0], atol=1e-6)
     assert json.loads((tmp_path / "run" / "run.json").read_text())["options"]["dr_curriculum"] == "eval"
+
+
+def test_the_privileged_critic_sees_the_dr_draw_and_the_ended_episodes_draw_for_its_bootstrap(tmp_path):
+    from quad_envs.task.randomization import PRIVILEGED_SIZE
+
+    opts = small(domain_randomization="eval", privileged_critic=True, total_steps=2 * STEPS_PER_UPDATE, stall_steps=3)
+    ppo, env = jax_learner.make_learner(opts, devices=1)
+    runner = ppo.init(jax.random.PRNGKey(0))
+    n_obs = env.obs_size
+    assert ppo.privileged_size == PRIVILEGED_SIZE
+    assert runner.params["vf"][0]["w"].shape[0] == n_obs + PRIVILEGED_SIZE  # the critic's input
+    assert runner.params["pi"][0]["w"].shape[0] == n_obs  # the actor's is unchanged
+    b = runner.batch
+    params = b.env.dr.params
+    np.testing.assert_allclose(b.privileged[:, 0], (np.asarray(params.mass_scale) - 1) / 0.2, rtol=1e-5)
+    np.testing.assert_allclose(b.privileged[:, 5], np.asarray(params.action_delay) / 2.0)
+    # the value depends on the privileged entries: the critic uses them
+    obs = runner.obs_stats.normalize(b.env.obs, opts.clip_obs)
+    _, v = apply(runner.params, obs, opts, b.privileged)
+    _, v_other = apply(runner.params, obs, opts, b.privileged + 1.0)
+    assert np.abs(np.asarray(v) - np.asarray(v_other)).max() > 1e-4
+    # an episode that ends (a stall after 3 steps) keeps its draw in terminal_privileged
+    step = jax.jit(ppo.step_fn)
+    for _ in range(4):
+        before = b
+        b = step(b, jnp.zeros((opts.num_envs, 4)))
+        done = np.asarray(b.env.terminated | b.env.truncated)
+        if done.any():
+            break
+    assert done.any()
+    old = (np.asarray(before.env.dr.params.mass_scale) - 1) / 0.2
+    new = (np.asarray(b.env.dr.params.mass_scale) - 1) / 0.2
+    np.testing.assert_allclose(np.asarray(b.terminal_privileged)[:, 0], old, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(b.privileged)[:, 0], new, rtol=1e-5)
+    assert not np.allclose(old[done], new[done])  # the reset drew afresh
+    # it trains, and the policy file holds the actor only
+    jax_learner.train(opts, tmp_path / "run")
+    policy = load_policy(tmp_path / "run" / "policy.npz")
+    assert policy.weights[0].shape[1] == n_obs

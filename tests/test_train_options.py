@@ -130,6 +130,10 @@ def test_an_old_run_json_options_dict_is_read():
     (["--dr-curriculum-span", "0.8,0.2"], "must be START,END shares of the run with 0 <= START < END <= 1, got '0.8,0.2'"),
     (["--dr-curriculum", "eval", "--preset", "reference"], "--dr-curriculum moves the JAX learner's DR ranges"),
     (["--dr-curriculum", "eval,push_steps=5"], "a DR curriculum keeps push_steps (20); its end has 5"),
+    (["--privileged-critic", "--preset", "reference"], "--privileged-critic is an option of the JAX learner"),
+    (["--privileged-critic", "--domain-randomization", "off"], "--privileged-critic shows the critic the DR draw; "
+     "it needs --domain-randomization"),
+    (["--privileged-critic", "--shared-trunk"], "it cannot share a trunk (--shared-trunk)"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
     # issue 23 row 8: refused by the env's or the JAX learner's checks, now before anything is written
     (["--reward-scales", "bogus=1"], "unknown reward terms ['bogus']"),

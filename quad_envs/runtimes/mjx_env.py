@@ -271,6 +271,18 @@ class MjxQuadTrack:
         # linear in the stds: the noise of the stds level of the way to the end's
         return noise + level * (dr.observation_noise(normals, self._dr_end, self._layout, xp=jnp) - noise)
 
+    @property
+    def privileged_size(self) -> int:
+        """Length of :meth:`privileged` (0 without domain randomisation)."""
+        return dr.PRIVILEGED_SIZE if self._dr is not None else 0
+
+    def privileged(self, state: EnvState) -> jax.Array:
+        """(privileged_size,) what an asymmetric critic sees beyond the observation
+        (:func:`quad_envs.task.randomization.privileged_features`)."""
+        if state.dr is None:
+            return jnp.zeros((0,), jnp.float32)
+        return dr.privileged_features(state.dr, state.task.step, self._dr.push_steps, self.vehicle, xp=jnp)
+
     @staticmethod
     def _clip(obs):
         return jnp.clip(obs, -OBS_BOUND, OBS_BOUND).astype(jnp.float32)
@@ -362,6 +374,8 @@ class BatchState(NamedTuple):
     final_return: jax.Array  # (N,) return of the episode that ended this step
     final_length: jax.Array  # (N,)
     path_pool: tuple | None = None  # procedural paths drawn ahead for auto-resets: (points, n, arc, key)
+    privileged: jax.Array | None = None  # (N, P) MjxQuadTrack.privileged of env (batched(privileged=True))
+    terminal_privileged: jax.Array | None = None  # (N, P) the same before an auto-reset
 
 
 POOL_SHARE = 64
@@ -370,13 +384,15 @@ envs that reset take them in turn (drawing N paths every step would cost more th
 in the rare step where more envs reset than the pool holds, some share a path)."""
 
 
-def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
+def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None, privileged: bool = False):
     """(reset(key, n), step(batch, actions)) over N envs with auto-reset, both jitted.
 
     A finished env (terminated, truncated, or non-finite) is reset in the same step with a
     fresh trajectory draw; ``terminal_obs`` keeps its last observation. Other envs are
-    untouched by it.
+    untouched by it. ``privileged``: the batch carries :meth:`MjxQuadTrack.privileged` of
+    every env, and of its last state before an auto-reset (for an asymmetric critic).
     """
+    vpriv = jax.vmap(env.privileged) if privileged else (lambda s: None)
 
     def reset_one(key, dr_level=None):
         return env.reset(key, fixed_traj_id, dr_level=dr_level)
@@ -393,7 +409,7 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         zf = jnp.zeros(n, jnp.float32)
         zi = jnp.zeros(n, jnp.int32)
         pool = draw_pool(jax.random.fold_in(key, 1), min(n, max(16, -(-n // POOL_SHARE)))) if procedural else None
-        return BatchState(s, s.obs, zf, zi, zf, zi, pool)
+        return BatchState(s, s.obs, zf, zi, zf, zi, pool, vpriv(s), vpriv(s))
 
     def step_pooled(b: BatchState, actions):
         s = jax.vmap(env.step)(b.env, actions)
@@ -407,7 +423,7 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
                                path=fresh.path, dr=fresh.dr, random_start=fresh.random_start)
         where = jax.vmap(lambda d, a, c: jax.tree.map(lambda x, y: jnp.where(d, x, y), a, c))
         out = where(done, restarted, s)._replace(key=keys[:, 0])
-        return out, s.obs, done, draw_pool(pool_key, points.shape[0])
+        return out, s, done, draw_pool(pool_key, points.shape[0])
 
     def step_one(s: EnvState, action):
         s = env.step(s, action)
@@ -418,26 +434,28 @@ def batched(env: MjxQuadTrack, fixed_traj_id: int | None = None):
         restarted = s._replace(qpos=fresh.qpos, qvel=fresh.qvel, task=fresh.task, traj_id=fresh.traj_id, obs=fresh.obs,
                                path=fresh.path, dr=fresh.dr, random_start=fresh.random_start)
         out = jax.tree.map(lambda a, b: jnp.where(done, a, b), restarted, s)
-        return out._replace(key=key), s.obs, done
+        return out._replace(key=key), s, done
 
     vstep = jax.vmap(step_one)
 
     def step(b: BatchState, actions) -> BatchState:
         pool = None
         if procedural:
-            s, terminal_obs, done, pool = step_pooled(b, actions)
+            s, last, done, pool = step_pooled(b, actions)
         else:
-            s, terminal_obs, done = vstep(b.env, actions)
+            s, last, done = vstep(b.env, actions)
         ret = b.episode_return + s.reward
         length = b.episode_length + 1
         return BatchState(
             env=s,
-            terminal_obs=terminal_obs,
+            terminal_obs=last.obs,
             episode_return=jnp.where(done, 0.0, ret),
             episode_length=jnp.where(done, 0, length),
             final_return=ret,
             final_length=length,
             path_pool=pool,
+            privileged=vpriv(s),
+            terminal_privileged=vpriv(last),
         )
 
     return jax.jit(reset, static_argnums=1), jax.jit(step)

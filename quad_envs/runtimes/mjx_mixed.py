@@ -61,15 +61,15 @@ class MixedBatch(NamedTuple):
         raise AttributeError(name)
 
 
-def mixed_batched(parts: list[tuple[MjxQuadTrack, int]]):
+def mixed_batched(parts: list[tuple[MjxQuadTrack, int]], privileged: bool = False):
     """(reset(key, n), step(batch, actions)) over the envs of several :class:`MjxQuadTrack`
     (``[(env, count), ...]``, the same observation and action sizes), each part as in
-    :func:`batched`; ``n`` must be the sum of the counts."""
+    :func:`batched` (``privileged`` too); ``n`` must be the sum of the counts."""
     parts = [(e, n) for e, n in parts if n > 0]
     sizes = {(e.obs_size, e.action_size) for e, _ in parts}
     if len(sizes) != 1:
         raise ValueError(f"the parts of a mixed batch must agree on observation and action sizes, got {sorted(sizes)}")
-    fns = [batched(e) for e, _ in parts]
+    fns = [batched(e, privileged=privileged) for e, _ in parts]
     counts = [n for _, n in parts]
     total = sum(counts)
     bounds = np.cumsum([0] + counts)

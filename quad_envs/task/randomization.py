@@ -224,6 +224,29 @@ def observation_noise(normals, cfg: DRConfig, layout: ObsLayout, *, xp):
     return xp.stack(noise, axis=-1)
 
 
+PRIVILEGED_QUEUE_ROWS = 2  # the eval ranges' largest action delay
+PRIVILEGED_SIZE = 6 + 3 + 3 + 4 + 4 * PRIVILEGED_QUEUE_ROWS
+"""Length of :func:`privileged_features`."""
+
+
+def privileged_features(dr: DRState, step, push_steps: int, vehicle, *, xp):
+    """What an asymmetric critic sees that the actor does not: the episode's draw and the hidden
+    actuator state, on fixed scales (within about [-1, 1] over the eval ranges, so that no running
+    statistics are needed): the scales' offsets from 1, motor lag, action delay, wind, the push
+    acting at policy step ``step``, the motor thrusts relative to hover and the queued actions."""
+    p = dr.params
+    k = force_scale(vehicle)
+    pushing = (step >= p.push_start) & (step < p.push_start + push_steps)
+    scalars = xp.stack([(p.mass_scale - 1.0) / 0.2, (p.inertia_scale - 1.0) / 0.2, (p.thrust_scale - 1.0) / 0.1,
+                        (p.drag_scale - 1.0) / 2.0, p.motor_tau / 0.03, p.action_delay / 2.0]).astype(xp.float32)
+    wind = xp.asarray(p.wind, xp.float32) / (0.06 * k)
+    push = xp.where(pushing, 1.0, 0.0) * xp.asarray(p.push, xp.float32) / (0.3 * k)
+    motor = xp.asarray(dr.motor, xp.float32) / (vehicle.hover_thrust / 4.0) - 1.0
+    queue = xp.asarray(dr.queue, xp.float32)[:PRIVILEGED_QUEUE_ROWS].reshape(-1)
+    queue = xp.concatenate([queue, xp.zeros(4 * PRIVILEGED_QUEUE_ROWS - queue.shape[0], xp.float32)])
+    return xp.concatenate([scalars, wind, push, motor, queue]).astype(xp.float32)
+
+
 def params_info(params: DRParams) -> dict:
     """The drawn parameters as plain Python numbers, for ``info``."""
     out = {}
