@@ -62,6 +62,13 @@ def build_imitate_parser() -> argparse.ArgumentParser:
                    default=d["observe_previous_target"],
                    help="the learner also observes the previous target; train with --observe-previous-target "
                    f"then (default: {'on' if d['observe_previous_target'] else 'off'})")
+    for name, what in (("error_integral", "the low-pass integral of the tracking error"),
+                       ("previous_action", "its previous action")):
+        p.add_argument(f"--observe-{name.replace('_', '-')}", action=argparse.BooleanOptionalAction,
+                       default=d[f"observe_{name}"],
+                       help=f"the learner also observes {what}, as quadtrack-train's option of the same name (the "
+                       f"recipe has it on; a clone warm-starts the recipe only with it on) "
+                       f"(default: {'on' if d[f'observe_{name}'] else 'off'})")
     arch = ",".join(str(h) for h in d["hidden"])
     p.add_argument("--net-arch", type=layer_sizes, default=tuple(d["hidden"]), metavar="W,W,...",
                    help=f"hidden widths, as PPO's --net-arch (default: {arch})")
@@ -100,6 +107,7 @@ def run_imitate(argv: Sequence[str]) -> int:
         names, rounds=args.rounds, episodes_per_trajectory=args.episodes,
         dagger_episodes_per_trajectory=args.dagger_episodes, betas=betas, action_noise=args.action_noise,
         reset_noise=args.reset_noise, seed=args.seed, observe_previous_target=args.observe_previous_target,
+        observe_error_integral=args.observe_error_integral, observe_previous_action=args.observe_previous_action,
         hidden=args.net_arch, activation=args.activation, epochs=args.epochs, refit_epochs=args.refit_epochs,
         lr=args.lr, torch_threads=args.torch_threads, vehicle=args.vehicle, log=lambda msg: print(msg, flush=True),
     )

@@ -113,6 +113,8 @@ def collect_dagger(
     reset_noise: float = 0.05,
     seed: int = 0,
     observe_previous_target: bool = True,
+    observe_error_integral: bool = False,
+    observe_previous_action: bool = False,
     max_steps: int | None = None,
     learner: Callable | None = None,
     noise_correlation: float = 0.9,
@@ -135,6 +137,9 @@ def collect_dagger(
         reset_noise: the env's start-state perturbation (m; see QuadTrackEnv).
         observe_previous_target: the learner's observation (22 numbers with 3 targets) or
             the reference's 19; the expert always gets the reference's.
+        observe_error_integral, observe_previous_action: the further entries of the env's
+            observation (``quadtrack-train``'s options of the same names; the recipe has both):
+            the learner sees them, the expert reads past them.
         max_steps: episode step limit (None: the env's, 1600).
         learner: a callable on the full observation (e.g. an :class:`MLPPolicy`).
         expert: the controller (default ``BaselineController.from_env_config(env.config)``).
@@ -154,7 +159,8 @@ def collect_dagger(
         raise ValueError(f"noise_correlation must be in [0, 1), got {noise_correlation}")
     specs = resolve_trajectories(trajectories)
     env = QuadTrackEnv(trajectories=specs, reset_noise=reset_noise, max_steps=max_steps,
-                       observe_previous_target=observe_previous_target, vehicle=vehicle)
+                       observe_previous_target=observe_previous_target, observe_error_integral=observe_error_integral,
+                       observe_previous_action=observe_previous_action, vehicle=vehicle)
     if expert is None:
         expert = BaselineController.from_env_config(env.config)
     actor = DaggerActor(expert, learner, np.random.default_rng(seed), action_noise, noise_correlation)
@@ -317,6 +323,8 @@ def behaviour_clone(
     noise_correlation: float = 0.9,
     seed: int = 0,
     observe_previous_target: bool = True,
+    observe_error_integral: bool = False,
+    observe_previous_action: bool = False,
     max_steps: int | None = 2400,
     hidden: Sequence[int] = DEFAULT_HIDDEN,
     activation: str = "elu",
@@ -361,6 +369,8 @@ def behaviour_clone(
             reset_noise=reset_noise,
             seed=seed + 100_000 * r,
             observe_previous_target=observe_previous_target,
+            observe_error_integral=observe_error_integral,
+            observe_previous_action=observe_previous_action,
             max_steps=max_steps,
             learner=policy if r else None,
             noise_correlation=noise_correlation,
@@ -393,6 +403,8 @@ def behaviour_clone(
     policy.meta = {
         "env": {
             "observe_previous_target": bool(observe_previous_target),
+            "observe_error_integral": bool(observe_error_integral),
+            "observe_previous_action": bool(observe_previous_action),
             "n_targets": TaskConfig().n_targets,
             "action_mode": "ctbr",  # collect_dagger's env: the default action mode
             "trajectories": resolve_trajectories(trajectories),

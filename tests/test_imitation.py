@@ -293,3 +293,33 @@ def test_imitate_clones_the_controller_of_the_vehicle_named_and_a_warm_start_che
     with pytest.raises(SystemExit) as exc:
         train.main(["imitate", "--out", str(tmp_path / "x.npz"), "--vehicle", "no_such_vehicle"])
     assert exc.value.code == 2 and "--vehicle" in capsys.readouterr().err
+
+
+def test_a_clone_with_the_recipes_observation_warm_starts_the_recipe(train, tmp_path):
+    from quad_envs.agents.options import preset_options
+    from quad_envs.agents.warm_start import init_policy_problem
+
+    out = tmp_path / "bc29.npz"
+    assert train.main(["imitate", "--out", str(out), "--trajectories", "line_x", "--rounds", "1", "--episodes", "1",
+                       "--epochs", "1", "--net-arch", "128,128", "--observe-error-integral",
+                       "--observe-previous-action"]) == 0
+    policy = load_policy(out)
+    assert policy.obs_size == 29
+    assert policy.meta["env"]["observe_error_integral"] and policy.meta["env"]["observe_previous_action"]
+    assert init_policy_problem(str(out), preset_options("recipe", init_policy=str(out))) is None
+    bc22 = tmp_path / "bc22.npz"
+    assert train.main(["imitate", "--out", str(bc22), "--trajectories", "line_x", "--rounds", "1", "--episodes", "1",
+                       "--epochs", "1", "--net-arch", "128,128"]) == 0
+    problem = init_policy_problem(str(bc22), preset_options("recipe", init_policy=str(bc22)))
+    assert "--no-observe-error-integral --no-observe-previous-action" in problem
+
+
+def test_the_expert_reads_past_the_error_integral_and_previous_action_entries():
+    from quad_envs.agents.imitation import collect_dagger
+
+    kw = dict(action_noise=0.0, reset_noise=0.0, max_steps=60)
+    obs22, act22 = collect_dagger(["line_x"], **kw)
+    obs29, act29 = collect_dagger(["line_x"], observe_error_integral=True, observe_previous_action=True, **kw)
+    assert obs22.shape == (60, 22) and obs29.shape == (60, 29)
+    np.testing.assert_allclose(act29, act22, atol=1e-6)  # the same flight: the extra entries change nothing
+    np.testing.assert_allclose(obs29[1:, -4:], np.clip(act29[:-1], -1, 1), atol=1e-6)  # the previous action
