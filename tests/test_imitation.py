@@ -105,7 +105,8 @@ def test_cloned_policy_matches_the_expert_on_held_out_states():
     policy = behaviour_clone(["line_x"], rounds=2, episodes_per_trajectory=3, action_noise=0.1, reset_noise=0.02,
                              hidden=(64, 64), epochs=60, refit_epochs=30, lr=3e-3, batch_size=128, seed=1, log=None)
     meta = policy.meta
-    assert meta["env"] == {"observe_previous_target": True, "n_targets": 3, "action_mode": "ctbr",
+    assert meta["env"] == {"observe_previous_target": True, "observe_error_integral": False,
+                           "observe_previous_action": False, "n_targets": 3, "action_mode": "ctbr",
                            "trajectories": ["line_x"], "reset_noise": 0.02, "vehicle": "crazyflie",
                            "vehicle_sha256": vehicle_record("crazyflie")["sha256"]}
     assert meta["source"]["kind"] == "dagger" and meta["source"]["samples"] > 300
