@@ -268,7 +268,7 @@ class PPO:
             obs_stats = r.obs_stats.update(obs) if s.norm_obs else r.obs_stats
             obs_n = obs_stats.normalize(obs, s.clip_obs) if s.norm_obs else obs
             key, k_act = jax.random.split(r.key)
-            priv = r.batch.privileged if self.privileged_size else None
+            priv = r.batch.privileged  # None unless --privileged-critic
             mean, v_raw = apply(r.params, obs_n, s, priv)
             action = mean + jnp.exp(r.params["log_std"]) * jax.random.normal(k_act, mean.shape)
             logp = log_prob(mean, r.params["log_std"], action)
@@ -283,8 +283,7 @@ class PPO:
                 reward = jnp.clip(reward / jnp.sqrt(ret_stats.var + NORM_EPS), -s.clip_obs, s.clip_obs)
             # time-limit bootstrap: a truncation (not a termination) continues in value
             term_n = obs_stats.normalize(batch.terminal_obs, s.clip_obs) if s.norm_obs else batch.terminal_obs
-            priv_term = batch.terminal_privileged if self.privileged_size else None
-            v_term = self._value(r.value_stats, apply(r.params, term_n, s, priv_term)[1])
+            v_term = self._value(r.value_stats, apply(r.params, term_n, s, batch.terminal_privileged)[1])
             reward = reward + s.gamma * jnp.where(env.truncated & ~env.terminated, v_term, 0.0)
             info = {"reward": env.reward, "done": done, "final_return": jnp.where(done, batch.final_return, 0.0),
                     "final_length": jnp.where(done, batch.final_length, 0),
@@ -299,8 +298,7 @@ class PPO:
         runner, (traj, info) = jax.lax.scan(one_step, runner, None, length=s.n_steps)
         obs = runner.batch.env.obs
         obs_n = runner.obs_stats.normalize(obs, s.clip_obs) if s.norm_obs else obs
-        priv = runner.batch.privileged if self.privileged_size else None
-        last_value = self._value(runner.value_stats, apply(runner.params, obs_n, s, priv)[1])
+        last_value = self._value(runner.value_stats, apply(runner.params, obs_n, s, runner.batch.privileged)[1])
         return runner, traj, last_value, rollout_metrics(info)
 
     def update(self, runner: Runner, traj: Transition, last_value):

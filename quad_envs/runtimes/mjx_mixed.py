@@ -56,8 +56,8 @@ class MixedBatch(NamedTuple):
                          terms, metrics, self._cat(lambda p: p.env.random_start))
 
     def __getattr__(self, name):  # terminal_obs, episode_return, final_return, ...
-        if name in BatchState._fields and name != "env":
-            return self._cat(lambda p: getattr(p, name))
+        if name in BatchState._fields and name != "env":  # None where the parts carry none (privileged off)
+            return None if getattr(self.parts[0], name) is None else self._cat(lambda p: getattr(p, name))
         raise AttributeError(name)
 
 
