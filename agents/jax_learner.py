@@ -29,7 +29,7 @@ import numpy as np
 
 from quad_envs._files import atomic_write, sha256_file, write_json
 from quad_envs.agents.options import DEFAULT_INIT_OBS_COUNT, TrainOptions
-from quad_envs.agents.ppo_jax import PPO, Runner, check_settings, to_policy, with_learning_rate
+from quad_envs.agents.ppo_jax import PPO, Runner, check_settings, to_policy, with_action_std_cap, with_learning_rate
 from quad_envs.agents.run_folder import (JAX_CHECKPOINT, JAX_LATEST, POLICY, RUN_INFO, RunFolderError, hardware, now,
                                          read_json, read_verified, resume_checkpoint, verify_checkpoint, versions,
                                          write_checkpoint)
@@ -388,6 +388,9 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
             if s.dr_curriculum is not None:  # the envs that reset during this rollout draw from these ranges
                 dr_level = s.dr_level_at(int(runner.update) * steps_per_update, t0 - t_start)
                 runner = set_dr_level(runner, jnp.float32(dr_level))
+            std_cap = s.action_std_cap_at(int(runner.update) * steps_per_update, t0 - t_start)
+            if std_cap is not None:  # the rollout and the update both act with the capped std
+                runner = with_action_std_cap(runner, std_cap)
             runner, traj, last_value, roll = rollout(runner)
             jax.block_until_ready(last_value)
             t1 = time.perf_counter()

@@ -24,6 +24,7 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import math
 import textwrap
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Mapping, Sequence
@@ -233,6 +234,11 @@ class TrainOptions:
     privileged_critic: bool = _opt(False, "JAX learner", flag="bool")
     """asymmetric actor-critic: the critic also sees the episode's DR draw and the hidden actuator state
     (motor thrusts, queued actions); the actor, and so the policy file, is unchanged. Needs domain randomisation"""
+    action_std_final: float | None = _opt(None, "JAX learner", type=unit_float, metavar="STD",
+                                          default_text="none, the learned std")
+    """anneal the action noise: from --lr-decay-start's share of the run, cap the std of the Gaussian actions
+    at a value falling log-linearly from the initial std (--init-log-std) to STD at the end (by steps or by the
+    time budget, as the LR); a learned std below the cap is kept"""
     value_norm: bool = _opt(False, "JAX learner", flag="bool")
     """running standardiser for value targets (skrl's value preprocessor)"""
     devices: int | None = _opt(None, "JAX learner", type=positive_int, metavar="N", default_text="all local devices")
@@ -292,6 +298,15 @@ class TrainOptions:
         ``lr_final * learning_rate`` at its end."""
         decayed = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
         return self.learning_rate * (1.0 - (1.0 - self.lr_final) * decayed)
+
+    def action_std_cap_at(self, env_steps: int, elapsed_s: float) -> float | None:
+        """``action_std_final``'s cap on the action std: the initial std until the share
+        ``lr_decay_start`` of the run, then log-linear to ``action_std_final`` at its end; None without it."""
+        if self.action_std_final is None:
+            return None
+        start = 0.0 if self.init_log_std is None else self.init_log_std
+        done = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
+        return math.exp(start + (math.log(self.action_std_final) - start) * done)
 
     def progress(self, env_steps: int, elapsed_s: float) -> float:
         """The share of the run done: of --total-steps, or of --time-budget when further on."""

@@ -190,6 +190,13 @@ def with_learning_rate(runner: "Runner", lr: float) -> "Runner":
     return runner._replace(opt_state=_with_lr(runner.opt_state, new))
 
 
+def with_action_std_cap(runner: "Runner", cap: float) -> "Runner":
+    """``runner`` with the actor's log std lowered to at most ``log(cap)`` (``--action-std-final``)."""
+    params = dict(runner.params)
+    params["log_std"] = jnp.minimum(params["log_std"], jnp.asarray(math.log(cap), params["log_std"].dtype))
+    return runner._replace(params=params)
+
+
 def _with_lr(opt_state, lr):
     inner = opt_state[1]
     return (opt_state[0], inner._replace(hyperparams=dict(inner.hyperparams, learning_rate=lr)))

@@ -124,6 +124,8 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
         parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
     if opts.dr_curriculum is not None and opts.learner != "jax":
         parser.error("--dr-curriculum moves the JAX learner's DR ranges during the run; it needs --learner jax")
+    if opts.action_std_final is not None and opts.learner != "jax":
+        parser.error("--action-std-final anneals the JAX learner's action noise; it needs --learner jax")
     if opts.privileged_critic:
         if opts.learner != "jax":
             parser.error("--privileged-critic is an option of the JAX learner; it needs --learner jax")

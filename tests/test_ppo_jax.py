@@ -19,7 +19,7 @@ import pytest
 
 from quad_envs.agents import jax_learner
 from quad_envs.agents.options import preset_options
-from quad_envs.agents.ppo_jax import apply, check_settings, clipped_surrogate, gae, log_prob
+from quad_envs.agents.ppo_jax import apply, check_settings, clipped_surrogate, gae, log_prob, with_action_std_cap
 from quad_envs.benchmark.policy_file import load_policy
 
 SMALL_OPTIONS = dict(num_envs=32, n_steps=8, mini_batches=4, n_epochs=2, net_arch=(32, 32), trajectories="line_x",
@@ -269,6 +269,29 @@ def test_the_linear_schedule_anneals_the_learning_rate_to_zero_over_the_run(tmp_
 
     rows = list(csv.DictReader(open(tmp_path / "run" / "progress.csv")))
     np.testing.assert_allclose([float(r["learning_rate"]) for r in rows], [1e-3, 7.5e-4, 5e-4, 2.5e-4], rtol=1e-5)
+
+
+def test_the_action_noise_anneal_caps_the_std_log_linearly_and_keeps_a_lower_learned_one(tmp_path):
+    opts = small(action_std_final=0.01, init_log_std=0.0, total_steps=4 * STEPS_PER_UPDATE, log_every=1)
+    assert small().action_std_cap_at(0, 0.0) is None
+    assert opts.action_std_cap_at(0, 0.0) == pytest.approx(1.0)
+    assert opts.action_std_cap_at(2 * STEPS_PER_UPDATE, 0.0) == pytest.approx(0.1)  # log-linear: halfway, 10^-1
+    assert opts.action_std_cap_at(8 * STEPS_PER_UPDATE, 0.0) == pytest.approx(0.01)
+    tail = dataclasses.replace(opts, lr_schedule="linear", lr_decay_start=0.5)  # held until the decay starts
+    assert tail.action_std_cap_at(2 * STEPS_PER_UPDATE, 0.0) == pytest.approx(1.0)
+    assert tail.action_std_cap_at(3 * STEPS_PER_UPDATE, 0.0) == pytest.approx(0.1)
+    ppo, _ = jax_learner.make_learner(opts, devices=1)
+    runner = ppo.init(jax.random.PRNGKey(0))
+    runner = runner._replace(params={**runner.params, "log_std": jnp.log(jnp.asarray([0.05, 0.5, 1.0, 2.0]))})
+    capped = with_action_std_cap(runner, 0.2)
+    np.testing.assert_allclose(np.exp(np.asarray(capped.params["log_std"])), [0.05, 0.2, 0.2, 0.2], rtol=1e-6)
+    jax_learner.train(opts, tmp_path / "run")
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "run" / "progress.csv")))
+    # the std each update ended with: the cap of its rollout (1, 10^-0.5, 10^-1, 10^-1.5), moved by the
+    # update's few Adam steps on the log std (lr 3e-4) at most
+    np.testing.assert_allclose([float(r["std"]) for r in rows], 10.0 ** (-np.arange(4) / 2), rtol=0.01)
 
 
 def test_the_dr_curriculum_moves_the_ranges_over_its_span_and_logs_the_level(tmp_path):
