@@ -391,7 +391,8 @@ def test_given_reward_weights_of_the_same_name_weight_the_timed_terms():
     env.reset(seed=0)
     _, reward, *_, info = env.step(CTBRController.from_model().hover_action())
     terms = {k[len("reward_"):]: v for k, v in info.items() if k.startswith("reward_")}
-    assert set(terms) == {"proximity", "on_schedule", "schedule_error", "crash"} and terms["schedule_error"] == 0.0
+    assert set(terms) == {"proximity", "on_schedule", "schedule_error", "yaw", "crash"}
+    assert terms["schedule_error"] == 0.0 and terms["yaw"] == 0.0
     assert terms["proximity"] == 0.0 and terms["crash"] == 0.0 and terms["on_schedule"] > 0.5
     for _ in range(400):  # hovering, the drone falls behind the schedule and leaves the corridor
         _, reward, term, _, info = env.step(CTBRController.from_model().hover_action())
@@ -447,18 +448,23 @@ def test_the_previous_action_entry_is_the_clean_action_of_the_last_step(mode):
 
 
 def test_timed_keys_weight_the_timed_terms_alone_and_the_reward_is_their_sum():
-    scales = {"proximity": 0.0, "timed.proximity": 0.5, "timed.schedule_error": -10.0, "timed.on_schedule": 2.0}
+    scales = {"proximity": 0.0, "timed.proximity": 0.5, "timed.schedule_error": -10.0, "timed.on_schedule": 2.0,
+              "timed.yaw": -0.5}
     env = QuadTrackEnv(trajectory="circle", reference_mode="timed", reward_variant="shaped", reward_scales=scales)
     env.reset(seed=0)
     hover = CTBRController.from_model().hover_action()
-    for _ in range(60):  # hovering, the drone falls behind the moving point
-        _, reward, *_, info = env.step(hover)
+    spin = hover.copy()
+    spin[2] = 0.2  # a yaw rate: the yaw term grows with the heading turned
+    for _ in range(60):  # the drone falls behind the moving point
+        _, reward, *_, info = env.step(spin)
     terms = {k[len("reward_"):]: v for k, v in info.items() if k.startswith("reward_")}
     err = info["tracking_error"]
     assert err > 0.1
     assert terms["schedule_error"] == pytest.approx(-10.0 * err)
     assert terms["on_schedule"] == pytest.approx(2.0 / (1.0 + (err / env.config.task.capture_radius) ** 2))
     assert 0.0 < terms["proximity"] <= 0.5 * 3  # timed.proximity beats the shared proximity=0
+    qz = env.state().quat[3]
+    assert abs(qz) > 0.05 and terms["yaw"] == pytest.approx(-0.5 * 4.0 * qz * qz, rel=1e-5)
     assert reward == pytest.approx(sum(terms.values()), abs=1e-6)
     waypoints = QuadTrackEnv(trajectory="circle", reward_variant="shaped", reward_scales=scales)
     waypoints.reset(seed=0)

@@ -11,8 +11,9 @@ drone is farther than ``corridor_radius`` from the scheduled point or below the 
 
 The report's reward has no timed form; the timed mode uses its own terms (``TIMED_SCALES``):
 ``proximity`` = sum_i 1 / (1 + d_i^2) over the observed schedule points, ``on_schedule`` =
-1 / (1 + (e / capture_radius)^2) and ``schedule_error`` = e (m), with e the tracking error, and
-``crash`` = 1 on failure, weighted 1, 1, 0 and -10. Weights given in ``RewardConfig.scales`` for
+1 / (1 + (e / capture_radius)^2) and ``schedule_error`` = e (m), with e the tracking error,
+``yaw`` = 4 q_z^2 (about the yaw angle^2 near level, as the waypoint mode's) and ``crash`` = 1 on
+failure, weighted 1, 1, 0, 0 and -10. Weights given in ``RewardConfig.scales`` for
 terms of the same name (``proximity``, ``crash``) replace these, and ``timed.TERM`` keys weight
 any of them in the timed mode alone (:func:`timed_scales`).
 
@@ -99,7 +100,8 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     accel = float(t.reference_accel)
     weights = timed_scales(config)
     integrate = error_integral_step(config, ctrl_dt)
-    w_prox, w_sched, w_err, w_crash = (weights[k] for k in ("proximity", "on_schedule", "schedule_error", "crash"))
+    w_prox, w_sched, w_err, w_yaw, w_crash = (weights[k] for k in ("proximity", "on_schedule", "schedule_error", "yaw",
+                                                                     "crash"))
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None,
                   action=None) -> StepResult:
@@ -123,10 +125,12 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         out = err > corridor_radius
         failed = out | below_floor | xp.logical_not(finite)
         e = err / capture_radius
+        qz = state.quat[3]
         terms = {
             "proximity": w_prox * proximity,
             "on_schedule": w_sched / (1.0 + e * e),
             "schedule_error": w_err * err,
+            "yaw": w_yaw * 4.0 * qz * qz,
             "crash": w_crash * xp.where(failed, 1.0, 0.0),
         }
         vx, vy, vz = state.vel
