@@ -385,18 +385,18 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
         while int(runner.update) < n_updates:
             first = split["compile_s"] == 0.0
             t0 = time.perf_counter()
+            done = int(runner.update) * steps_per_update  # env steps before this iteration
             if s.dr_curriculum is not None:  # the envs that reset during this rollout draw from these ranges
-                dr_level = s.dr_level_at(int(runner.update) * steps_per_update, t0 - t_start)
+                dr_level = s.dr_level_at(done, t0 - t_start)
                 runner = set_dr_level(runner, jnp.float32(dr_level))
-            std_cap = s.action_std_cap_at(int(runner.update) * steps_per_update, t0 - t_start)
+            std_cap = s.action_std_cap_at(done, t0 - t_start)
             if std_cap is not None:  # the rollout and the update both act with the capped std
                 runner = with_action_std_cap(runner, std_cap)
             runner, traj, last_value, roll = rollout(runner)
             jax.block_until_ready(last_value)
             t1 = time.perf_counter()
             if s.lr_schedule == "linear":
-                runner = with_learning_rate(runner, s.learning_rate_at(int(runner.update) * steps_per_update,
-                                                                       t1 - t_start))
+                runner = with_learning_rate(runner, s.learning_rate_at(done, t1 - t_start))
             runner, upd = update(runner, traj, last_value)
             jax.block_until_ready(runner.params)
             t2 = time.perf_counter()
@@ -405,9 +405,9 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
             else:
                 split["rollout_s"] += t1 - t0
                 split["update_s"] += t2 - t1
-            pending.append((int(runner.update) * steps_per_update,
-                            {**roll, **upd, **({} if dr_level is None else {"dr_level": dr_level})}))
             u = int(runner.update)
+            pending.append((u * steps_per_update,
+                            {**roll, **upd, **({} if dr_level is None else {"dr_level": dr_level})}))
             if len(pending) >= log_every or u >= n_updates:
                 flush_log()
             report.update(u * steps_per_update, latest.get("episode_return"), latest.get("tracking_error"))
