@@ -355,13 +355,15 @@ PRESETS: dict[str, dict[str, Any]] = {
     "reference": {},  # the defaults above are report Table I
     "reference_script": {"gamma": 0.975, "learning_rate": 1e-3, "lr_schedule": "kl_adaptive", "ent_coef": 0.05},
     # QuadTrack's from-scratch recipe (docs/training.md, "The recipe"): the JAX learner, the shaped reward
-    # without its hover-paying proximity term, the previous target, the error integral and the previous
-    # action observed, episodes ending on completion, half the resets on procedural paths, the training DR
-    # ranges with the eval wind, waypoints counted as reached at 3.5 cm, the rate annealed over the last 40%.
+    # without its hover-paying proximity term and with half the progress again paid near the path, the
+    # previous target, the error integral and the previous action observed, episodes ending on completion,
+    # half the resets on procedural paths, the training DR ranges with the eval wind, waypoints counted as
+    # reached at 3.5 cm, the rate annealed over the last 40%.
     "recipe": {"learner": "jax", "physics": "rigid_body", "num_envs": 1024, "reward_variant": "shaped",
                "trajectories": "train+procedural", "domain_randomization": "train,wind_force=0:0.06",
                "capture_radius": 0.035,
-               "reward_scales": (("proximity", 0.0), ("cross_track", -10.0), ("crash", -50.0), ("yaw", -0.5)),
+               "reward_scales": (("proximity", 0.0), ("cross_track", -10.0), ("crash", -50.0), ("yaw", -0.5),
+                                 ("path_progress", 25.0)),
                "observe_previous_target": True, "observe_error_integral": True, "observe_previous_action": True,
                "end_on_completion": True, "reset_noise": 0.02, "random_start": 0.3, "stall_steps": 200,
                "init_log_std": -0.7, "learning_rate": 1e-3, "lr_schedule": "linear", "lr_decay_start": 0.6,

@@ -11,7 +11,7 @@ import pytest
 from quad_envs.bench import TABLE_II, evaluate
 
 GUARDED = {
-    "pretrained": ("line_x", "sin", "spiral_v"),  # 1.22, 0.79, 0.61 cm at 1.39, 1.16, 1.22 m/s
+    "pretrained": ("line_x", "sin", "spiral_v"),  # 0.91, 1.00, 0.69 cm at 1.51, 1.31, 1.32 m/s
     "bc_clone": ("line_x", "circle", "ouroboros_z", "spiral_v"),  # 0.43, 0.55, 0.79, 0.24 cm
 }
 
@@ -32,21 +32,21 @@ def test_shipped_policy_completes_under_table_ii_at_1_m_s(shipped):
 
 
 def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
-    held, = evaluate("pretrained", trajectories=["circle_tilted"], episodes=1, seed=0)  # measured 0.97 cm, 1.13 m/s
+    held, = evaluate("pretrained", trajectories=["circle_tilted"], episodes=1, seed=0)  # measured 1.31 cm, 1.14 m/s
     assert "held_out" in held.tags and held.completed and held.mean_cm < 3.5
-    # One draw of the DR eval ranges (episode seed 3: measured completed, 1.03 cm; of seeds 1-5, 2-5 complete).
+    # One draw of the DR eval ranges (episode seed 3: measured completed, 1.23 cm; of seeds 1-5, 2-5 complete).
     dr, = evaluate("pretrained", trajectories=["line_x"], episodes=1, seed=3, env_kwargs={"domain_randomization": "eval"})
     assert dr.completed and dr.crash_rate == 0
 
 
 def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     """``pretrained_timed`` (PPO from scratch on the timed reference only, agents/pretrained/timed.npz:
-    run T8, 2026-12-18) measured at 2 m/s: line_x 4.73 cm, circle 3.14 cm from the moving target,
-    both completed (T3, shipped until then: 3.7 and 3.4 cm; the policy before the schedule_error
-    term: 4.95 and 10.05 cm)."""
+    run TY seed 2, 2026-12-18) measured at 2 m/s: line_x 4.18 cm, circle 2.54 cm from the moving
+    target, both completed (T8, shipped until then: 4.73 and 3.14 cm; the policy before the
+    schedule_error term: 4.95 and 10.05 cm)."""
     results = evaluate("pretrained_timed", trajectories=["line_x", "circle"], episodes=1, seed=0,
                        env_kwargs={"reference_mode": "timed", "reference_speed": 2.0})
-    bound = {"line_x": 5.5, "circle": 4.0}
+    bound = {"line_x": 5.0, "circle": 3.2}
     for r in results:
         row = r.to_row()
         assert row["completed"] and row["crash_rate"] == 0, f"pretrained_timed on {r.name}: not completed"
