@@ -14,7 +14,7 @@ The report's reward has no timed form; the timed mode uses its own terms (``TIME
 1 / (1 + (e / capture_radius)^2) and ``schedule_error`` = e (m), with e the tracking error,
 ``yaw`` = 4 q_z^2 (about the yaw angle^2 near level, as the waypoint mode's) and ``crash`` = 1 on
 failure, weighted 1, 1, 0, 0 and -10. Weights given in ``RewardConfig.scales`` for
-terms of the same name (``proximity``, ``crash``) replace these, and ``timed.TERM`` keys weight
+terms of the same name (``proximity``, ``yaw``, ``crash``) replace these, and ``timed.TERM`` keys weight
 any of them in the timed mode alone (:func:`timed_scales`).
 
 Written on components as the waypoint mode (:mod:`quad_envs.task.xp`): the CPU env runs it on
@@ -38,7 +38,7 @@ SCHEDULE_DT = 0.1
 
 def timed_scales(config) -> dict[str, float]:
     """The timed mode's weights: ``TIMED_SCALES``, then the shared names ``config.reward.scales``
-    gives (``proximity``, ``crash``), then its ``timed.TERM`` keys."""
+    gives (``proximity``, ``yaw``, ``crash``), then its ``timed.TERM`` keys."""
     given = config.reward.scales or {}
     return {k: float(given.get(TIMED_PREFIX + k, given.get(k, v))) for k, v in TIMED_SCALES.items()}
 
