@@ -73,6 +73,11 @@ def body_z_up(quat):
     return 1 - 2 * (quat[1] * quat[1] + quat[2] * quat[2])
 
 
+def yaw_squared(quat):
+    """4 q_z^2: about the yaw angle^2 (rad^2) near level (the reward terms' ``yaw``)."""
+    return 4.0 * quat[3] * quat[3]
+
+
 def rate_control(rate_des, ang_vel, inertia, kp, gyro_coeff):
     """Proportional + feedback-linearising rate loop: tau = J Kp (w_des - w) + w x (J w).
 

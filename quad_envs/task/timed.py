@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from quad_envs.task.config import TIMED_PREFIX, TIMED_SCALES, speed_range
+from quad_envs.task.control import yaw_squared
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import ObsLayout
 from quad_envs.task.step_records import StepResult, TaskState, error_integral_step, finish_step, state_components
@@ -125,12 +126,11 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         out = err > corridor_radius
         failed = out | below_floor | xp.logical_not(finite)
         e = err / capture_radius
-        qz = state.quat[3]
         terms = {
             "proximity": w_prox * proximity,
             "on_schedule": w_sched / (1.0 + e * e),
             "schedule_error": w_err * err,
-            "yaw": w_yaw * 4.0 * qz * qz,
+            "yaw": w_yaw * yaw_squared(state.quat),
             "crash": w_crash * xp.where(failed, 1.0, 0.0),
         }
         vx, vy, vz = state.vel

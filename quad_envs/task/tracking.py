@@ -15,7 +15,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from quad_envs.task.config import REWARD_SCALES, EnvConfig
-from quad_envs.task.control import body_z_up
+from quad_envs.task.control import body_z_up, yaw_squared
 from quad_envs.task.model import QuadState
 from quad_envs.task.observation import OBS_BOUND, ObsLayout  # noqa: F401 (OBS_BOUND re-exported)
 from quad_envs.task.step_records import StepResult, TaskState, error_integral_step, finish_step, state_components
@@ -279,7 +279,6 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
             progress = xp.clip(xp.sqrt(ox * ox + oy * oy + oz * oz) - i.d[0], -0.2, 0.2)
             e = i.err / PATH_WIDTH
             on_path = 1.0 / (1.0 + e * e)
-            qz = i.state.quat[3]
             return {
                 "proximity": _proximity(i.d),
                 "access": xp.where(i.d[0] < radius, 1.0, 0.0),
@@ -287,7 +286,7 @@ def _make_reward_terms(config: EnvConfig) -> Callable:
                 "path_progress": xp.where(progress > 0, progress * on_path, progress),
                 "cross_track": i.err,
                 "rate_penalty": wx * wx + wy * wy + wz * wz,
-                "yaw": 4.0 * qz * qz,  # ~ yaw angle^2 (rad^2) near level
+                "yaw": yaw_squared(i.state.quat),
                 "crash": xp.where(i.failed, 1.0, 0.0),
             }
 
