@@ -239,6 +239,12 @@ class TrainOptions:
     """anneal the action noise: from --lr-decay-start's share of the run, cap the std of the Gaussian actions
     at a value falling log-linearly from the initial std (--init-log-std) to STD at the end (by steps or by the
     time budget, as the LR); a learned std below the cap is kept"""
+    smooth_temporal: float = _opt(0.0, "JAX learner", type=nonneg_float, metavar="W")
+    """CAPS temporal smoothness (Mysore et al. 2021): W x |mean(s_t+1) - mean(s_t)|^2 of the actor's mean actions
+    over consecutive steps of an episode, added to the PPO loss; against a chattering policy"""
+    smooth_spatial: float = _opt(0.0, "JAX learner", type=nonneg_float, metavar="W")
+    """CAPS spatial smoothness: W x |mean(s + noise) - mean(s)|^2, the noise normal with std 0.05 in
+    normalised observation units (ppo_jax.SMOOTH_SPATIAL_STD), added to the PPO loss"""
     value_norm: bool = _opt(False, "JAX learner", flag="bool")
     """running standardiser for value targets (skrl's value preprocessor)"""
     devices: int | None = _opt(None, "JAX learner", type=positive_int, metavar="N", default_text="all local devices")

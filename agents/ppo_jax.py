@@ -34,6 +34,7 @@ from quad_envs.benchmark.policy_file import OBS_EPSILON, MLPPolicy
 ACTIVATIONS = {name: jax_activation(name) for name in JAX_ACTIVATIONS}  # keyed by the policy file's names
 NORM_EPS = OBS_EPSILON
 KL_FACTOR, LR_FACTOR, MIN_LR, MAX_LR = 2.0, 1.5, 1e-6, 1e-2  # skrl's KLAdaptiveLR
+SMOOTH_SPATIAL_STD = 0.05  # --smooth-spatial: the perturbation's std, in normalised observation units
 
 
 def check_settings(s: TrainOptions) -> None:
@@ -123,9 +124,33 @@ def apply(params: dict, obs, s: TrainOptions, privileged=None):
     else:
         critic_in = obs if privileged is None else jnp.concatenate([obs, privileged], axis=-1)
         h_pi, h_vf = _forward(params["pi"], obs, act), _forward(params["vf"], critic_in, act)
-    mean = h_pi @ params["pi_head"]["w"] + params["pi_head"]["b"]
+    mean = _pi_head(params, h_pi)
     value = (h_vf @ params["vf_head"]["w"] + params["vf_head"]["b"])[..., 0]
     return mean, value
+
+
+def _pi_head(params, h):
+    return h @ params["pi_head"]["w"] + params["pi_head"]["b"]
+
+
+def actor_mean(params: dict, obs, s: TrainOptions):
+    """The actor's mean action for normalised observations (the critic is not evaluated)."""
+    return _pi_head(params, _forward(params["trunk"] if s.shared_trunk else params["pi"], obs, ACTIVATIONS[s.activation]))
+
+
+def smoothness_terms(params: dict, obs, mean, next_obs, continues, key, s: TrainOptions) -> dict:
+    """CAPS (Mysore et al., ICRA 2021) on the actor's mean actions ``mean`` at ``obs``: temporal,
+    |mean(next_obs) - mean|^2 averaged over the samples whose episode ``continues`` to next_obs;
+    spatial, |mean(obs + noise) - mean|^2 with noise of std SMOOTH_SPATIAL_STD. Only the terms
+    whose weight is on."""
+    out = {}
+    if s.smooth_temporal:
+        gap = ((actor_mean(params, next_obs, s) - mean) ** 2).sum(-1)
+        out["smooth_temporal"] = (gap * continues).sum() / jnp.maximum(continues.sum(), 1.0)
+    if s.smooth_spatial:
+        noisy = obs + SMOOTH_SPATIAL_STD * jax.random.normal(key, obs.shape)
+        out["smooth_spatial"] = ((actor_mean(params, noisy, s) - mean) ** 2).sum(-1).mean()
+    return out
 
 
 def log_prob(mean, log_std, action):
@@ -172,6 +197,7 @@ class Transition(NamedTuple):
     reward: jax.Array  # scaled, with the truncation bootstrap added
     done: jax.Array
     privileged: jax.Array | None = None  # what the critic sees beyond obs (--privileged-critic)
+    next_obs: jax.Array | None = None  # the observation after the step, normalised (--smooth-temporal)
 
 
 def make_optimizer(s: TrainOptions):
@@ -297,7 +323,9 @@ class PPO:
                     **{f"reward_{k}": v for k, v in env.terms.items()},
                     "random_start": started_at_random,
                     **{k: env.metrics[k] for k in ("tracking_error", "speed", "completed")}}
-            t = Transition(obs_n, action, logp, self._value(r.value_stats, v_raw), reward, done, priv)
+            next_n = obs_stats.normalize(env.obs, s.clip_obs) if s.norm_obs else env.obs
+            t = Transition(obs_n, action, logp, self._value(r.value_stats, v_raw), reward, done, priv,
+                           next_n if s.smooth_temporal else None)
             r = r._replace(obs_stats=obs_stats, ret_stats=ret_stats, discounted_return=jnp.where(done, 0.0, ret),
                            batch=batch, key=key)
             return r, (t, info)
@@ -319,12 +347,12 @@ class PPO:
         # (T, N, ...) -> (N * T, ...), env-major so each device keeps its envs' samples
         flat = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1).reshape((-1,) + x.shape[2:]),
                             (traj.obs, traj.action, traj.log_prob, to_critic(traj.value), adv, to_critic(returns),
-                             traj.privileged))
+                             traj.privileged, traj.next_obs, 1.0 - traj.done.astype(jnp.float32)))
         n_batch = s.num_envs * s.n_steps
         mb = n_batch // s.mini_batches
 
-        def loss_fn(params, data):
-            obs, action, old_logp, old_v, a, ret, priv = data
+        def loss_fn(params, data, key):
+            obs, action, old_logp, old_v, a, ret, priv, next_obs, continues = data
             mean, v = apply(params, obs, s, priv)
             logp = log_prob(mean, params["log_std"], action)
             a = (a - a.mean()) / (a.std() + 1e-8)
@@ -335,17 +363,20 @@ class PPO:
                 v = old_v + jnp.clip(v - old_v, -s.clip_range_vf, s.clip_range_vf)
             vf = ((ret - v) ** 2).mean()
             ent = entropy(params["log_std"])
-            loss = pg + s.vf_coef * vf - s.ent_coef * ent
+            smooth = smoothness_terms(params, obs, mean, next_obs, continues, key, s)
+            loss = pg + s.vf_coef * vf - s.ent_coef * ent + sum(getattr(s, k) * v for k, v in smooth.items())
             kl = ((ratio - 1) - log_ratio).mean()
             clip_frac = (jnp.abs(ratio - 1) > s.clip_range).mean()
-            return loss, {"policy_loss": pg, "value_loss": vf, "entropy": ent, "approx_kl": kl, "clip_fraction": clip_frac}
+            return loss, {"policy_loss": pg, "value_loss": vf, "entropy": ent, "approx_kl": kl, "clip_fraction": clip_frac,
+                          **smooth}
 
         grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
-        def minibatch_step(carry, idx):
+        def minibatch_step(carry, xs):
             params, opt_state, stopped = carry
+            idx, key = xs
             data = jax.tree.map(lambda x: x[idx], flat)
-            (loss, aux), grads = grad_fn(params, data)
+            (loss, aux), grads = grad_fn(params, data, key)
             if s.critic_warmup_steps:  # the actor holds still while the critic fits (zero gradients leave Adam's step 0)
                 frozen = runner.update * n_batch < s.critic_warmup_steps
                 grads = {k: jax.tree.map(lambda g: jnp.where(frozen, 0.0, g), v) if k in ACTOR_PARAMS else v
@@ -361,7 +392,9 @@ class PPO:
         def epoch(carry, key):
             params, opt_state, stopped = carry
             perm = jax.random.permutation(key, n_batch).reshape(s.mini_batches, mb)
-            (params, opt_state, stopped), aux = jax.lax.scan(minibatch_step, (params, opt_state, stopped), perm)
+            noise_keys = jax.random.split(jax.random.fold_in(key, 1), s.mini_batches)  # --smooth-spatial's
+            (params, opt_state, stopped), aux = jax.lax.scan(minibatch_step, (params, opt_state, stopped),
+                                                             (perm, noise_keys))
             if s.lr_schedule == "kl_adaptive":  # skrl: after every epoch, from its mean KL
                 kl, lr = aux["approx_kl"].mean(), _lr(opt_state)
                 lr = jnp.where(kl > KL_FACTOR * s.kl_threshold, jnp.maximum(lr / LR_FACTOR, MIN_LR),

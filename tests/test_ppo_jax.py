@@ -350,3 +350,46 @@ def test_the_privileged_critic_sees_the_dr_draw_and_the_ended_episodes_draw_for_
     jax_learner.train(opts, tmp_path / "run")
     policy = load_policy(tmp_path / "run" / "policy.npz")
     assert policy.weights[0].shape[1] == n_obs
+
+
+def test_the_caps_terms_are_the_mean_action_gaps_of_continuing_steps_and_of_perturbed_observations():
+    from quad_envs.agents.ppo_jax import SMOOTH_SPATIAL_STD, actor_mean, init_params, smoothness_terms
+
+    s = small(smooth_temporal=0.3, smooth_spatial=0.2)
+    params = init_params(jax.random.PRNGKey(1), 6, 4, s)
+    params["pi_head"] = dict(params["pi_head"], w=params["pi_head"]["w"] * 100.0)  # actions that differ
+    obs = jax.random.normal(jax.random.PRNGKey(2), (5, 6))
+    next_obs = obs.at[:4].add(0.1).at[4].set(50.0)  # sample 4's episode ended: its next obs is another's start
+    continues = jnp.array([1.0, 1.0, 1.0, 1.0, 0.0])
+    mean, _ = apply(params, obs, s)
+    np.testing.assert_allclose(actor_mean(params, obs, s), mean, rtol=1e-6)
+    key = jax.random.PRNGKey(3)
+    terms = smoothness_terms(params, obs, mean, next_obs, continues, key, s)
+    gap = np.sum((np.asarray(actor_mean(params, next_obs, s)) - np.asarray(mean)) ** 2, axis=-1)
+    assert float(terms["smooth_temporal"]) == pytest.approx(gap[:4].mean(), rel=1e-5)  # the ended sample left out
+    assert gap[4] > 10 * gap[:4].max()
+    noisy = obs + SMOOTH_SPATIAL_STD * jax.random.normal(key, obs.shape)
+    spatial = np.sum((np.asarray(actor_mean(params, noisy, s)) - np.asarray(mean)) ** 2, axis=-1).mean()
+    assert float(terms["smooth_spatial"]) == pytest.approx(spatial, rel=1e-5) and spatial > 0
+    assert smoothness_terms(params, obs, mean, next_obs, continues, key, small()) == {}  # off: no term
+
+
+def test_the_temporal_smoothness_term_makes_the_actor_smoother_than_the_same_run_without_it():
+    from quad_envs.agents.ppo_jax import actor_mean
+
+    def gap_after_updates(weight):
+        ppo, _ = jax_learner.make_learner(small(smooth_temporal=weight, learning_rate=3e-3, n_epochs=4), devices=1)
+        rollout, update = jax.jit(ppo.rollout), jax.jit(ppo.update)
+        runner = ppo.init(jax.random.PRNGKey(0))
+        for _ in range(4):
+            runner, traj, last_value, _ = rollout(runner)
+            runner, metrics = update(runner, traj, last_value)
+        runner, traj, _, _ = rollout(runner)
+        m = actor_mean(runner.params, traj.obs, ppo.s)  # (T, N, 4): consecutive steps of each env
+        keep = ~np.asarray(traj.done[:-1])
+        return float(np.sum(np.diff(np.asarray(m), axis=0) ** 2, axis=-1)[keep].mean()), metrics
+
+    plain, metrics_plain = gap_after_updates(0.0)
+    smooth, metrics = gap_after_updates(100.0)
+    assert "smooth_temporal" in metrics and "smooth_temporal" not in metrics_plain
+    assert smooth < 0.5 * plain, (smooth, plain)

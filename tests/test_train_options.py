@@ -136,6 +136,9 @@ def test_an_old_run_json_options_dict_is_read():
     (["--privileged-critic", "--shared-trunk"], "it cannot share a trunk (--shared-trunk)"),
     (["--action-std-final", "0.05", "--preset", "reference"], "--action-std-final anneals the JAX learner's action noise"),
     (["--action-std-final", "0"], "--action-std-final: must be a positive finite number, got 0"),
+    (["--smooth-temporal", "0.1", "--preset", "reference"], "--smooth-temporal and --smooth-spatial are terms of the "
+     "JAX learner's loss"),
+    (["--smooth-spatial", "-1"], "--smooth-spatial: must be a finite number >= 0, got -1"),
     (["--preset", "reference", "--mini-batches", "100000", "--num-envs", "1", "--n-steps", "16", "--backend", "cpu"], "is smaller than"),
     # issue 23 row 8: refused by the env's or the JAX learner's checks, now before anything is written
     (["--reward-scales", "bogus=1"], "unknown reward terms ['bogus']"),
