@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -97,3 +98,29 @@ def test_dr_factors_isolates_each_eval_factor_and_its_none_row_is_the_nominal_be
     assert rows["none"]["mean_cm_completed"] == pytest.approx(nominal["mean_cm"])
     with pytest.raises(SystemExit):
         factors.main(["--groups", "gusts"])
+
+
+def test_dr_draw_ablation_flies_the_benchmark_episodes_draw_with_one_factor_back_at_nominal(tmp_path, capsys):
+    ablation = _script("dr_draw_ablation")
+    from quad_envs.runtimes.cpu_env import QuadTrackEnv
+    from quad_envs.task.randomization import DRParams
+
+    for change in ablation.NOMINAL.values():
+        assert set(change) <= set(DRParams._fields)
+    out = tmp_path / "a.json"
+    assert ablation.main(["--policy", "baseline", "--episode", "1", "--trajectories", "line_x", "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    _, info = QuadTrackEnv(trajectory="line_x", domain_randomization="eval").reset(seed=1, options={"trajectory": "line_x"})
+    assert record["draw"]["mass_scale"] == pytest.approx(info["dr_mass_scale"], abs=1e-4)
+    assert record["draw"]["wind"] == pytest.approx(info["dr_wind"], abs=1e-4)
+    rows = record["rows"]["line_x"]
+    assert set(rows) == {"as drawn", *ablation.NOMINAL}
+    assert all(r["outcome"] in "CXT" and r["steps"] > 0 for r in rows.values())
+    env = QuadTrackEnv(trajectory="line_x", domain_randomization="eval")
+    drawn = DRParams(*(np.asarray(info[f"dr_{f}"]) for f in DRParams._fields))
+    from quad_envs.benchmark.policies import load_policy_spec
+
+    policy, _ = load_policy_spec("baseline", None, False)
+    assert ablation.fly(env, policy, "line_x", 1, drawn) == rows["as drawn"]  # deterministic, the draw passed in
+    assert ablation.main(["--policy", "baseline", "--trajectories", "nope"]) == 2
+    assert "nope" in capsys.readouterr().err
