@@ -246,6 +246,10 @@ class PPO:
             return v_raw
         return v_raw * jnp.sqrt(runner_value_stats.var + NORM_EPS) + runner_value_stats.mean
 
+    def _normalized(self, obs_stats: RunningStats, obs):
+        """``obs`` as the networks see it: normalised by ``obs_stats`` with --norm-obs, else as is."""
+        return obs_stats.normalize(obs, self.s.clip_obs) if self.s.norm_obs else obs
+
     def _shard(self, tree):
         """Shard leaves whose first axis is the env batch over the mesh; replicate the rest."""
         if self.mesh is None:
@@ -299,7 +303,7 @@ class PPO:
             r = carry
             obs = r.batch.env.obs
             obs_stats = r.obs_stats.update(obs) if s.norm_obs else r.obs_stats
-            obs_n = obs_stats.normalize(obs, s.clip_obs) if s.norm_obs else obs
+            obs_n = self._normalized(obs_stats, obs)
             key, k_act = jax.random.split(r.key)
             priv = r.batch.privileged  # None unless --privileged-critic
             mean, v_raw = apply(r.params, obs_n, s, priv)
@@ -315,7 +319,7 @@ class PPO:
             if s.norm_reward:
                 reward = jnp.clip(reward / jnp.sqrt(ret_stats.var + NORM_EPS), -s.clip_obs, s.clip_obs)
             # time-limit bootstrap: a truncation (not a termination) continues in value
-            term_n = obs_stats.normalize(batch.terminal_obs, s.clip_obs) if s.norm_obs else batch.terminal_obs
+            term_n = self._normalized(obs_stats, batch.terminal_obs)
             v_term = self._value(r.value_stats, apply(r.params, term_n, s, batch.terminal_privileged)[1])
             reward = reward + s.gamma * jnp.where(env.truncated & ~env.terminated, v_term, 0.0)
             info = {"reward": env.reward, "done": done, "final_return": jnp.where(done, batch.final_return, 0.0),
@@ -323,16 +327,15 @@ class PPO:
                     **{f"reward_{k}": v for k, v in env.terms.items()},
                     "random_start": started_at_random,
                     **{k: env.metrics[k] for k in ("tracking_error", "speed", "completed")}}
-            next_n = obs_stats.normalize(env.obs, s.clip_obs) if s.norm_obs else env.obs
-            t = Transition(obs_n, action, logp, self._value(r.value_stats, v_raw), reward, done, priv,
-                           next_n if s.smooth_temporal else None)
+            next_n = self._normalized(obs_stats, env.obs) if s.smooth_temporal else None
+            t = Transition(obs_n, action, logp, self._value(r.value_stats, v_raw), reward, done, priv, next_n)
             r = r._replace(obs_stats=obs_stats, ret_stats=ret_stats, discounted_return=jnp.where(done, 0.0, ret),
                            batch=batch, key=key)
             return r, (t, info)
 
         runner, (traj, info) = jax.lax.scan(one_step, runner, None, length=s.n_steps)
         obs = runner.batch.env.obs
-        obs_n = runner.obs_stats.normalize(obs, s.clip_obs) if s.norm_obs else obs
+        obs_n = self._normalized(runner.obs_stats, obs)
         last_value = self._value(runner.value_stats, apply(runner.params, obs_n, s, runner.batch.privileged)[1])
         return runner, traj, last_value, rollout_metrics(info)
 
@@ -347,7 +350,8 @@ class PPO:
         # (T, N, ...) -> (N * T, ...), env-major so each device keeps its envs' samples
         flat = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1).reshape((-1,) + x.shape[2:]),
                             (traj.obs, traj.action, traj.log_prob, to_critic(traj.value), adv, to_critic(returns),
-                             traj.privileged, traj.next_obs, 1.0 - traj.done.astype(jnp.float32)))
+                             traj.privileged, traj.next_obs,
+                             1.0 - traj.done.astype(jnp.float32) if s.smooth_temporal else None))
         n_batch = s.num_envs * s.n_steps
         mb = n_batch // s.mini_batches
 

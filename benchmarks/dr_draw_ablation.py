@@ -33,8 +33,7 @@ NOMINAL = {"no action delay": {"action_delay": 0}, "1 step of delay": {"action_d
 
 
 def fly(env, policy, trajectory: str, seed: int, params: DRParams) -> dict:
-    obs = start_episode(env, policy, trajectory, seed)  # resets the policy; the env again, with the params:
-    obs, _ = env.reset(seed=seed, options={"trajectory": trajectory, "domain_params": params})
+    obs = start_episode(env, policy, trajectory, seed, domain_params=params)
     errors, last = [], None
     for last in episode_steps(env, policy, obs, trajectory):
         errors.append(last.info["tracking_error"])

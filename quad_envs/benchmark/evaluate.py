@@ -95,12 +95,14 @@ class EpisodeStep(NamedTuple):
         return self.completed or bool(self.terminated) or bool(self.truncated)
 
 
-def start_episode(env, policy, spec, seed: int):
-    """Reset ``policy`` (when it has ``reset()``) and ``env`` on trajectory ``spec``; the first observation."""
+def start_episode(env, policy, spec, seed: int, domain_params=None):
+    """Reset ``policy`` (when it has ``reset()``) and ``env`` on trajectory ``spec`` (with this DR draw
+    when ``domain_params`` is given, the env's reset option); the first observation."""
     reset = getattr(policy, "reset", None)
     if callable(reset):
         reset()
-    obs, _ = env.reset(seed=seed, options={"trajectory": spec})
+    options = {"trajectory": spec} if domain_params is None else {"trajectory": spec, "domain_params": domain_params}
+    obs, _ = env.reset(seed=seed, options=options)
     return obs
 
 
