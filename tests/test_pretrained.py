@@ -41,9 +41,9 @@ def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
 
 def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     """``pretrained_timed`` (PPO from scratch on the timed reference only, agents/pretrained/timed.npz:
-    run TY seed 2, 2026-12-18) measured at 2 m/s: line_x 4.18 cm, circle 2.54 cm from the moving
-    target, both completed (T8, shipped until then: 4.73 and 3.14 cm; the policy before the
-    schedule_error term: 4.95 and 10.05 cm)."""
+    run TY seed 2 resumed to 72.9 M steps, 2026-12-18) measured at 2 m/s: line_x 4.23 cm, circle
+    2.84 cm from the moving target, both completed (TY at 36.5 M: 4.18 and 2.54 cm; T8: 4.73 and
+    3.14 cm; the policy before the schedule_error term: 4.95 and 10.05 cm)."""
     results = evaluate("pretrained_timed", trajectories=["line_x", "circle"], episodes=1, seed=0,
                        env_kwargs={"reference_mode": "timed", "reference_speed": 2.0})
     bound = {"line_x": 5.0, "circle": 3.2}
