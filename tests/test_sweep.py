@@ -124,3 +124,22 @@ def test_dr_draw_ablation_flies_the_benchmark_episodes_draw_with_one_factor_back
     assert ablation.fly(env, policy, "line_x", 1, drawn) == rows["as drawn"]  # deterministic, the draw passed in
     assert ablation.main(["--policy", "baseline", "--trajectories", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_timed_error_split_finds_no_steady_error_for_the_feed_forward_controller(tmp_path, capsys):
+    """baseline_timed has the schedule's velocity as feed-forward: past the start transient its
+    error on line_x at 1 m/s is near zero (measured 0.05 cm, against 1.40 cm over the episode)."""
+    split = _script("timed_error_split")
+    out = tmp_path / "s.json"
+    assert split.main(["--policy", "baseline_timed", "--trajectories", "line_x", "--speeds", "1", "--json", str(out)]) == 0
+    row, = json.loads(out.read_text())["rows"]
+    assert row["completed"] and row["speed"] == 1.0
+    assert row["second_half_error_cm"] < 0.3 < 1.0 < row["error_cm"]
+    # the two parts of the error vector bound its length: |along| <= total and across <= total
+    assert abs(row["second_half_along_cm"]) <= row["second_half_error_cm"] + 1e-9
+    assert row["second_half_cross_cm"] <= row["second_half_error_cm"] + 1e-9
+    for bad in (["--speeds", "0"], ["--speeds", "fast"]):
+        with pytest.raises(SystemExit):
+            split.main(bad)
+    assert split.main(["--trajectories", "nope"]) == 2
+    assert "nope" in capsys.readouterr().err

@@ -1,0 +1,90 @@
+"""Where a policy's timed-reference error comes from: one episode per trajectory and speed on the
+CPU env, the error vector (scheduled point - position) split along the drone's velocity (+ =
+behind the target) and across it, over the whole episode and over its second half (past the
+start transient, while the target runs at full speed):
+
+    python benchmarks/timed_error_split.py --policy pretrained_timed --trajectories line_x,circle \\
+        --speeds 0.5,1,2 --json split.json
+
+The scheduled point comes from ``quad_envs.task.timed`` (the env's own functions); each step's
+computed distance is checked against the env's ``tracking_error``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from quad_envs.benchmark.evaluate import episode_steps, start_episode
+from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
+from quad_envs.runtimes.cpu_env import QuadTrackEnv
+from quad_envs.task import timed
+from quad_envs.task.config import make_config
+
+
+def scheduled_point(env, steps: int, speed: float) -> np.ndarray:
+    points = np.asarray(env.trajectory.points, dtype=np.float64)
+    arc = timed.schedule_arc(steps * env.ctrl_dt, speed, float(env.config.task.reference_accel), xp=np)
+    q, _ = timed.point_at(points, timed.path_table(points, xp=np), len(points), arc, xp=np)
+    return np.array(q, dtype=np.float64)
+
+
+def split(policy, env_kwargs: dict, trajectory: str, speed: float) -> dict:
+    env = QuadTrackEnv(trajectory=trajectory, **env_kwargs, reference_mode="timed", reference_speed=speed)
+    obs = start_episode(env, policy, trajectory, seed=0)
+    along, cross, total, last = [], [], [], None
+    for n, last in enumerate(episode_steps(env, policy, obs, trajectory), start=1):
+        state = env.state()
+        e = scheduled_point(env, n, speed) - np.asarray(state.pos, dtype=np.float64)
+        if abs(np.linalg.norm(e) - last.info["tracking_error"]) > 1e-6:
+            raise RuntimeError(f"scheduled point disagrees with the env's tracking error at step {n} on {trajectory}")
+        v = np.asarray(state.vel, dtype=np.float64)
+        a = float(e @ v) / max(float(np.linalg.norm(v)), 1e-9)
+        along.append(a)
+        cross.append(float(np.sqrt(max(float(e @ e) - a * a, 0.0))))
+        total.append(float(np.linalg.norm(e)))
+    h = len(total) // 2
+    cm = lambda xs: round(100.0 * float(np.mean(xs)), 3)  # noqa: E731
+    return {"trajectory": trajectory, "speed": speed, "steps": len(total), "completed": bool(last.completed),
+            "error_cm": cm(total), "second_half_error_cm": cm(total[h:]),
+            "second_half_along_cm": cm(along[h:]), "second_half_cross_cm": cm(cross[h:])}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--policy", default="pretrained_timed", help="a policy file or name (default pretrained_timed)")
+    p.add_argument("--trajectories", default="line_x,circle", help="comma-separated names (default line_x,circle)")
+    p.add_argument("--speeds", default="0.5,1,2", help="comma-separated m/s (default 0.5,1,2)")
+    p.add_argument("--json", type=Path, help="also write the rows here")
+    args = p.parse_args(argv)
+    try:
+        speeds = [float(s) for s in args.speeds.split(",")]
+    except ValueError:
+        p.error(f"--speeds wants comma-separated numbers, got {args.speeds!r}")
+    if not speeds or any(not np.isfinite(s) or s <= 0 for s in speeds):
+        p.error(f"--speeds must be positive, got {args.speeds!r}")
+    try:
+        policy, description = load_policy_spec(args.policy, make_config(reference_mode="timed"))
+        kwargs = policy_env_kwargs(policy)
+        rows = [split(policy, kwargs, t, s) for t in args.trajectories.split(",") for s in speeds]
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"timed_error_split: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{description}: timed error, second half of the episode (along: + = behind the target)")
+    for r in rows:
+        print(f"  {r['trajectory']:>14s} {r['speed']:4.1f} m/s: {r['error_cm']:6.2f} cm; second half "
+              f"{r['second_half_error_cm']:5.2f} cm = along {r['second_half_along_cm']:+5.2f}, across "
+              f"{r['second_half_cross_cm']:5.2f} ({'completed' if r['completed'] else 'not completed'})")
+    if args.json:
+        meta = {"policy": description, "cpu": platform.processor() or platform.machine(), "command": sys.argv}
+        args.json.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
