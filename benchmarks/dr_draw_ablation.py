@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import numpy as np
 
 from quad_envs.benchmark.evaluate import episode_steps, start_episode
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
+from quad_envs.benchmark.provenance import hardware
 from quad_envs.runtimes.cpu_env import QuadTrackEnv
 from quad_envs.task.randomization import DRParams
 
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
         return 2
     kwargs = {**policy_env_kwargs(policy), "domain_randomization": "eval"}
     record = {"policy": args.policy, "episode": args.episode,
-              "hardware": f"{platform.processor() or platform.machine()}, {platform.system()}", "rows": {}}
+              "hardware": hardware(), "rows": {}}
     for name in args.trajectories.split(","):
         try:
             env = QuadTrackEnv(trajectory=name, **kwargs)

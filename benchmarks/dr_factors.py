@@ -13,12 +13,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import platform
 import sys
 import time
 from pathlib import Path
 
 from quad_envs.bench import evaluate
+from quad_envs.benchmark.provenance import hardware
 from quad_envs.task.config import DR_PRESETS, DRConfig
 
 GROUPS = {
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     if args.json:
         record = {"policy": args.policy, "trajectories": args.trajectories, "episodes": args.episodes,
                   "eval_ranges": dataclasses.asdict(DR_PRESETS["eval"]), "groups": {k: list(v) for k, v in GROUPS.items()},
-                  "hardware": f"{platform.processor() or platform.machine()}, {platform.system()}", "rows": table}
+                  "hardware": hardware(), "rows": table}
         args.json.write_text(json.dumps(record, indent=1))
     return 0
 

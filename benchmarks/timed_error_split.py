@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 from pathlib import Path
 
@@ -22,32 +21,41 @@ import numpy as np
 
 from quad_envs.benchmark.evaluate import episode_steps, start_episode
 from quad_envs.benchmark.policies import load_policy_spec, policy_env_kwargs
+from quad_envs.benchmark.provenance import hardware
+from quad_envs.benchmark.variants import parse_speeds
 from quad_envs.runtimes.cpu_env import QuadTrackEnv
 from quad_envs.task import timed
 from quad_envs.task.config import make_config
 
 
-def scheduled_point(env, steps: int, speed: float) -> np.ndarray:
+def scheduled_points(env, speed: float):
+    """``point(step)``: the scheduled point after ``step`` policy steps on ``env``'s path."""
     points = np.asarray(env.trajectory.points, dtype=np.float64)
-    arc = timed.schedule_arc(steps * env.ctrl_dt, speed, float(env.config.task.reference_accel), xp=np)
-    q, _ = timed.point_at(points, timed.path_table(points, xp=np), len(points), arc, xp=np)
-    return np.array(q, dtype=np.float64)
+    table, accel = timed.path_table(points, xp=np), float(env.config.task.reference_accel)
+
+    def point(step: int) -> np.ndarray:
+        arc = timed.schedule_arc(step * env.ctrl_dt, speed, accel, xp=np)
+        return np.array(timed.point_at(points, table, len(points), arc, xp=np)[0], dtype=np.float64)
+
+    return point
 
 
 def split(policy, env_kwargs: dict, trajectory: str, speed: float) -> dict:
     env = QuadTrackEnv(trajectory=trajectory, **env_kwargs, reference_mode="timed", reference_speed=speed)
     obs = start_episode(env, policy, trajectory, seed=0)
+    point = scheduled_points(env, speed)
     along, cross, total, last = [], [], [], None
     for n, last in enumerate(episode_steps(env, policy, obs, trajectory), start=1):
         state = env.state()
-        e = scheduled_point(env, n, speed) - np.asarray(state.pos, dtype=np.float64)
-        if abs(np.linalg.norm(e) - last.info["tracking_error"]) > 1e-6:
+        e = point(n) - np.asarray(state.pos, dtype=np.float64)
+        norm = float(np.linalg.norm(e))
+        if abs(norm - last.info["tracking_error"]) > 1e-6:
             raise RuntimeError(f"scheduled point disagrees with the env's tracking error at step {n} on {trajectory}")
         v = np.asarray(state.vel, dtype=np.float64)
         a = float(e @ v) / max(float(np.linalg.norm(v)), 1e-9)
         along.append(a)
-        cross.append(float(np.sqrt(max(float(e @ e) - a * a, 0.0))))
-        total.append(float(np.linalg.norm(e)))
+        cross.append(float(np.sqrt(max(norm * norm - a * a, 0.0))))
+        total.append(norm)
     h = len(total) // 2
     cm = lambda xs: round(100.0 * float(np.mean(xs)), 3)  # noqa: E731
     return {"trajectory": trajectory, "speed": speed, "steps": len(total), "completed": bool(last.completed),
@@ -63,11 +71,9 @@ def main(argv=None) -> int:
     p.add_argument("--json", type=Path, help="also write the rows here")
     args = p.parse_args(argv)
     try:
-        speeds = [float(s) for s in args.speeds.split(",")]
-    except ValueError:
-        p.error(f"--speeds wants comma-separated numbers, got {args.speeds!r}")
-    if not speeds or any(not np.isfinite(s) or s <= 0 for s in speeds):
-        p.error(f"--speeds must be positive, got {args.speeds!r}")
+        speeds = parse_speeds(args.speeds)
+    except ValueError as exc:
+        p.error(str(exc))
     try:
         policy, description = load_policy_spec(args.policy, make_config(reference_mode="timed"))
         kwargs = policy_env_kwargs(policy)
@@ -81,7 +87,7 @@ def main(argv=None) -> int:
               f"{r['second_half_error_cm']:5.2f} cm = along {r['second_half_along_cm']:+5.2f}, across "
               f"{r['second_half_cross_cm']:5.2f} ({'completed' if r['completed'] else 'not completed'})")
     if args.json:
-        meta = {"policy": description, "cpu": platform.processor() or platform.machine(), "command": sys.argv}
+        meta = {"policy": description, "hardware": hardware(), "command": sys.argv}
         args.json.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
     return 0
 
