@@ -74,14 +74,15 @@ def normalisation_of(vecnorm) -> tuple[Any, float, float]:
 
 
 def n_targets_of(n_obs: int, observe_previous_target: bool, observe_error_integral: bool = False,
-                 observe_previous_action: bool = False) -> int | None:
+                 observe_previous_action: bool = False, observe_feed_forward: bool = False) -> int | None:
     """The number of future targets an observation of size ``n_obs`` holds, or None if no
     :class:`quad_envs.task.observation.ObsLayout` has that size."""
     from quad_envs.task.observation import ObsLayout
 
     return next((k for k in range(1, n_obs + 1) if ObsLayout(
         k, observe_previous_target, observe_error_integral=observe_error_integral,
-        observe_previous_action=observe_previous_action).size == n_obs), None)
+        observe_previous_action=observe_previous_action, observe_feed_forward=observe_feed_forward).size == n_obs),
+                None)
 
 
 def export_meta(model, opts: TrainOptions | None, run_id: str | None, checkpoint: str | None) -> dict:
@@ -91,12 +92,14 @@ def export_meta(model, opts: TrainOptions | None, run_id: str | None, checkpoint
     previous = bool(opts.observe_previous_target) if opts else False
     integral = bool(opts.observe_error_integral) if opts else False
     action = bool(opts.observe_previous_action) if opts else False
+    feed_forward = bool(opts.observe_feed_forward) if opts else False
     env = {
         "action_mode": opts.action_mode if opts else None,
-        "n_targets": n_targets_of(n_obs, previous, integral, action),
+        "n_targets": n_targets_of(n_obs, previous, integral, action, feed_forward),
         "observe_previous_target": previous,
         "observe_error_integral": integral,
         "observe_previous_action": action,
+        "observe_feed_forward": feed_forward,
         "reward_variant": opts.reward_variant if opts else None,
         "trajectories": list(opts.trajectory_names) if opts and opts.trajectory_names else None,
         "trajectory_spec": opts.trajectories if opts else None,

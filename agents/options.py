@@ -127,6 +127,9 @@ class TrainOptions:
     observe_previous_action: bool = _opt(False, "environment", flag="bool")
     """append the policy's previous action (4 numbers, clipped; zeros at reset) to the observation: what it
     commanded before motor lag and action delay show it in the state"""
+    observe_feed_forward: bool = _opt(False, "environment", flag="bool")
+    """append the timed reference's velocity and acceleration (6 numbers, zeros on waypoints) to the
+    observation: the feed-forward a tracking controller adds (with --timed-fraction)"""
     end_on_completion: bool = _opt(False, "environment", flag="bool")
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""

@@ -8,7 +8,7 @@ from __future__ import annotations
 from quad_envs.agents.options import DEFAULT_INIT_LOG_STD, DEFAULT_INIT_OBS_COUNT, TrainOptions
 
 
-LAYOUT_FLAGS = ("observe_previous_target", "observe_error_integral", "observe_previous_action")
+LAYOUT_FLAGS = ("observe_previous_target", "observe_error_integral", "observe_previous_action", "observe_feed_forward")
 """The observation entries a run and a policy file must agree on (besides the reference mode)."""
 
 
@@ -28,7 +28,8 @@ def init_policy_problem(path, opts: TrainOptions) -> str | None:
     mode = opts.timed_fraction > 0  # the JAX learner's mixed batch observes the reference mode
     integral = bool(opts.observe_error_integral)
     n_obs = ObsLayout(TaskConfig().n_targets, prev, observe_reference_mode=mode, observe_error_integral=integral,
-                      observe_previous_action=bool(opts.observe_previous_action)).size
+                      observe_previous_action=bool(opts.observe_previous_action),
+                      observe_feed_forward=bool(opts.observe_feed_forward)).size
     env_meta = policy.meta.get("env") or {}
     if policy.obs_size != n_obs:
         fixes = []  # what makes the run's layout the file's, entry by entry

@@ -337,6 +337,52 @@ def test_cpu_and_mjx_agree_on_the_previous_action_under_an_action_delay(mode):
         np.testing.assert_allclose(obs[sl], np.clip(a, -1.0, 1.0), atol=1e-6)  # this step's, not the delayed one
 
 
+def test_cpu_and_mjx_agree_on_the_feed_forward_entries():
+    """observe_feed_forward (timed): the schedule's velocity and acceleration, the same on both
+    runtimes from reset on, through the speed-up and the circle's turn."""
+    from quad_envs.task.observation import ObsLayout
+
+    # 1.525 m/s: the speed-up (5 m/s^2) ends between two steps; at a step the float32 and float64
+    # clocks may see either side of the acceleration's jump from 5 to 0 m/s^2
+    kw = dict(max_steps=MAX_STEPS, reference_mode="timed", reference_speed=1.525, observe_feed_forward=True,
+              observe_previous_target=True, observe_reference_mode=True)
+    cpu = QuadTrackEnv(trajectory="circle", **kw)
+    cpu_obs, _ = cpu.reset(seed=0)
+    sl = ObsLayout.from_task(cpu.config.task).feed_forward
+    assert cpu_obs.shape == (29,) and sl == slice(22, 28)
+    env = MjxQuadTrack(["circle"], **kw)
+    s = env.reset(jax.random.PRNGKey(0), 0)  # no DR, no reset noise: the same start
+    np.testing.assert_allclose(np.asarray(s.obs), cpu_obs, atol=1e-6)
+    step = jax.jit(env.step)
+    hover = CTBRController.from_model().hover_action()
+    for t in range(40):
+        s = step(s, jnp.asarray(hover))
+        obs, *_ = cpu.step(hover)
+        np.testing.assert_allclose(np.asarray(s.obs), obs, atol=OBS_ATOL, err_msg=str(t))
+    assert np.abs(obs[sl][:3]).max() > 0.3  # flying at 1.5 m/s (x 0.5 observed)
+
+
+@pytest.mark.parametrize("dr_preset", [None, "train"])
+def test_a_batch_step_keeps_the_batch_types_so_the_rollout_compiles_once(dr_preset):
+    """Every leaf of the batch keeps its shape, dtype and weak type over a step: a leaf typed
+    weakly at reset and strongly after a step (the DR motor state did) makes the jitted rollout
+    and update compile twice, about 30 s each on the 2-core CPU and most of a short GPU run."""
+    env = MjxQuadTrack(["circle", "line_x"], max_steps=5, physics="rigid_body", domain_randomization=dr_preset,
+                       reference_mode="timed", observe_feed_forward=True, observe_previous_action=True,
+                       observe_error_integral=True)
+    reset, step = batched(env)
+    b0 = reset(jax.random.PRNGKey(0), 4)
+    b1 = step(b0, jnp.zeros((4, 4), jnp.float32))
+
+    def types(tree):
+        return jax.tree.map(lambda x: (jnp.shape(x), jnp.result_type(x), getattr(x, "weak_type", False)), tree)
+
+    before, after = jax.tree_util.tree_flatten_with_path(types(b0))[0], jax.tree_util.tree_flatten_with_path(types(b1))[0]
+    assert len(before) == len(after)
+    changed = [jax.tree_util.keystr(p) for (p, a), (_, b) in zip(before, after) if a != b]
+    assert not changed, f"leaves whose type changes over a step: {changed}"
+
+
 def test_batch_draws_procedural_paths_in_the_jitted_reset_and_auto_reset():
     from quad_envs.dataset.procedural import max_points
 

@@ -200,6 +200,58 @@ def test_timed_targets_advance_at_the_commanded_speed(accel):
             assert gap == pytest.approx(1.5 * SCHEDULE_DT, abs=1e-5)
 
 
+def test_the_feed_forward_entries_are_the_schedules_velocity_and_acceleration():
+    """observe_feed_forward: on a straight line the velocity ramps at reference_accel along the
+    line, then holds; on the circle the acceleration is centripetal, v^2 / R; before the mode
+    flag; zeros on waypoints."""
+    from quad_envs.task.config import EnvConfig, TaskConfig
+    from quad_envs.task.observation import FEED_FORWARD_ACCEL_SCALE
+
+    wide = EnvConfig(task=TaskConfig(corridor_radius=5.0))  # the hovering drone falls behind
+    env = QuadTrackEnv(trajectory="line_xy", config=wide, reference_mode="timed", reference_speed=1.5,
+                       observe_feed_forward=True, observe_reference_mode=True)
+    obs, _ = env.reset(seed=0)
+    layout = ObsLayout.from_task(env.config.task)
+    sl = layout.feed_forward
+    assert sl == slice(19, 25) and obs.shape == (26,) and obs[-1] == 1.0
+    pts = env.trajectory.points
+    along = (pts[-1] - pts[0]) / np.linalg.norm(pts[-1] - pts[0])
+    hover = CTBRController.from_model().hover_action()
+
+    def split(o):
+        return o[sl][:3] / layout.vel_scale, o[sl][3:] / FEED_FORWARD_ACCEL_SCALE
+
+    v, a = split(obs)
+    np.testing.assert_allclose(v, 0.0, atol=1e-9)  # from rest
+    np.testing.assert_allclose(a, 5.0 * along, atol=1e-5)
+    for k in range(1, 41):
+        obs, *_ = env.step(hover)
+        t = k * env.ctrl_dt
+        v, a = split(obs)
+        np.testing.assert_allclose(v, min(5.0 * t, 1.5) * along, atol=1e-5, err_msg=str(k))
+        if t + 2 * SCHEDULE_DT <= 0.3 + 1e-9 or t >= 0.3:  # the quadratic through now, 0.1 and 0.2 s ahead
+            np.testing.assert_allclose(a, (5.0 if t < 0.3 else 0.0) * along, atol=1e-4, err_msg=str(k))
+
+    env = QuadTrackEnv(trajectory="circle", config=wide, reference_mode="timed", reference_speed=1.0,
+                       reference_accel=math.inf, observe_feed_forward=True)
+    pts = env.trajectory.points
+    radius = np.linalg.norm(pts - pts.mean(axis=0), axis=1).mean()
+    env.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = env.step(hover)
+    v, a = split(obs)
+    assert np.linalg.norm(v) == pytest.approx(1.0, abs=1e-6)
+    assert np.linalg.norm(a) == pytest.approx(1.0 / radius, rel=0.05) and abs(a @ v) < 0.1 * np.linalg.norm(a)
+    pos = env.state().pos
+    assert a @ (pts.mean(axis=0) - pos) > 0  # towards the centre
+    env = QuadTrackEnv(trajectory="circle", observe_feed_forward=True)
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(hover)
+    np.testing.assert_array_equal(obs[-6:], 0.0)
+    with pytest.raises(ValueError, match="observe_feed_forward must be"):
+        QuadTrackEnv(trajectory="circle", observe_feed_forward=1)
+
+
 def test_timed_reference_accel_is_validated():
     with pytest.raises(ValueError, match="reference_accel must be a number > 0"):
         QuadTrackEnv(trajectory="line_x", reference_mode="timed", reference_accel=0.0)

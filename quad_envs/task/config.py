@@ -158,6 +158,10 @@ class TaskConfig:
     """Append the policy's previous action (4 numbers) as the env applied it: clipped to [-1, 1],
     NaN as 0, zeros at reset; before any action delay. Lets a memoryless policy see what it
     commanded while motor lag and delay have not yet shown it in the state."""
+    observe_feed_forward: bool = False
+    """Append the timed reference's velocity now and its change over the next 0.1 s (6 numbers,
+    world frame; zeros in the waypoint mode): the feed-forward a tracking controller adds, which
+    the policy otherwise infers from the observed schedule points."""
     error_integral_tau: float = 0.5
     """Time constant of ``observe_error_integral``'s low-pass (s)."""
     obs_pos_scale: float = 1.0 / 3.0
@@ -283,7 +287,7 @@ class EnvConfig:
                             ("n_targets", self.task.n_targets)):
             check_int(name, value, 1)
         for name in ("end_on_completion", "observe_previous_target", "observe_reference_mode", "observe_error_integral",
-                     "observe_previous_action"):
+                     "observe_previous_action", "observe_feed_forward"):
             check_bool(name, getattr(self.task, name))
         tau = self.task.error_integral_tau
         if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
@@ -338,6 +342,7 @@ CONFIG_SHORTCUTS = {
     "observe_reference_mode": ("task", check_bool),
     "observe_error_integral": ("task", check_bool),
     "observe_previous_action": ("task", check_bool),
+    "observe_feed_forward": ("task", check_bool),
     "vehicle": (None, lambda name, value: str(value)),  # a pathlib.Path becomes its text
 }
 """The keyword shortcuts of :func:`make_config` (and of the env constructors): each sets the

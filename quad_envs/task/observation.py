@@ -14,6 +14,9 @@ Layout (``n_targets`` = k = 3 gives 19 numbers)::
     previous_action [next 4]       the policy's last action as the env applied it (clipped to
                                    [-1, 1], NaN -> 0), zeros at reset (only with
                                    observe_previous_action)
+    feed_forward   [next 6]        the timed reference's velocity now x vel_scale and its change
+                                   over the next 0.1 s / 0.1 s x FEED_FORWARD_ACCEL_SCALE, world
+                                   frame; zeros on waypoints (only with observe_feed_forward)
     reference_mode [last]          1.0 for the timed reference, 0.0 for waypoints (only with
                                    observe_reference_mode)
 
@@ -45,6 +48,9 @@ class ObsParts(NamedTuple):
 
 ERROR_INTEGRAL_SCALE = 10.0
 """Observed units per metre of the error integral (``TaskConfig.observe_error_integral``)."""
+FEED_FORWARD_ACCEL_SCALE = 0.1
+"""Observed units per m/s^2 of the reference's acceleration (``TaskConfig.observe_feed_forward``)."""
+FEED_FORWARD_SIZE = 6
 
 
 @dataclass(frozen=True)
@@ -61,6 +67,7 @@ class ObsLayout:
     """The reference mode the observation's mode entry shows (with ``observe_reference_mode``)."""
     observe_error_integral: bool = False
     observe_previous_action: bool = False
+    observe_feed_forward: bool = False
 
     def __post_init__(self):
         if int(self.n_targets) < 1:
@@ -71,7 +78,7 @@ class ObsLayout:
         """The layout of a :class:`quad_envs.task.config.TaskConfig`."""
         return cls(task.n_targets, task.observe_previous_target, task.obs_pos_scale, task.obs_vel_scale,
                    task.obs_ang_vel_scale, task.observe_reference_mode, task.reference_mode == "timed",
-                   task.observe_error_integral, task.observe_previous_action)
+                   task.observe_error_integral, task.observe_previous_action, task.observe_feed_forward)
 
     # -------------------------------------------------------------- slices
     @property
@@ -117,13 +124,22 @@ class ObsLayout:
         return slice(k, k + ACTION_SIZE) if self.observe_previous_action else None
 
     @property
+    def _feed_forward_start(self) -> int:
+        return self._action_start + (ACTION_SIZE if self.observe_previous_action else 0)
+
+    @property
+    def feed_forward(self) -> slice | None:
+        k = self._feed_forward_start
+        return slice(k, k + FEED_FORWARD_SIZE) if self.observe_feed_forward else None
+
+    @property
     def size(self) -> int:
-        return (self._action_start + (ACTION_SIZE if self.observe_previous_action else 0)
+        return (self._feed_forward_start + (FEED_FORWARD_SIZE if self.observe_feed_forward else 0)
                 + int(self.observe_reference_mode))
 
     # -------------------------------------------------------------- build / decode
     def build(self, targets_rel, quat, vel, ang_vel, previous_rel=None, *, xp, finite=None, mode_value=None,
-              error_integral=None, previous_action=None) -> list:
+              error_integral=None, previous_action=None, feed_forward=None) -> list:
         """The clipped observation as a list of entries, from physical parts as components
         (:mod:`quad_envs.task.xp`): ``targets_rel`` is k triples (or a (k, 3) array). Non-finite
         entries become 0, a check skipped when ``finite`` is the Python bool True (the inputs
@@ -131,7 +147,9 @@ class ObsLayout:
         ``mode_value`` overrides the reference-mode entry (observation noise passes 0);
         ``error_integral`` (m, with ``observe_error_integral``) is observed x ERROR_INTEGRAL_SCALE;
         ``previous_action`` (4 components or a (..., 4) array, with ``observe_previous_action``;
-        None reads as zeros, the value at reset) as given."""
+        None reads as zeros, the value at reset) as given; ``feed_forward`` (6 components:
+        velocity in m/s, acceleration in m/s^2, with ``observe_feed_forward``; None reads as zeros,
+        the waypoint mode's) scaled."""
         ps, vs, ws = self.pos_scale, self.vel_scale, self.ang_vel_scale
         entries = []
         for r in targets_rel:
@@ -145,6 +163,13 @@ class ObsLayout:
         if self.observe_previous_action:
             zero = entries[0] * 0.0  # same type and batch shape as the others
             entries += tuple(zero + a for a in parts(previous_action)) if previous_action is not None else (zero,) * ACTION_SIZE
+        if self.observe_feed_forward:
+            zero = entries[0] * 0.0
+            if feed_forward is None:
+                entries += (zero,) * FEED_FORWARD_SIZE
+            else:
+                entries += tuple(zero + f * vs for f in feed_forward[:3])
+                entries += tuple(zero + f * FEED_FORWARD_ACCEL_SCALE for f in feed_forward[3:])
         if not known_true(finite):
             where, isfinite = xp.where, xp.isfinite
             entries = [where(isfinite(o), o, 0.0) for o in entries]
@@ -170,4 +195,4 @@ class ObsLayout:
         )
 
 
-__all__ = ["ERROR_INTEGRAL_SCALE", "OBS_BOUND", "ObsLayout", "ObsParts"]
+__all__ = ["ERROR_INTEGRAL_SCALE", "FEED_FORWARD_ACCEL_SCALE", "FEED_FORWARD_SIZE", "OBS_BOUND", "ObsLayout", "ObsParts"]

@@ -155,8 +155,10 @@ def check_params(params, cfg: DRConfig) -> DRParams:
 
 
 def initial_dr_state(params: DRParams, cfg: DRConfig, vehicle, *, xp) -> DRState:
-    """Motors start at the nominal hover thrust; the action queue holds zeros."""
-    return DRState(params, xp.full(4, vehicle.hover_thrust / 4.0), xp.zeros((cfg.max_delay, 4)))
+    """Motors start at the nominal hover thrust; the action queue holds zeros. (``zeros + c``,
+    not ``full(4, c)``: JAX types the latter weakly and the step's output strongly, and the
+    change compiles the jitted rollout a second time.)"""
+    return DRState(params, xp.zeros(4) + vehicle.hover_thrust / 4.0, xp.zeros((cfg.max_delay, 4)))
 
 
 def delayed_action(action, dr: DRState, *, xp):

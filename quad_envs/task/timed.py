@@ -91,12 +91,48 @@ def point_at(points, table, n_points, arc, *, xp):
     return [ak + frac * (bk - ak) for ak, bk in zip(a, b)], i + 1  # a + frac (b - a)
 
 
+def vertex_curvature(points, seg, n_points, j, *, xp):
+    """The path's curvature vector at waypoint ``j`` (1/m, towards the inside of the turn): the
+    turn of the unit direction there over the mean length of its two segments (1/R at every
+    waypoint of a polyline circle); 0 at the first and last waypoints."""
+    last = n_points - 1
+    jm, jp = xp.clip(j - 1, 0, last), xp.clip(j + 1, 0, last)
+    a, b, c = parts(points[jm]), parts(points[j]), parts(points[jp])
+    l1, l2 = xp.maximum(seg[jm], 1e-12), xp.maximum(seg[xp.minimum(j, last - 1)], 1e-12)
+    k = xp.where((j >= 1) & (j < last), 2.0 / (l1 + l2), 0.0)
+    return [((ck - bk) / l2 - (bk - ak) / l1) * k for ak, bk, ck in zip(a, b, c)]
+
+
+def schedule_feed_forward(points, table, n_points, t, speed, accel, *, xp):
+    """The feed-forward entries (``TaskConfig.observe_feed_forward``) at time ``t`` (s), 6
+    components: the reference's velocity (its rate d arc / dt along the current segment), then
+    its acceleration, the rate's change along the segment plus rate^2 x the path's curvature
+    (:func:`vertex_curvature`, blended between the segment's two waypoints); zeros once the
+    schedule holds the last waypoint."""
+    seg, cum = table
+    ramp = xp.maximum(speed / accel, 1e-9)
+    arc = schedule_arc(t, speed, accel, xp=xp)
+    end = point_at(points, table, n_points, arc, xp=xp)[1]
+    i = end - 1
+    length = xp.maximum(seg[i], 1e-12)
+    frac = xp.clip((arc - cum[i]) / length, 0.0, 1.0)
+    moving = xp.where(arc < cum[n_points - 1], 1.0, 0.0)
+    rate = speed * xp.minimum(t / ramp, 1.0) * moving
+    along = xp.where(t < ramp, accel, 0.0) * moving
+    a, b = parts(points[i]), parts(points[end])
+    tangent = [(bk - ak) / length for ak, bk in zip(a, b)]
+    k0, k1 = vertex_curvature(points, seg, n_points, i, xp=xp), vertex_curvature(points, seg, n_points, end, xp=xp)
+    return ([rate * u for u in tangent]
+            + [along * u + rate * rate * ((1.0 - frac) * c0 + frac * c1) for u, c0, c1 in zip(tangent, k0, k1)])
+
+
 def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     """``task_step`` of the timed mode, same signature as the waypoint mode's."""
     t = config.task
     max_steps = config.timing.max_steps
     offsets_s = [SCHEDULE_DT * k for k in range(1, t.n_targets + 1)]
     build = ObsLayout.from_task(t).build
+    observe_ff = bool(t.observe_feed_forward)
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
     accel = float(t.reference_accel)
     weights = timed_scales(config)
@@ -125,6 +161,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         below_floor = pz < floor_height
         out = err > corridor_radius
         failed = out | below_floor | xp.logical_not(finite)
+        ff = schedule_feed_forward(points, table, n_points, t_now, task.speed, accel, xp=xp) if observe_ff else None
         e = err / capture_radius
         terms = {
             "proximity": w_prox * proximity,
@@ -142,7 +179,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
                              integral)
         obs = xp.stack(build(rel, state.quat, state.vel, state.ang_vel, (ex, ey, ez), xp=xp, finite=finite,
                              error_integral=None if integral is None else parts(integral),
-                             previous_action=action), axis=-1)
+                             previous_action=action, feed_forward=ff), axis=-1)
         return finish_step(new_task, obs, terms, terminated, finite, err=err, distance=err, speed=speed,
                            captured=err < capture_radius, below_floor=below_floor, out_of_corridor=out,
                            max_steps=max_steps, xp=xp)
@@ -151,9 +188,10 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
 
 
 def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp, path_arc=None):
-    """The observed schedule points at t = 0 (components), and the current one (point 0);
-    ``path_arc``: the path's cumulative arc lengths, if known."""
+    """The observed schedule points at t = 0 (components), the current one (point 0) and the
+    feed-forward entries (:func:`schedule_feed_forward`); ``path_arc``: the path's cumulative arc
+    lengths, if known."""
     table = path_table(points, xp=xp) if path_arc is None else table_from_arc(path_arc, xp=xp)
     ahead = [point_at(points, table, n_points, schedule_arc(SCHEDULE_DT * k, speed, accel, xp=xp), xp=xp)[0]
              for k in range(1, n_targets + 1)]
-    return ahead, points[0]
+    return ahead, points[0], schedule_feed_forward(points, table, n_points, 0.0 * speed, speed, accel, xp=xp)

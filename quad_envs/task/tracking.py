@@ -159,9 +159,10 @@ def tracking_error(pos, previous_target, first_target, *, xp):
                                      parts(xp.asarray(first_target, dtype=float)), xp=xp)[0]
 
 
-def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, finite=None):
+def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, finite=None, feed_forward=None):
     """The observation of ``targets`` (k points: components, or the rows of a (k, 3) array) and
-    the ``previous`` target from ``state`` (arrays or lists); see :meth:`ObsLayout.build`."""
+    the ``previous`` target from ``state`` (arrays or lists), with the timed reference's
+    ``feed_forward`` entries (None: zeros); see :meth:`ObsLayout.build`."""
     layout = ObsLayout.from_task(config.task)
     state = state_components(state)
     px, py, pz = state.pos
@@ -169,7 +170,8 @@ def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, f
     prev_rel = (previous[0] - px, previous[1] - py, previous[2] - pz)
     zero = px * 0.0  # the error integral starts at 0
     return xp.stack(layout.build(rel, state.quat, state.vel, state.ang_vel, prev_rel, xp=xp, finite=finite,
-                                 error_integral=(zero, zero, zero)), axis=-1)
+                                 error_integral=(zero, zero, zero),
+                                 feed_forward=feed_forward if config.task.observe_feed_forward else None), axis=-1)
 
 
 def initial_task_state(start_pos, speed=0.0, target_idx=1, *, xp, error_integral: bool = False) -> TaskState:
@@ -193,9 +195,9 @@ def reset_observation(points, n_points, state: QuadState, config: EnvConfig, spe
     takes the path's cumulative arc lengths ``path_arc`` if known), a random start its first
     target's index."""
     if config.task.reference_mode == "timed":
-        targets, previous = timed_reset_targets(points, n_points, speed, config.task.n_targets,
-                                               float(config.task.reference_accel), xp=xp, path_arc=path_arc)
-        return observation(targets, previous, state, config, xp=xp)
+        targets, previous, ff = timed_reset_targets(points, n_points, speed, config.task.n_targets,
+                                                    float(config.task.reference_accel), xp=xp, path_arc=path_arc)
+        return observation(targets, previous, state, config, xp=xp, feed_forward=ff)
     targets = target_rows(points, n_points, target_idx, config.task.n_targets, xp=xp)
     return observation(targets, points[target_idx - 1], state, config, xp=xp)
 
