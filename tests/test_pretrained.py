@@ -41,9 +41,10 @@ def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
 
 def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     """``pretrained_timed`` (PPO from scratch on the timed reference only, agents/pretrained/timed.npz:
-    run TY seed 2 resumed to 72.9 M steps, 2026-12-18) measured at 2 m/s: line_x 4.23 cm, circle
-    2.84 cm from the moving target, both completed (TY at 36.5 M: 4.18 and 2.54 cm; T8: 4.73 and
-    3.14 cm; the policy before the schedule_error term: 4.95 and 10.05 cm)."""
+    run TG2 seed 1, TY with gamma 0.98, 36.5 M steps, 2026-12-24) measured at 2 m/s: line_x 4.21 cm,
+    circle 2.62 cm from the moving target, both completed (TY seed 2 at 72.9 M, shipped before: 4.23
+    and 2.84 cm; T8: 4.73 and 3.14 cm; the policy before the schedule_error term: 4.95 and 10.05 cm).
+    At 1 m/s, circle is held within 1.4 cm (measured 1.19 cm; TY seed 2 at 72.9 M: 1.45 cm)."""
     results = evaluate("pretrained_timed", trajectories=["line_x", "circle"], episodes=1, seed=0,
                        env_kwargs={"reference_mode": "timed", "reference_speed": 2.0})
     bound = {"line_x": 5.0, "circle": 3.2}
@@ -52,3 +53,6 @@ def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
         assert row["completed"] and row["crash_rate"] == 0, f"pretrained_timed on {r.name}: not completed"
         assert row["schedule_error_mean_cm"] < bound[r.name], (r.name, row["schedule_error_mean_cm"])
     assert results[0].timed and results[0].env_config["task"]["observe_reference_mode"]  # from the file's meta
+    slow, = evaluate("pretrained_timed", trajectories=["circle"], episodes=1, seed=0,
+                     env_kwargs={"reference_mode": "timed", "reference_speed": 1.0})
+    assert slow.completed and slow.to_row()["schedule_error_mean_cm"] < 1.4, slow.to_row()["schedule_error_mean_cm"]
