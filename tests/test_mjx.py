@@ -57,6 +57,18 @@ def warp_env():
     return MjxQuadTrack(["circle"], max_steps=MAX_STEPS, mjx_impl="warp")
 
 
+def hover_on_both_runtimes(env, state, cpu, steps):
+    """Send the hover command to both runtimes for ``steps`` steps, checking that their
+    observations agree within OBS_ATOL at each; the CPU env's last observation."""
+    step = jax.jit(env.step)
+    hover = CTBRController.from_model().hover_action()
+    for t in range(steps):
+        state = step(state, jnp.asarray(hover))
+        obs, *_ = cpu.step(hover)
+        np.testing.assert_allclose(np.asarray(state.obs), obs, atol=OBS_ATOL, err_msg=str(t))
+    return obs
+
+
 def test_quadtrack_train_offers_every_mjx_implementation():
     """agents/options.py spells the choices out (it imports no JAX); they must be the env's."""
     from quad_envs.agents.options import build_train_parser
@@ -302,12 +314,7 @@ def test_cpu_and_mjx_agree_on_the_error_integral_under_wind(mode):
     np.testing.assert_array_equal(cpu_obs[22:25], 0.0)
     env = MjxQuadTrack(["circle"], **kw)
     s = env.reset(jax.random.PRNGKey(0), 0, cpu._dr_state.params)
-    step = jax.jit(env.step)
-    hover = CTBRController.from_model().hover_action()
-    for t in range(60):
-        s = step(s, jnp.asarray(hover))
-        obs, *_ = cpu.step(hover)
-        np.testing.assert_allclose(np.asarray(s.obs), obs, atol=OBS_ATOL, err_msg=str(t))
+    obs = hover_on_both_runtimes(env, s, cpu, 60)
     assert np.abs(obs[22:25]).max() > 0.05  # the wind pushed the hovering drone off the reference
 
 
@@ -353,12 +360,7 @@ def test_cpu_and_mjx_agree_on_the_feed_forward_entries():
     env = MjxQuadTrack(["circle"], **kw)
     s = env.reset(jax.random.PRNGKey(0), 0)  # no DR, no reset noise: the same start
     np.testing.assert_allclose(np.asarray(s.obs), cpu_obs, atol=1e-6)
-    step = jax.jit(env.step)
-    hover = CTBRController.from_model().hover_action()
-    for t in range(40):
-        s = step(s, jnp.asarray(hover))
-        obs, *_ = cpu.step(hover)
-        np.testing.assert_allclose(np.asarray(s.obs), obs, atol=OBS_ATOL, err_msg=str(t))
+    obs = hover_on_both_runtimes(env, s, cpu, 40)
     assert np.abs(obs[sl][:3]).max() > 0.3  # flying at 1.5 m/s (x 0.5 observed)
 
 
