@@ -229,7 +229,7 @@ def test_the_feed_forward_entries_are_the_schedules_velocity_and_acceleration():
         t = k * env.ctrl_dt
         v, a = split(obs)
         np.testing.assert_allclose(v, min(5.0 * t, 1.5) * along, atol=1e-5, err_msg=str(k))
-        if t + 2 * SCHEDULE_DT <= 0.3 + 1e-9 or t >= 0.3:  # the quadratic through now, 0.1 and 0.2 s ahead
+        if abs(t - 0.3) > 1e-9:  # at the speed-up's end (0.3 s) either side of the jump is right
             np.testing.assert_allclose(a, (5.0 if t < 0.3 else 0.0) * along, atol=1e-4, err_msg=str(k))
 
     env = QuadTrackEnv(trajectory="circle", config=wide, reference_mode="timed", reference_speed=1.0,

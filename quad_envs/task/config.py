@@ -159,9 +159,9 @@ class TaskConfig:
     NaN as 0, zeros at reset; before any action delay. Lets a memoryless policy see what it
     commanded while motor lag and delay have not yet shown it in the state."""
     observe_feed_forward: bool = False
-    """Append the timed reference's velocity now and its change over the next 0.1 s (6 numbers,
-    world frame; zeros in the waypoint mode): the feed-forward a tracking controller adds, which
-    the policy otherwise infers from the observed schedule points."""
+    """Append the timed reference's velocity and acceleration now (6 numbers, world frame; zeros
+    in the waypoint mode; :func:`quad_envs.task.timed.schedule_feed_forward`): the feed-forward a
+    tracking controller adds, which the policy otherwise infers from the observed schedule points."""
     error_integral_tau: float = 0.5
     """Time constant of ``observe_error_integral``'s low-pass (s)."""
     obs_pos_scale: float = 1.0 / 3.0

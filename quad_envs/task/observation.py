@@ -14,9 +14,9 @@ Layout (``n_targets`` = k = 3 gives 19 numbers)::
     previous_action [next 4]       the policy's last action as the env applied it (clipped to
                                    [-1, 1], NaN -> 0), zeros at reset (only with
                                    observe_previous_action)
-    feed_forward   [next 6]        the timed reference's velocity now x vel_scale and its change
-                                   over the next 0.1 s / 0.1 s x FEED_FORWARD_ACCEL_SCALE, world
-                                   frame; zeros on waypoints (only with observe_feed_forward)
+    feed_forward   [next 6]        the timed reference's velocity x vel_scale and acceleration x
+                                   FEED_FORWARD_ACCEL_SCALE now, world frame; zeros on waypoints
+                                   (only with observe_feed_forward)
     reference_mode [last]          1.0 for the timed reference, 0.0 for waypoints (only with
                                    observe_reference_mode)
 

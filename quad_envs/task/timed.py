@@ -187,11 +187,12 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     return task_step
 
 
-def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp, path_arc=None):
-    """The observed schedule points at t = 0 (components), the current one (point 0) and the
-    feed-forward entries (:func:`schedule_feed_forward`); ``path_arc``: the path's cumulative arc
-    lengths, if known."""
+def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp, path_arc=None, feed_forward=False):
+    """The observed schedule points at t = 0 (components), the current one (point 0) and, with
+    ``feed_forward``, the feed-forward entries (:func:`schedule_feed_forward`; else None);
+    ``path_arc``: the path's cumulative arc lengths, if known."""
     table = path_table(points, xp=xp) if path_arc is None else table_from_arc(path_arc, xp=xp)
     ahead = [point_at(points, table, n_points, schedule_arc(SCHEDULE_DT * k, speed, accel, xp=xp), xp=xp)[0]
              for k in range(1, n_targets + 1)]
-    return ahead, points[0], schedule_feed_forward(points, table, n_points, 0.0 * speed, speed, accel, xp=xp)
+    ff = schedule_feed_forward(points, table, n_points, 0.0 * speed, speed, accel, xp=xp) if feed_forward else None
+    return ahead, points[0], ff

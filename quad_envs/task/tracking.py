@@ -171,7 +171,7 @@ def observation(targets, previous, state: QuadState, config: EnvConfig, *, xp, f
     zero = px * 0.0  # the error integral starts at 0
     return xp.stack(layout.build(rel, state.quat, state.vel, state.ang_vel, prev_rel, xp=xp, finite=finite,
                                  error_integral=(zero, zero, zero),
-                                 feed_forward=feed_forward if config.task.observe_feed_forward else None), axis=-1)
+                                 feed_forward=feed_forward), axis=-1)
 
 
 def initial_task_state(start_pos, speed=0.0, target_idx=1, *, xp, error_integral: bool = False) -> TaskState:
@@ -196,7 +196,8 @@ def reset_observation(points, n_points, state: QuadState, config: EnvConfig, spe
     target's index."""
     if config.task.reference_mode == "timed":
         targets, previous, ff = timed_reset_targets(points, n_points, speed, config.task.n_targets,
-                                                    float(config.task.reference_accel), xp=xp, path_arc=path_arc)
+                                                    float(config.task.reference_accel), xp=xp, path_arc=path_arc,
+                                                    feed_forward=config.task.observe_feed_forward)
         return observation(targets, previous, state, config, xp=xp, feed_forward=ff)
     targets = target_rows(points, n_points, target_idx, config.task.n_targets, xp=xp)
     return observation(targets, points[target_idx - 1], state, config, xp=xp)
