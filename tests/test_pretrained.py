@@ -41,13 +41,13 @@ def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
 
 def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     """``pretrained_timed`` (PPO from scratch on the timed reference only, agents/pretrained/timed.npz:
-    run TG2 seed 1, TY with gamma 0.98, 36.5 M steps, 2026-12-24) measured at 2 m/s: line_x 4.21 cm,
-    circle 2.62 cm from the moving target, both completed (TY seed 2 at 72.9 M, shipped before: 4.23
-    and 2.84 cm; T8: 4.73 and 3.14 cm; the policy before the schedule_error term: 4.95 and 10.05 cm).
-    At 1 m/s, circle is held within 1.4 cm (measured 1.19 cm; TY seed 2 at 72.9 M: 1.45 cm)."""
+    run TG3x3 seed 2, TY with gamma 0.97, 55.8 M steps on one H100, 2026-12-24) measured at 2 m/s:
+    line_x 3.64 cm, circle 1.98 cm from the moving target, both completed (TG2 seed 1 at 36.5 M on the
+    CPU, shipped before: 4.21 and 2.62 cm, which these bounds refuse; TY seed 2 at 72.9 M: 4.23 and
+    2.84 cm). At 1 m/s, circle is held within 1.15 cm (measured 1.03 cm; TG2 seed 1: 1.19 cm)."""
     results = evaluate("pretrained_timed", trajectories=["line_x", "circle"], episodes=1, seed=0,
                        env_kwargs={"reference_mode": "timed", "reference_speed": 2.0})
-    bound = {"line_x": 5.0, "circle": 3.2}
+    bound = {"line_x": 4.1, "circle": 2.4}
     for r in results:
         row = r.to_row()
         assert row["completed"] and row["crash_rate"] == 0, f"pretrained_timed on {r.name}: not completed"
@@ -55,4 +55,4 @@ def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     assert results[0].timed and results[0].env_config["task"]["observe_reference_mode"]  # from the file's meta
     slow, = evaluate("pretrained_timed", trajectories=["circle"], episodes=1, seed=0,
                      env_kwargs={"reference_mode": "timed", "reference_speed": 1.0})
-    assert slow.completed and slow.to_row()["schedule_error_mean_cm"] < 1.4, slow.to_row()["schedule_error_mean_cm"]
+    assert slow.completed and slow.to_row()["schedule_error_mean_cm"] < 1.15, slow.to_row()["schedule_error_mean_cm"]
