@@ -41,13 +41,14 @@ def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
 
 def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     """``pretrained_timed`` (PPO from scratch on the timed reference only, agents/pretrained/timed.npz:
-    run TG3x3 seed 2, TY with gamma 0.97, 55.8 M steps on one H100, 2026-12-24) measured at 2 m/s:
-    line_x 3.64 cm, circle 1.98 cm from the moving target, both completed (TG2 seed 1 at 36.5 M on the
-    CPU, shipped before: 4.21 and 2.62 cm, which these bounds refuse; TY seed 2 at 72.9 M: 4.23 and
-    2.84 cm). At 1 m/s, circle is held within 1.15 cm (measured 1.03 cm; TG2 seed 1: 1.19 cm)."""
-    results = evaluate("pretrained_timed", trajectories=["line_x", "circle"], episodes=1, seed=0,
+    run TG3x3 seed 0, TY with gamma 0.97, 55.8 M steps on the 2-core CPU, 2026-12-24) measured at 2 m/s:
+    line_x 3.49 cm, circle 1.93 cm, ellipse 2.49 cm from the moving target, all completed (TG3x3 seed 2,
+    shipped before: ellipse 3.07 cm, which the ellipse bound refuses; TG2 seed 1: 4.21, 2.62 and 4.25 cm).
+    At 1 m/s, circle is held within 1.15 cm (measured 0.96 cm; TG2 seed 1: 1.19 cm)."""
+    results = evaluate("pretrained_timed", trajectories=["line_x", "circle", "ellipse"], episodes=1, seed=0,
                        env_kwargs={"reference_mode": "timed", "reference_speed": 2.0})
-    bound = {"line_x": 4.1, "circle": 2.4}
+    bound = {"line_x": 4.1, "circle": 2.4, "ellipse": 2.8}
+    assert sorted(r.name for r in results) == sorted(bound)
     for r in results:
         row = r.to_row()
         assert row["completed"] and row["crash_rate"] == 0, f"pretrained_timed on {r.name}: not completed"
