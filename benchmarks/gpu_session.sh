@@ -34,7 +34,7 @@ for spec in "$@"; do
   IFS='|' read -r -a part <<<"$spec"
   configs=()
   for c in "${part[@]:2}"; do configs+=(--config "$c"); done
-  n=$(( $(wc -w <<<"${part[1]}") * ${#configs[@]} / 2 ))
+  n=$(( $(wc -w <<<"${part[1]}") * ${#configs[@]} ))  # every run of the sweep at once
   # shellcheck disable=SC2086
   timeout $((DEADLINE + 60)) python "$REPO/benchmarks/sweep.py" "$R/sweep$i" --seeds ${part[1]} \
     --total-steps "${part[0]}" --parallel "$n" --deadline "$DEADLINE" "${configs[@]}" >"$OUT/sweep$i.log" 2>&1 &
