@@ -271,13 +271,15 @@ def test_rigid_body_env_matches_mjx_env_rollout(mjx_env):
 
 def test_cpu_and_mjx_agree_with_domain_randomisation_in_timed_mode():
     """Every DR effect at a non-nominal value (the MJX env takes the CPU env's draw; the
-    observation noise is off, being per-step random numbers), timed reference at 0.5 m/s."""
+    observation noise is off, being per-step random numbers), timed reference at 0.5 m/s, with
+    the across-track and body-rate terms weighted."""
     from quad_envs.task.randomization import DRConfig
 
     cfg = DRConfig(mass_scale=(1.15, 1.15), inertia_scale=(0.85, 0.85), thrust_scale=(0.93, 0.93),
                    drag_scale=(2.5, 2.5), motor_tau=(0.02, 0.02), action_delay=(2, 2), wind_force=(0.05, 0.05),
                    push_force=(0.2, 0.2), push_steps=10, push_window=(20, 20))
-    kw = dict(max_steps=MAX_STEPS, domain_randomization=cfg, reference_mode="timed", reference_speed=0.5)
+    kw = dict(max_steps=MAX_STEPS, domain_randomization=cfg, reference_mode="timed", reference_speed=0.5,
+              reward_scales={"timed.across_track": -20.0, "timed.body_rate": -0.01})
     cpu = QuadTrackEnv(trajectory="circle", **kw)
     cpu_obs, info0 = cpu.reset(seed=0)
     env = MjxQuadTrack(["circle"], **kw)

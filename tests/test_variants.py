@@ -443,8 +443,8 @@ def test_given_reward_weights_of_the_same_name_weight_the_timed_terms():
     env.reset(seed=0)
     _, reward, *_, info = env.step(CTBRController.from_model().hover_action())
     terms = {k[len("reward_"):]: v for k, v in info.items() if k.startswith("reward_")}
-    assert set(terms) == {"proximity", "on_schedule", "schedule_error", "yaw", "crash"}
-    assert terms["schedule_error"] == 0.0 and terms["yaw"] == 0.0
+    assert set(terms) == {"proximity", "on_schedule", "schedule_error", "yaw", "across_track", "body_rate", "crash"}
+    assert terms["schedule_error"] == terms["yaw"] == terms["across_track"] == terms["body_rate"] == 0.0
     assert terms["proximity"] == 0.0 and terms["crash"] == 0.0 and terms["on_schedule"] > 0.5
     for _ in range(400):  # hovering, the drone falls behind the schedule and leaves the corridor
         _, reward, term, _, info = env.step(CTBRController.from_model().hover_action())
@@ -524,6 +524,26 @@ def test_timed_keys_weight_the_timed_terms_alone_and_the_reward_is_their_sum():
     assert info["reward_proximity"] == 0.0 and not any("schedule" in k or "timed" in k for k in info)
     with pytest.raises(ValueError, match=r"unknown timed reward terms \['timed.lag'\]"):
         QuadTrackEnv(trajectory="circle", reward_scales={"timed.lag": 1.0})
+
+
+def test_the_across_track_and_body_rate_terms_measure_the_sideways_error_and_the_spin():
+    """On line_x (along +x) the error's across-track part is its y, z part; body_rate is |omega|^2."""
+    env = QuadTrackEnv(trajectory="line_x", reference_mode="timed", reference_speed=0.5,
+                       reward_scales={"timed.across_track": -20.0, "timed.body_rate": -0.01})
+    env.reset(seed=0)
+    action = CTBRController.from_model().hover_action()
+    action[0] = 0.6  # a roll rate: the drone drifts sideways while the point runs along x
+    for _ in range(36):
+        _, reward, term, _, info = env.step(action)
+    assert not term
+    points = np.asarray(env._point_list)
+    tangent = (points[1] - points[0]) / np.linalg.norm(points[1] - points[0])
+    state = env.state()
+    sideways = np.linalg.norm(np.cross(tangent, np.asarray(state.pos) - points[0]))
+    assert sideways > 0.02 and info["reward_across_track"] == pytest.approx(-20.0 * sideways, rel=1e-4)
+    assert info["reward_body_rate"] == pytest.approx(-0.01 * float(np.sum(np.square(state.ang_vel))), rel=1e-4)
+    assert info["reward_body_rate"] < 0.0
+    assert reward == pytest.approx(sum(v for k, v in info.items() if k.startswith("reward_")), abs=1e-6)
 
 
 # ------------------------------------------------------------------ issue 23 #10 and the DR settings

@@ -87,7 +87,8 @@ REWARD_SCALES = {
 }
 
 # The timed reference's terms (quad_envs.task.timed), whatever the variant.
-TIMED_SCALES = {"proximity": 1.0, "on_schedule": 1.0, "schedule_error": 0.0, "yaw": 0.0, "crash": -10.0}
+TIMED_SCALES = {"proximity": 1.0, "on_schedule": 1.0, "schedule_error": 0.0, "yaw": 0.0, "across_track": 0.0,
+                "body_rate": 0.0, "crash": -10.0}
 TIMED_PREFIX = "timed."
 """``RewardConfig.scales`` keys ``timed.TERM`` weight the timed mode's ``TERM`` alone."""
 

@@ -12,8 +12,9 @@ drone is farther than ``corridor_radius`` from the scheduled point or below the 
 The report's reward has no timed form; the timed mode uses its own terms (``TIMED_SCALES``):
 ``proximity`` = sum_i 1 / (1 + d_i^2) over the observed schedule points, ``on_schedule`` =
 1 / (1 + (e / capture_radius)^2) and ``schedule_error`` = e (m), with e the tracking error,
-``yaw`` = 4 q_z^2 (about the yaw angle^2 near level, as the waypoint mode's) and ``crash`` = 1 on
-failure, weighted 1, 1, 0, 0 and -10. Weights given in ``RewardConfig.scales`` for
+``yaw`` = 4 q_z^2 (about the yaw angle^2 near level, as the waypoint mode's), ``across_track`` = the
+error's component across the current segment (m, :func:`across_track_error`), ``body_rate`` =
+|angular velocity|^2 (rad^2/s^2) and ``crash`` = 1 on failure, weighted 1, 1, 0, 0, 0, 0 and -10. Weights given in ``RewardConfig.scales`` for
 terms of the same name (``proximity``, ``yaw``, ``crash``) replace these, and ``timed.TERM`` keys weight
 any of them in the timed mode alone (:func:`timed_scales`).
 
@@ -126,6 +127,15 @@ def schedule_feed_forward(points, table, n_points, t, speed, accel, *, xp):
             + [along * u + rate * rate * ((1.0 - frac) * c0 + frac * c1) for u, c0, c1 in zip(tangent, k0, k1)])
 
 
+def across_track_error(points, seg, end, e, err, *, xp):
+    """The part of the error vector ``e`` (components, norm ``err``) across the path segment that
+    ends at waypoint ``end``: sqrt(err^2 - (e . tangent)^2) (m)."""
+    a, b = parts(points[end - 1]), parts(points[end])
+    length = xp.maximum(seg[end - 1], 1e-12)
+    along = sum(ek * (bk - ak) for ek, ak, bk in zip(e, a, b)) / length
+    return xp.sqrt(xp.maximum(err * err - along * along, 0.0))
+
+
 def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     """``task_step`` of the timed mode, same signature as the waypoint mode's."""
     t = config.task
@@ -137,8 +147,8 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     accel = float(t.reference_accel)
     weights = timed_scales(config)
     integrate = error_integral_step(config, ctrl_dt)
-    w_prox, w_sched, w_err, w_yaw, w_crash = (weights[k] for k in ("proximity", "on_schedule", "schedule_error", "yaw",
-                                                                     "crash"))
+    w_prox, w_sched, w_err, w_yaw, w_across, w_rate, w_crash = (
+        weights[k] for k in ("proximity", "on_schedule", "schedule_error", "yaw", "across_track", "body_rate", "crash"))
 
     def task_step(points, n_points, task: TaskState, state: QuadState, finite, *, xp, path_arc=None,
                   action=None) -> StepResult:
@@ -163,11 +173,14 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         failed = out | below_floor | xp.logical_not(finite)
         ff = schedule_feed_forward(points, table, n_points, t_now, task.speed, accel, xp=xp) if observe_ff else None
         e = err / capture_radius
+        wx, wy, wz = state.ang_vel
         terms = {
             "proximity": w_prox * proximity,
             "on_schedule": w_sched / (1.0 + e * e),
             "schedule_error": w_err * err,
             "yaw": w_yaw * yaw_squared(state.quat),
+            "across_track": w_across * across_track_error(points, table[0], idx, (ex, ey, ez), err, xp=xp),
+            "body_rate": w_rate * (wx * wx + wy * wy + wz * wz),
             "crash": w_crash * xp.where(failed, 1.0, 0.0),
         }
         vx, vy, vz = state.vel
