@@ -1,7 +1,9 @@
 """Where a policy's timed-reference error comes from: one episode per trajectory and speed on the
 CPU env, the error vector (scheduled point - position) split along the drone's velocity (+ =
 behind the target) and across it, over the whole episode and over its second half (past the
-start transient, while the target runs at full speed):
+start transient, while the target runs at full speed), and over the end window, the last
+``n_targets`` x 0.1 s, in which the observed schedule points stop at the last waypoint (the error
+there, and the drone's mean speed against the reference's):
 
     python benchmarks/timed_error_split.py --policy pretrained_timed --trajectories line_x,circle \\
         --speeds 0.5,1,2 --json split.json
@@ -44,7 +46,7 @@ def split(policy, env_kwargs: dict, trajectory: str, speed: float) -> dict:
     env = QuadTrackEnv(trajectory=trajectory, **env_kwargs, reference_mode="timed", reference_speed=speed)
     obs = start_episode(env, policy, trajectory, seed=0)
     point = scheduled_points(env, speed)
-    along, cross, total, last = [], [], [], None
+    along, cross, total, speeds, last = [], [], [], [], None
     for n, last in enumerate(episode_steps(env, policy, obs, trajectory), start=1):
         state = env.state()
         e = point(n) - np.asarray(state.pos, dtype=np.float64)
@@ -56,11 +58,15 @@ def split(policy, env_kwargs: dict, trajectory: str, speed: float) -> dict:
         along.append(a)
         cross.append(float(np.sqrt(max(norm * norm - a * a, 0.0))))
         total.append(norm)
+        speeds.append(float(np.linalg.norm(v)))
     h = len(total) // 2
+    end = -max(1, round(env.config.task.n_targets * timed.SCHEDULE_DT / env.ctrl_dt))
     cm = lambda xs: round(100.0 * float(np.mean(xs)), 3)  # noqa: E731
     return {"trajectory": trajectory, "speed": speed, "steps": len(total), "completed": bool(last.completed),
             "error_cm": cm(total), "second_half_error_cm": cm(total[h:]),
-            "second_half_along_cm": cm(along[h:]), "second_half_cross_cm": cm(cross[h:])}
+            "second_half_along_cm": cm(along[h:]), "second_half_cross_cm": cm(cross[h:]),
+            "end_window_steps": -end, "end_window_error_cm": cm(total[end:]),
+            "end_window_speed": round(float(np.mean(speeds[end:])), 3)}
 
 
 def main(argv=None) -> int:
@@ -85,7 +91,8 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"  {r['trajectory']:>14s} {r['speed']:4.1f} m/s: {r['error_cm']:6.2f} cm; second half "
               f"{r['second_half_error_cm']:5.2f} cm = along {r['second_half_along_cm']:+5.2f}, across "
-              f"{r['second_half_cross_cm']:5.2f} ({'completed' if r['completed'] else 'not completed'})")
+              f"{r['second_half_cross_cm']:5.2f}; last {r['end_window_steps']} steps {r['end_window_error_cm']:5.2f} cm "
+              f"at {r['end_window_speed']:.2f} m/s ({'completed' if r['completed'] else 'not completed'})")
     if args.json:
         meta = {"policy": description, "hardware": hardware(), "command": sys.argv}
         args.json.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")

@@ -138,6 +138,10 @@ def test_timed_error_split_finds_no_steady_error_for_the_feed_forward_controller
     # the two parts of the error vector bound its length: |along| <= total and across <= total
     assert abs(row["second_half_along_cm"]) <= row["second_half_error_cm"] + 1e-9
     assert row["second_half_cross_cm"] <= row["second_half_error_cm"] + 1e-9
+    # the end window (the last 3 x 0.1 s, the schedule points stopped at the last waypoint): it
+    # holds the reference's speed to the end
+    assert row["end_window_steps"] == 30 and row["end_window_error_cm"] < 0.5
+    assert row["end_window_speed"] == pytest.approx(1.0, abs=0.1)
     for bad in (["--speeds", "0"], ["--speeds", "fast"]):
         with pytest.raises(SystemExit):
             split.main(bad)
