@@ -60,13 +60,13 @@ def split(policy, env_kwargs: dict, trajectory: str, speed: float) -> dict:
         total.append(norm)
         speeds.append(float(np.linalg.norm(v)))
     h = len(total) // 2
-    end = -max(1, round(env.config.task.n_targets * timed.SCHEDULE_DT / env.ctrl_dt))
+    window = max(1, round(env.config.task.n_targets * timed.SCHEDULE_DT / env.ctrl_dt))
     cm = lambda xs: round(100.0 * float(np.mean(xs)), 3)  # noqa: E731
     return {"trajectory": trajectory, "speed": speed, "steps": len(total), "completed": bool(last.completed),
             "error_cm": cm(total), "second_half_error_cm": cm(total[h:]),
             "second_half_along_cm": cm(along[h:]), "second_half_cross_cm": cm(cross[h:]),
-            "end_window_steps": -end, "end_window_error_cm": cm(total[end:]),
-            "end_window_speed": round(float(np.mean(speeds[end:])), 3)}
+            "end_window_steps": window, "end_window_error_cm": cm(total[-window:]),
+            "end_window_speed": round(float(np.mean(speeds[-window:])), 3)}
 
 
 def main(argv=None) -> int:

@@ -14,9 +14,10 @@ The report's reward has no timed form; the timed mode uses its own terms (``TIME
 1 / (1 + (e / capture_radius)^2) and ``schedule_error`` = e (m), with e the tracking error,
 ``yaw`` = 4 q_z^2 (about the yaw angle^2 near level, as the waypoint mode's), ``across_track`` = the
 error's component across the current segment (m, :func:`across_track_error`), ``body_rate`` =
-|angular velocity|^2 (rad^2/s^2) and ``crash`` = 1 on failure, weighted 1, 1, 0, 0, 0, 0 and -10. Weights given in ``RewardConfig.scales`` for
-terms of the same name (``proximity``, ``yaw``, ``crash``) replace these, and ``timed.TERM`` keys weight
-any of them in the timed mode alone (:func:`timed_scales`).
+|angular velocity|^2 (rad^2/s^2) and ``crash`` = 1 on failure, weighted 1, 1, 0, 0, 0, 0 and -10.
+Weights given in ``RewardConfig.scales`` for terms of the same name (``proximity``, ``yaw``,
+``crash``) replace these, and ``timed.TERM`` keys weight any of them in the timed mode alone
+(:func:`timed_scales`).
 
 Written on components as the waypoint mode (:mod:`quad_envs.task.xp`): the CPU env runs it on
 Python floats, the MJX env on JAX arrays.
@@ -104,6 +105,13 @@ def vertex_curvature(points, seg, n_points, j, *, xp):
     return [((ck - bk) / l2 - (bk - ak) / l1) * k for ak, bk, ck in zip(a, b, c)]
 
 
+def segment_tangent(points, seg, end, *, xp):
+    """Unit direction (components) of the path segment that ends at waypoint ``end``."""
+    length = xp.maximum(seg[end - 1], 1e-12)
+    a, b = parts(points[end - 1]), parts(points[end])
+    return [(bk - ak) / length for ak, bk in zip(a, b)]
+
+
 def schedule_feed_forward(points, table, n_points, t, speed, accel, *, xp):
     """The feed-forward entries (``TaskConfig.observe_feed_forward``) at time ``t`` (s), 6
     components: the reference's velocity (its rate d arc / dt along the current segment), then
@@ -120,8 +128,7 @@ def schedule_feed_forward(points, table, n_points, t, speed, accel, *, xp):
     moving = xp.where(arc < cum[n_points - 1], 1.0, 0.0)
     rate = speed * xp.minimum(t / ramp, 1.0) * moving
     along = xp.where(t < ramp, accel, 0.0) * moving
-    a, b = parts(points[i]), parts(points[end])
-    tangent = [(bk - ak) / length for ak, bk in zip(a, b)]
+    tangent = segment_tangent(points, seg, end, xp=xp)
     k0, k1 = vertex_curvature(points, seg, n_points, i, xp=xp), vertex_curvature(points, seg, n_points, end, xp=xp)
     return ([rate * u for u in tangent]
             + [along * u + rate * rate * ((1.0 - frac) * c0 + frac * c1) for u, c0, c1 in zip(tangent, k0, k1)])
@@ -130,9 +137,7 @@ def schedule_feed_forward(points, table, n_points, t, speed, accel, *, xp):
 def across_track_error(points, seg, end, e, err, *, xp):
     """The part of the error vector ``e`` (components, norm ``err``) across the path segment that
     ends at waypoint ``end``: sqrt(err^2 - (e . tangent)^2) (m)."""
-    a, b = parts(points[end - 1]), parts(points[end])
-    length = xp.maximum(seg[end - 1], 1e-12)
-    along = sum(ek * (bk - ak) for ek, ak, bk in zip(e, a, b)) / length
+    along = sum(ek * uk for ek, uk in zip(e, segment_tangent(points, seg, end, xp=xp)))
     return xp.sqrt(xp.maximum(err * err - along * along, 0.0))
 
 
@@ -173,14 +178,17 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         failed = out | below_floor | xp.logical_not(finite)
         ff = schedule_feed_forward(points, table, n_points, t_now, task.speed, accel, xp=xp) if observe_ff else None
         e = err / capture_radius
+        zero = 0.0 * err
         wx, wy, wz = state.ang_vel
         terms = {
             "proximity": w_prox * proximity,
             "on_schedule": w_sched / (1.0 + e * e),
             "schedule_error": w_err * err,
             "yaw": w_yaw * yaw_squared(state.quat),
-            "across_track": w_across * across_track_error(points, table[0], idx, (ex, ey, ez), err, xp=xp),
-            "body_rate": w_rate * (wx * wx + wy * wy + wz * wz),
+            # the two terms most runs leave at weight 0 cost nothing then
+            "across_track": w_across * across_track_error(points, table[0], idx, (ex, ey, ez), err, xp=xp)
+            if w_across else zero,
+            "body_rate": w_rate * (wx * wx + wy * wy + wz * wz) if w_rate else zero,
             "crash": w_crash * xp.where(failed, 1.0, 0.0),
         }
         vx, vy, vz = state.vel
