@@ -100,6 +100,7 @@ def export_meta(model, opts: TrainOptions | None, run_id: str | None, checkpoint
         "observe_error_integral": integral,
         "observe_previous_action": action,
         "observe_feed_forward": feed_forward,
+        "observe_schedule_past_end": bool(opts.observe_schedule_past_end) if opts else False,
         "reward_variant": opts.reward_variant if opts else None,
         "trajectories": list(opts.trajectory_names) if opts and opts.trajectory_names else None,
         "trajectory_spec": opts.trajectories if opts else None,

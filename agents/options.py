@@ -130,6 +130,9 @@ class TrainOptions:
     observe_feed_forward: bool = _opt(False, "environment", flag="bool")
     """append the timed reference's velocity and acceleration (6 numbers, zeros on waypoints) to the
     observation: the feed-forward a tracking controller adds (with --timed-fraction)"""
+    observe_schedule_past_end: bool = _opt(False, "environment", flag="bool")
+    """the observed timed schedule points go on along the last segment past the last waypoint instead of
+    stopping there (with --timed-fraction; the error and completion are unchanged)"""
     end_on_completion: bool = _opt(False, "environment", flag="bool")
     """end an episode when its last waypoint is reached instead of hovering there until the step limit (the
     reference holds the final point)"""

@@ -6,7 +6,7 @@
 #   bash benchmarks/gpu_session.sh OUT TTQ_SEED|- DEADLINE_S 'STEPS|SEEDS|NAME=ARGS|NAME=ARGS' ...
 #   bash benchmarks/gpu_session.sh $OUT - 400 "36454400|0 1 2|TG3=--gamma 0.97 ..." "34226176|1 2|recipe="
 #
-# TTQ_SEED "-" skips the time-to-quality stage. Each JAX process gets 8% of the GPU's memory, so that
+# TTQ_SEED "-" skips the time-to-quality stage; EVAL=0 skips the evaluation (run it on any CPU later). Each JAX process gets 8% of the GPU's memory, so that
 # up to 12 runs share one card, and MPS (where it starts) runs their small kernels at once.
 set -u
 OUT=$(realpath "$1") TTQ_SEED=$2 DEADLINE=$3
@@ -42,6 +42,8 @@ for spec in "$@"; do
 done
 wait
 cat "$OUT"/sweep*.log 2>/dev/null
-find "$R" -name policy.npz -printf '%h\n' | sort | JAX_PLATFORMS=cpu xargs -P 12 -I{} \
-  sh -c "timeout 150 python '$REPO/benchmarks/evaluate_runs.py' {} >{}/evaluate.log 2>&1; echo '{}: rc' \$?"
+if [ "${EVAL:-1}" = 1 ]; then
+  find "$R" -name policy.npz -printf '%h\n' | sort | JAX_PLATFORMS=cpu xargs -P 12 -I{} \
+    sh -c "timeout 150 python '$REPO/benchmarks/evaluate_runs.py' {} >{}/evaluate.log 2>&1; echo '{}: rc' \$?"
+fi
 tar czf "$OUT/runs.tgz" -C "$R" --exclude=checkpoints --exclude='jax_checkpoint*' --exclude='*tfevents*' .

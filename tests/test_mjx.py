@@ -11,6 +11,8 @@ the two may legitimately switch differently, and those steps (asserted < 3%) ski
 comparison.
 """
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -364,6 +366,26 @@ def test_cpu_and_mjx_agree_on_the_feed_forward_entries():
     np.testing.assert_allclose(np.asarray(s.obs), cpu_obs, atol=1e-6)
     obs = hover_on_both_runtimes(env, s, cpu, 40)
     assert np.abs(obs[sl][:3]).max() > 0.3  # flying at 1.5 m/s (x 0.5 observed)
+
+
+def test_cpu_and_mjx_agree_on_the_schedule_past_the_end(tmp_path):
+    """observe_schedule_past_end (timed): the observed points that go on past the last waypoint
+    are the same on both runtimes (the last segment here is along +y, 0.4 m)."""
+    from quad_envs.task.config import EnvConfig, TaskConfig
+    from quad_envs.task.observation import ObsLayout
+
+    path = tmp_path / "turn.csv"
+    path.write_text("x,y,z\n0,0,1\n0.3,0,1\n0.3,0.4,1\n")
+    kw = dict(config=EnvConfig(task=TaskConfig(corridor_radius=5.0)), max_steps=MAX_STEPS, reference_mode="timed",
+              reference_speed=1.0, reference_accel=math.inf, observe_schedule_past_end=True)
+    cpu = QuadTrackEnv(trajectory=str(path), **kw)
+    cpu_obs, _ = cpu.reset(seed=0)
+    env = MjxQuadTrack([str(path)], **kw)
+    s = env.reset(jax.random.PRNGKey(0), 0)
+    np.testing.assert_allclose(np.asarray(s.obs), cpu_obs, atol=1e-6)
+    obs = hover_on_both_runtimes(env, s, cpu, 65)  # the schedule ends at step 70
+    last_point = obs[ObsLayout.from_task(cpu.config.task).targets][-3:] * 3.0 + cpu.state().pos
+    np.testing.assert_allclose(last_point, [0.3, 0.4 + 0.25, 1.0], atol=1e-4)  # 0.65 s + 0.3 s ahead = 0.95 m
 
 
 @pytest.mark.parametrize("dr_preset", [None, "train"])

@@ -270,6 +270,48 @@ def test_timed_episode_completes_when_the_schedule_ends(tmp_path):
     assert k == 30  # 0.1 m while speeding up to 1 m/s at 5 m/s^2 (0.2 s), then 0.1 m at 1 m/s
 
 
+def test_the_schedule_past_the_end_goes_on_along_the_last_segment(tmp_path):
+    """observe_schedule_past_end: the observed schedule points leave the last waypoint along the
+    last segment (+y here) at the schedule's speed instead of stopping on it; the proximity term,
+    a sum over them, follows them; until they reach it nothing changes, and the tracking error,
+    the other terms and completion never do."""
+    from quad_envs.task.config import EnvConfig, TaskConfig
+
+    path = tmp_path / "turn.csv"
+    path.write_text("x,y,z\n0,0,1\n0.3,0,1\n0.3,0.4,1\n")  # 0.7 m, the last segment along +y
+    wide = EnvConfig(task=TaskConfig(corridor_radius=5.0))  # the hovering drone falls behind
+    kw = dict(trajectory=str(path), config=wide, reference_mode="timed", reference_speed=1.0, reference_accel=math.inf)
+    envs = [QuadTrackEnv(**kw), QuadTrackEnv(**kw, observe_schedule_past_end=True)]
+    targets = ObsLayout.from_task(envs[1].config.task).targets
+    hover = CTBRController.from_model().hover_action()
+    outs = [env.reset(seed=0) for env in envs]
+    last, ahead_seen = np.array([0.3, 0.4, 1.0]), 0
+    for k in range(1, 80):
+        outs = [env.step(hover) for env in envs]
+        (obs0, r0, term0, _, info0), (obs1, r1, term1, _, info1) = outs
+        same = ("tracking_error", "completed", "reward_on_schedule", "reward_schedule_error", "reward_crash")
+        assert term0 == term1 and all(info0[key] == info1[key] for key in same)
+        pos = envs[1].state().pos
+        proximity = [sum(1.0 / (1.0 + np.sum((q - pos) ** 2)) for q in o[targets].reshape(-1, 3) * 3.0 + pos)
+                     for o in (obs0, obs1)]
+        assert (info0["reward_proximity"], info1["reward_proximity"]) == pytest.approx(proximity, abs=1e-5)  # float32 obs
+        assert r1 - r0 == pytest.approx(proximity[1] - proximity[0], abs=1e-5)  # proximity follows the points
+        for j, (q0, q1) in enumerate(zip(obs0[targets].reshape(-1, 3) * 3.0 + pos, obs1[targets].reshape(-1, 3) * 3.0 + pos)):
+            over = k * envs[1].ctrl_dt + (j + 1) * SCHEDULE_DT - 0.7  # arc length past the end (m), at 1 m/s
+            if over <= 1e-9:
+                np.testing.assert_allclose(q1, q0, atol=1e-5, err_msg=f"step {k} point {j}")
+            else:
+                np.testing.assert_allclose(q0, last, atol=1e-5)  # the default stops on it
+                np.testing.assert_allclose(q1, last + [0.0, over, 0.0], atol=1e-5, err_msg=f"step {k} point {j}")
+                ahead_seen += 1
+        if term0:
+            break
+    # 0.7 m at 1 m/s: 70 steps, or 71 as the float sums round
+    assert term0 and info0["completed"] and k in (70, 71) and ahead_seen == sum(k - 40 - 10 * j for j in range(3))
+    with pytest.raises(ValueError, match="observe_schedule_past_end must be"):
+        QuadTrackEnv(trajectory="circle", observe_schedule_past_end="yes")
+
+
 @pytest.mark.parametrize("kwargs, message", [
     (dict(reference_speed=-1.0), "positive"),
     (dict(reference_speed=(3.0, 1.0)), "inverted"),

@@ -97,7 +97,8 @@ def load_policy_spec(policy, env_config=None, trust_checkpoint: bool = False) ->
 
 
 POLICY_ENV_KEYS = ("action_mode", "n_targets", "observe_previous_target", "observe_reference_mode",
-                   "observe_error_integral", "observe_previous_action", "observe_feed_forward")
+                   "observe_error_integral", "observe_previous_action", "observe_feed_forward",
+                   "observe_schedule_past_end")
 """Settings of a policy file's ``meta["env"]`` that the evaluation env is built with."""
 
 

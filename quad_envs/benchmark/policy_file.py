@@ -215,6 +215,7 @@ _ENV_SCHEMA = {
     "observe_error_integral": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
     "observe_previous_action": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
     "observe_feed_forward": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
+    "observe_schedule_past_end": (lambda v: v is None or isinstance(v, bool), "null, true or false"),
     "vehicle": (lambda v: v is None or (isinstance(v, str) and bool(v)), "null or a vehicle name / MJCF path"),
     "vehicle_sha256": (lambda v: v is None or (isinstance(v, str) and len(v) == 64), "null or a SHA-256 hex digest"),
 }

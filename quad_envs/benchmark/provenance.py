@@ -66,7 +66,8 @@ def config_dict(config) -> dict[str, Any]:
 NEUTRAL_ADDITIONS = {"domain_randomization": None, "vehicle": "crazyflie", "task.reference_mode": "waypoints", "task.reference_speed": 1.0,
                      "task.reference_accel": 5.0, "task.observe_reference_mode": False,
                      "task.observe_error_integral": False, "task.error_integral_tau": 0.5,
-                     "task.observe_previous_action": False, "task.observe_feed_forward": False}
+                     "task.observe_previous_action": False, "task.observe_feed_forward": False,
+                     "task.observe_schedule_past_end": False}
 """Config fields added after v0 whose default leaves the v0 task as it was (off, or used only when
 switched on): left out of the fingerprint while they hold that value; any other default changes it.
 ``reference_accel`` acts only in the timed mode, an opt-in variant; adding it (2026-12-15) changed

@@ -163,6 +163,11 @@ class TaskConfig:
     """Append the timed reference's velocity and acceleration now (6 numbers, world frame; zeros
     in the waypoint mode; :func:`quad_envs.task.timed.schedule_feed_forward`): the feed-forward a
     tracking controller adds, which the policy otherwise infers from the observed schedule points."""
+    observe_schedule_past_end: bool = False
+    """Timed mode: the observed schedule points go on past the last waypoint along the last
+    segment, at the schedule's speed, instead of stopping there; the tracking error, the rewarded
+    error and the completion rule are unchanged (:func:`quad_envs.task.timed.observed_schedule_point`).
+    Without it the last 0.3 s of the schedule look like a stop to the policy."""
     error_integral_tau: float = 0.5
     """Time constant of ``observe_error_integral``'s low-pass (s)."""
     obs_pos_scale: float = 1.0 / 3.0
@@ -288,7 +293,7 @@ class EnvConfig:
                             ("n_targets", self.task.n_targets)):
             check_int(name, value, 1)
         for name in ("end_on_completion", "observe_previous_target", "observe_reference_mode", "observe_error_integral",
-                     "observe_previous_action", "observe_feed_forward"):
+                     "observe_previous_action", "observe_feed_forward", "observe_schedule_past_end"):
             check_bool(name, getattr(self.task, name))
         tau = self.task.error_integral_tau
         if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and tau > 0):
@@ -344,6 +349,7 @@ CONFIG_SHORTCUTS = {
     "observe_error_integral": ("task", check_bool),
     "observe_previous_action": ("task", check_bool),
     "observe_feed_forward": ("task", check_bool),
+    "observe_schedule_past_end": ("task", check_bool),
     "vehicle": (None, lambda name, value: str(value)),  # a pathlib.Path becomes its text
 }
 """The keyword shortcuts of :func:`make_config` (and of the env constructors): each sets the

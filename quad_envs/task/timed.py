@@ -5,7 +5,8 @@ waypoints) at the episode's ``reference_speed`` (m/s; a (lo, hi) range is drawn 
 starting at rest at point 0 at t = 0 and speeding up at ``reference_accel`` (m/s^2) until it
 flies at that speed (:func:`schedule_arc`). The observation holds the next ``n_targets`` points of that
 schedule, ``SCHEDULE_DT`` (0.1 s) apart, as OmniDrones' Track task does: same size and layout
-as the waypoint mode. The tracking error is the distance to the current scheduled point; the
+as the waypoint mode. They stop at the last waypoint, or with ``observe_schedule_past_end`` go
+on along the last segment at the schedule's speed (:func:`observed_schedule_point`). The tracking error is the distance to the current scheduled point; the
 episode ends, completed, when the schedule reaches the last waypoint (or terminates when the
 drone is farther than ``corridor_radius`` from the scheduled point or below the floor).
 
@@ -112,6 +113,22 @@ def segment_tangent(points, seg, end, *, xp):
     return [(bk - ak) / length for ak, bk in zip(a, b)]
 
 
+def observed_schedule_point(points, table, n_points, arc, end_tangent, *, xp):
+    """The schedule point at arc length ``arc`` (components): :func:`point_at`, or with
+    ``end_tangent`` (the last segment's direction, ``TaskConfig.observe_schedule_past_end``) the
+    point that goes on along it, ``arc`` - the path's length past the last waypoint."""
+    q, _ = point_at(points, table, n_points, arc, xp=xp)
+    if end_tangent is None:
+        return q
+    over = xp.maximum(arc - table[1][n_points - 1], 0.0)
+    return [qk + over * uk for qk, uk in zip(q, end_tangent)]
+
+
+def end_tangent_of(points, table, n_points, past_end, *, xp):
+    """The last segment's direction if ``past_end``, else None (:func:`observed_schedule_point`)."""
+    return segment_tangent(points, table[0], n_points - 1, xp=xp) if past_end else None
+
+
 def schedule_feed_forward(points, table, n_points, t, speed, accel, *, xp):
     """The feed-forward entries (``TaskConfig.observe_feed_forward``) at time ``t`` (s), 6
     components: the reference's velocity (its rate d arc / dt along the current segment), then
@@ -147,7 +164,7 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     max_steps = config.timing.max_steps
     offsets_s = [SCHEDULE_DT * k for k in range(1, t.n_targets + 1)]
     build = ObsLayout.from_task(t).build
-    observe_ff = bool(t.observe_feed_forward)
+    observe_ff, past_end = bool(t.observe_feed_forward), bool(t.observe_schedule_past_end)
     floor_height, corridor_radius, capture_radius = t.floor_height, t.corridor_radius, t.capture_radius
     accel = float(t.reference_accel)
     weights = timed_scales(config)
@@ -168,8 +185,10 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
         ex, ey, ez = now[0] - px, now[1] - py, now[2] - pz
         err = sqrt(ex * ex + ey * ey + ez * ez)
         rel, proximity = [], 0.0
+        end_tangent = end_tangent_of(points, table, n_points, past_end, xp=xp)
         for o in offsets_s:
-            q, _ = point_at(points, table, n_points, schedule_arc(t_now + o, task.speed, accel, xp=xp), xp=xp)
+            q = observed_schedule_point(points, table, n_points, schedule_arc(t_now + o, task.speed, accel, xp=xp),
+                                        end_tangent, xp=xp)
             ox, oy, oz = q[0] - px, q[1] - py, q[2] - pz
             rel.append((ox, oy, oz))
             proximity = proximity + 1.0 / (1.0 + (ox * ox + oy * oy + oz * oz))
@@ -208,12 +227,15 @@ def make_timed_task_step(config, ctrl_dt: float) -> Callable:
     return task_step
 
 
-def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp, path_arc=None, feed_forward=False):
-    """The observed schedule points at t = 0 (components), the current one (point 0) and, with
-    ``feed_forward``, the feed-forward entries (:func:`schedule_feed_forward`; else None);
-    ``path_arc``: the path's cumulative arc lengths, if known."""
+def timed_reset_targets(points, n_points, speed, n_targets, accel, *, xp, path_arc=None, feed_forward=False,
+                        past_end=False):
+    """The observed schedule points at t = 0 (components; ``past_end``: they go on past the last
+    waypoint), the current one (point 0) and, with ``feed_forward``, the feed-forward entries
+    (:func:`schedule_feed_forward`; else None); ``path_arc``: the path's cumulative arc lengths,
+    if known."""
     table = path_table(points, xp=xp) if path_arc is None else table_from_arc(path_arc, xp=xp)
-    ahead = [point_at(points, table, n_points, schedule_arc(SCHEDULE_DT * k, speed, accel, xp=xp), xp=xp)[0]
-             for k in range(1, n_targets + 1)]
+    end_tangent = end_tangent_of(points, table, n_points, past_end, xp=xp)
+    ahead = [observed_schedule_point(points, table, n_points, schedule_arc(SCHEDULE_DT * k, speed, accel, xp=xp),
+                                     end_tangent, xp=xp) for k in range(1, n_targets + 1)]
     ff = schedule_feed_forward(points, table, n_points, 0.0 * speed, speed, accel, xp=xp) if feed_forward else None
     return ahead, points[0], ff

@@ -197,7 +197,8 @@ def reset_observation(points, n_points, state: QuadState, config: EnvConfig, spe
     if config.task.reference_mode == "timed":
         targets, previous, ff = timed_reset_targets(points, n_points, speed, config.task.n_targets,
                                                     float(config.task.reference_accel), xp=xp, path_arc=path_arc,
-                                                    feed_forward=config.task.observe_feed_forward)
+                                                    feed_forward=config.task.observe_feed_forward,
+                                                    past_end=config.task.observe_schedule_past_end)
         return observation(targets, previous, state, config, xp=xp, feed_forward=ff)
     targets = target_rows(points, n_points, target_idx, config.task.n_targets, xp=xp)
     return observation(targets, points[target_idx - 1], state, config, xp=xp)
