@@ -2,8 +2,9 @@
 CPU env, the error vector (scheduled point - position) split along the drone's velocity (+ =
 behind the target) and across it, over the whole episode and over its second half (past the
 start transient, while the target runs at full speed), and over the end window, the last
-``n_targets`` x 0.1 s, in which the observed schedule points stop at the last waypoint (the error
-there, and the drone's mean speed against the reference's):
+``n_targets`` x 0.1 s, in which the observed schedule points stop at the last waypoint unless
+the policy observes them past it (``observe_schedule_past_end``; the error there, and the
+drone's mean speed against the reference's):
 
     python benchmarks/timed_error_split.py --policy pretrained_timed --trajectories line_x,circle \\
         --speeds 0.5,1,2 --json split.json

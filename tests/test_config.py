@@ -202,7 +202,7 @@ def test_every_make_config_shortcut_sets_the_field_of_its_name_and_an_unknown_on
              "random_start_speed": 2.0, "stall_steps": 5, "capture_radius": 0.1, "corridor_mode": "first_target",
              "reference_mode": "timed", "reference_speed": 2.0, "reference_accel": 3.0,
              "observe_reference_mode": True, "observe_error_integral": True, "observe_previous_action": True,
-             "observe_feed_forward": True,
+             "observe_feed_forward": True, "observe_schedule_past_end": True,
              "vehicle": "racer"}
     assert set(other) == set(CONFIG_SHORTCUTS)
     default = EnvConfig()

@@ -41,19 +41,20 @@ def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
 
 def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     """``pretrained_timed`` (PPO from scratch on the timed reference only, agents/pretrained/timed.npz:
-    run TG3x3 seed 0, TY with gamma 0.97, 55.8 M steps on the 2-core CPU, 2026-12-24) measured at 2 m/s:
-    line_x 3.49 cm, circle 1.93 cm, ellipse 2.49 cm from the moving target, all completed (TG3x3 seed 2,
-    shipped before: ellipse 3.07 cm, which the ellipse bound refuses; TG2 seed 1: 4.21, 2.62 and 4.25 cm).
-    At 1 m/s, circle is held within 1.15 cm (measured 0.96 cm; TG2 seed 1: 1.19 cm)."""
+    run TG4E2 seed 0, TG4 with --observe-schedule-past-end, 111.6 M steps on one H100, 2026-12-25)
+    measured at 2 m/s: line_x 3.04 cm, circle 1.94 cm, ellipse 2.21 cm from the moving target, all
+    completed. The line_x and ellipse bounds refuse the policy shipped before (TG3x3 seed 0: 3.49,
+    1.93 and 2.49 cm), as does the 1 m/s one (circle: 0.96 cm before, 0.81 cm now)."""
     results = evaluate("pretrained_timed", trajectories=["line_x", "circle", "ellipse"], episodes=1, seed=0,
                        env_kwargs={"reference_mode": "timed", "reference_speed": 2.0})
-    bound = {"line_x": 4.1, "circle": 2.4, "ellipse": 2.8}
+    bound = {"line_x": 3.3, "circle": 2.1, "ellipse": 2.45}
     assert sorted(r.name for r in results) == sorted(bound)
     for r in results:
         row = r.to_row()
         assert row["completed"] and row["crash_rate"] == 0, f"pretrained_timed on {r.name}: not completed"
         assert row["schedule_error_mean_cm"] < bound[r.name], (r.name, row["schedule_error_mean_cm"])
-    assert results[0].timed and results[0].env_config["task"]["observe_reference_mode"]  # from the file's meta
+    task = results[0].env_config["task"]
+    assert results[0].timed and task["observe_reference_mode"] and task["observe_schedule_past_end"]  # from the file's meta
     slow, = evaluate("pretrained_timed", trajectories=["circle"], episodes=1, seed=0,
                      env_kwargs={"reference_mode": "timed", "reference_speed": 1.0})
-    assert slow.completed and slow.to_row()["schedule_error_mean_cm"] < 1.15, slow.to_row()["schedule_error_mean_cm"]
+    assert slow.completed and slow.to_row()["schedule_error_mean_cm"] < 0.9, slow.to_row()["schedule_error_mean_cm"]
