@@ -126,14 +126,15 @@ class KLAdaptiveLR(BaseCallback):
 class LinearLR(BaseCallback):
     """Before each PPO update, the ``linear`` schedule's rate (:meth:`TrainOptions.learning_rate_at`)."""
 
-    def __init__(self, opts):
+    def __init__(self, opts, clock=None):
+        """``clock()``: the schedule's seconds (a session's :meth:`schedule_clock`; default: since now)."""
         super().__init__()
         self.opts = opts
-        self.t_start = time.perf_counter()
+        t_start = time.perf_counter()
+        self.clock = clock or (lambda: time.perf_counter() - t_start)
 
     def _on_rollout_end(self) -> None:
-        set_learning_rate(self.model, self.opts.learning_rate_at(self.model.num_timesteps,
-                                                                 time.perf_counter() - self.t_start))
+        set_learning_rate(self.model, self.opts.learning_rate_at(self.model.num_timesteps, self.clock()))
 
     def _on_step(self) -> bool:
         return True

@@ -31,8 +31,8 @@ from quad_envs._files import atomic_write, sha256_file, write_json
 from quad_envs.agents.options import DEFAULT_INIT_OBS_COUNT, TrainOptions
 from quad_envs.agents.ppo_jax import PPO, Runner, check_settings, to_policy, with_action_std_cap, with_learning_rate
 from quad_envs.agents.run_folder import (JAX_CHECKPOINT, JAX_LATEST, POLICY, RUN_INFO, RunFolderError, hardware, now,
-                                         read_json, read_verified, resume_checkpoint, verify_checkpoint, versions,
-                                         write_checkpoint)
+                                         read_json, read_verified, resume_checkpoint, resumed_time_share,
+                                         verify_checkpoint, versions, write_checkpoint)
 from quad_envs.task.model import vehicle_record
 
 PROGRESS = "progress.csv"
@@ -297,6 +297,7 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
         runner = load_verified(out, checkpoint, runner, trust, steps_per_update)
         trim_progress(out / PROGRESS, int(runner.update) * steps_per_update)
     start_update = int(runner.update)
+    resumed_share = resumed_time_share(checkpoint) if resume else 0.0
     run = {}
     if resume and (out / RUN_INFO).is_file():
         try:
@@ -345,6 +346,10 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
     status = "running"
     t_loop = time.perf_counter()
 
+    def clock(t: float) -> float:
+        """The schedules' seconds at ``time.perf_counter()`` ``t``: they go on from a resumed checkpoint's."""
+        return s.schedule_clock(t - t_start, resumed_share)
+
     def flush_log():
         nonlocal latest
         if not pending:
@@ -375,9 +380,10 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
         t0 = time.perf_counter()
         steps = int(runner.update) * steps_per_update
         data = state_bytes(runner)
+        share = s.time_share(clock(t0), resumed_share)
         write_checkpoint(out, {"state": lambda f: f.write(data)},
                          {"num_timesteps": steps, "update": int(runner.update), "env_steps": steps, "final": final,
-                          "saved_at": now()}, learner="jax")
+                          "schedule_time_share": share, "saved_at": now()}, learner="jax")
         split["checkpoint_s"] += time.perf_counter() - t0
         write_json(out / RUN_INFO, summary(status_))
 
@@ -387,16 +393,16 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
             t0 = time.perf_counter()
             done = int(runner.update) * steps_per_update  # env steps before this iteration
             if s.dr_curriculum is not None:  # the envs that reset during this rollout draw from these ranges
-                dr_level = s.dr_level_at(done, t0 - t_start)
+                dr_level = s.dr_level_at(done, clock(t0))
                 runner = set_dr_level(runner, jnp.float32(dr_level))
-            std_cap = s.action_std_cap_at(done, t0 - t_start)
+            std_cap = s.action_std_cap_at(done, clock(t0))
             if std_cap is not None:  # the rollout and the update both act with the capped std
                 runner = with_action_std_cap(runner, std_cap)
             runner, traj, last_value, roll = rollout(runner)
             jax.block_until_ready(last_value)
             t1 = time.perf_counter()
             if s.lr_schedule == "linear":
-                runner = with_learning_rate(runner, s.learning_rate_at(done, t1 - t_start))
+                runner = with_learning_rate(runner, s.learning_rate_at(done, clock(t1)))
             runner, upd = update(runner, traj, last_value)
             jax.block_until_ready(runner.params)
             t2 = time.perf_counter()

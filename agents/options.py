@@ -304,8 +304,8 @@ class TrainOptions:
         return out
 
     def learning_rate_at(self, env_steps: int, elapsed_s: float) -> float:
-        """The ``linear`` schedule's rate after ``env_steps`` in all and ``elapsed_s`` of this
-        invocation: ``learning_rate`` until the share ``lr_decay_start`` of the run is done (by
+        """The ``linear`` schedule's rate after ``env_steps`` in all and ``elapsed_s`` on the schedule
+        clock (:meth:`schedule_clock`: this invocation's seconds, on from a resumed run's): ``learning_rate`` until the share ``lr_decay_start`` of the run is done (by
         steps or by the time budget, whichever is further on), then falling linearly to
         ``lr_final * learning_rate`` at its end."""
         decayed = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
@@ -326,6 +326,18 @@ class TrainOptions:
         if self.time_budget is not None:
             done = max(done, elapsed_s / self.time_budget)
         return done
+
+    def schedule_clock(self, elapsed_s: float, resumed_share: float = 0.0) -> float:
+        """The seconds the schedules read after ``elapsed_s`` of this invocation of a run resumed where
+        ``resumed_share`` of the time budget was done (:func:`quad_envs.agents.run_folder.resumed_time_share`):
+        the rest of the schedule spread over this invocation's budget, so the rate goes on from there."""
+        if self.time_budget is None:
+            return elapsed_s
+        return resumed_share * self.time_budget + (1.0 - resumed_share) * elapsed_s
+
+    def time_share(self, clock_s: float, resumed_share: float = 0.0) -> float:
+        """The time budget's share done at schedule clock ``clock_s``, which checkpoints keep."""
+        return resumed_share if self.time_budget is None else min(1.0, clock_s / self.time_budget)
 
     def dr_level_at(self, env_steps: int, elapsed_s: float) -> float:
         """The DR curriculum's level (0: --domain-randomization's ranges, 1: --dr-curriculum's)."""

@@ -177,6 +177,15 @@ def _copy_checkpoint(out: Path, src: CheckpointFiles, dst: CheckpointFiles) -> N
         atomic_write(b, lambda f, data=data: f.write(data))
 
 
+def resumed_time_share(info: dict) -> float:
+    """The time budget's share a checkpoint's run had done (``schedule_time_share``, in [0, 1]); 0 for
+    checkpoints written before it was kept, whose time-based schedules restart on resume."""
+    share = info.get("schedule_time_share", 0.0)
+    if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
+        return 0.0
+    return float(share)
+
+
 def write_checkpoint(out: Path, savers: dict[str, Callable], info: dict, learner: str = "sb3") -> dict:
     """Write a checkpoint of ``learner``: ``savers[role](file)`` writes each data file of its
     :data:`CHECKPOINTS` entry; ``info`` goes to checkpoint.json with their digests. The current

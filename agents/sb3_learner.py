@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 from quad_envs.agents.options import DEFAULT_INIT_OBS_COUNT, PROG, TrainOptions
 from quad_envs.agents.run_folder import (SB3_CHECKPOINT, POLICY, RUN_INFO, RunFolderError, hardware, now, read_json, read_verified,
-                                         versions, write_checkpoint, write_run_info)
+                                         resumed_time_share, versions, write_checkpoint, write_run_info)
 
 
 # ============================================================================ envs
@@ -113,6 +113,7 @@ class Session:
         self.monitor = None
         self.start_steps = 0
         self.prior_wall_s = 0.0
+        self.resumed_share = 0.0  # of the time budget, at the checkpoint resumed from
         self.next_checkpoint = opts.checkpoint_every
         self.run: dict = {}
         self.segment: dict = {}
@@ -120,6 +121,10 @@ class Session:
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.t_invocation
+
+    def schedule_clock(self) -> float:
+        """The schedules' seconds now (:meth:`TrainOptions.schedule_clock`)."""
+        return self.opts.schedule_clock(self.elapsed(), self.resumed_share)
 
     def time_split(self, model) -> dict[str, Any]:
         total = self.elapsed()
@@ -168,6 +173,7 @@ class Session:
             "wall_time_s": round(self.prior_wall_s + self.elapsed(), 3),
             "segment": self.segment.get("index", 0),
             "learning_rate": float(model.lr_schedule(1.0)),
+            "schedule_time_share": self.opts.time_share(self.schedule_clock(), self.resumed_share),
             "final": final,
             "saved_at": now(),
         }
@@ -240,7 +246,7 @@ def _callbacks(s: Session) -> list:
     if s.opts.lr_schedule == "kl_adaptive":  # first, so that a checkpoint holds the adapted rate
         callbacks.insert(0, KLAdaptiveLR(s.opts.kl_threshold))
     elif s.opts.lr_schedule == "linear":
-        callbacks.insert(0, LinearLR(s.opts))
+        callbacks.insert(0, LinearLR(s.opts, s.schedule_clock))
     if s.opts.critic_warmup_steps:
         callbacks.insert(0, CriticWarmup(s.opts.critic_warmup_steps))
     return callbacks
@@ -269,6 +275,7 @@ def run_training(opts: TrainOptions, out: Path, resume: bool, t_invocation: floa
         s.run = read_json(out / RUN_INFO)
         s.start_steps = int(checkpoint["num_timesteps"])
         s.prior_wall_s = float(checkpoint.get("wall_time_s", 0.0))
+        s.resumed_share = resumed_time_share(checkpoint)
         seed = int(opts.seed) + s.start_steps  # fresh episodes, reproducible from the checkpoint
     else:
         seed = int(opts.seed)

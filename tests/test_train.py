@@ -9,6 +9,7 @@ serve the second.
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import os
@@ -236,8 +237,10 @@ def test_jax_sigterm_then_kill_9_then_resume(tmp_path):
     run_dir = tmp_path / "run"  # the compilation cache is the session's (conftest.py)
     cache = None
     spu = 16 * 8  # env steps an update
+    # the rate falls over a 600 s time budget from the first update on: each resume must go on from its
+    # checkpoint's rate (it restarted at the full rate before 2026-12-25)
     args = [*TINY_JAX, "--total-steps", 10**7, "--checkpoint-every", 2 * spu, "--log-every", 3, "--out", run_dir,
-            "--no-progress-bar"]
+            "--no-progress-bar", "--lr-schedule", "linear", "--lr-decay-start", "0", "--time-budget", 600]
 
     proc = _start(args, tmp_path, None)
     try:
@@ -273,6 +276,10 @@ def test_jax_sigterm_then_kill_9_then_resume(tmp_path):
     assert [g["start_steps"] for g in run["segments"]] == [0, stopped["num_timesteps"], killed["num_timesteps"]]
     assert _progress_steps(run_dir) == list(range(spu, target + 1, spu))  # each update once
     assert f"resuming in {run_dir}" in res.stdout
+    with open(run_dir / "progress.csv") as f:
+        rates = [float(row["learning_rate"]) for row in csv.DictReader(f)]
+    assert rates[0] < 1e-3 and all(b <= a for a, b in zip(rates, rates[1:])), rates  # on through both resumes
+    assert 0 < stopped["schedule_time_share"] < killed["schedule_time_share"] < final["schedule_time_share"] < 1
 
     exported = tmp_path / "exported.npz"
     assert train.main(["export", str(run_dir), "--out", str(exported)]) == 0
@@ -373,3 +380,24 @@ def test_the_linear_schedule_sets_sb3s_rate_before_each_update():
     callback._on_rollout_end()  # SB3 calls it after each rollout, before train() reads lr_schedule
     assert callback.model.learning_rate == pytest.approx(7.5e-4)
     assert callback.model.lr_schedule(1.0) == pytest.approx(7.5e-4)
+
+
+def test_a_resumed_run_goes_on_along_its_time_budget_schedule():
+    """A run resumed where half of its time budget's schedule was done reads the schedule clock from
+    there: the rest is spread over this invocation's budget (SB3's callback and the JAX learner alike);
+    a checkpoint without the share (written before 2026-12-25) or with a bad one restarts it."""
+    import types
+
+    from quad_envs.agents.callbacks import LinearLR
+    from quad_envs.agents.run_folder import resumed_time_share
+
+    opts = preset_options("reference", lr_schedule="linear", learning_rate=1e-3, total_steps=10**9, time_budget=100.0)
+    assert opts.schedule_clock(0.0, 0.5) == 50.0 and opts.schedule_clock(100.0, 0.5) == 100.0
+    assert opts.time_share(opts.schedule_clock(20.0, 0.5), 0.5) == pytest.approx(0.6)
+    assert preset_options("reference").time_share(5.0, 0.3) == 0.3  # no budget: the share is kept
+    callback = LinearLR(opts, lambda: opts.schedule_clock(0.0, 0.5))
+    callback.model = types.SimpleNamespace(num_timesteps=10)
+    callback._on_rollout_end()
+    assert callback.model.learning_rate == pytest.approx(5e-4)  # halfway, not back at 1e-3
+    assert [resumed_time_share(info) for info in ({"schedule_time_share": 0.25}, {}, {"schedule_time_share": True},
+                                                 {"schedule_time_share": 1.5})] == [0.25, 0.0, 0.0, 0.0]
