@@ -491,10 +491,14 @@ def given_options(args: argparse.Namespace) -> dict[str, Any]:
 def options_from_given(given: Mapping[str, Any]) -> TrainOptions:
     """The defaults, the preset given (or the default one), then the options given; not resolved.
     A warm start (``init_policy``) without ``init_log_std`` takes the warm-start default
-    (:data:`DEFAULT_INIT_LOG_STD`), not the preset's from-scratch one."""
+    (:data:`DEFAULT_INIT_LOG_STD`), not the preset's from-scratch one; an ``lr_schedule`` other than
+    linear leaves the preset's linear shape (``lr_decay_start``, ``lr_final``) unless those are given."""
     values = {k: v for k, v in given.items()}
     if values.get("init_policy") is not None and "init_log_std" not in values:
         values["init_log_std"] = None
+    if values.get("lr_schedule", "linear") != "linear":
+        values.setdefault("lr_decay_start", 0.0)
+        values.setdefault("lr_final", 0.0)
     return preset_options(values.pop("preset", DEFAULT_PRESET), **values)
 
 

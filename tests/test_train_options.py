@@ -89,6 +89,15 @@ def test_a_warm_start_takes_the_warm_start_std_unless_one_is_given():
     assert parse(["--init-log-std", "-1"]).init_log_std == -1.0
 
 
+@pytest.mark.parametrize("schedule", ["constant", "kl_adaptive"])
+def test_another_lr_schedule_leaves_the_presets_linear_shape(schedule):
+    opts = parse(["--lr-schedule", schedule])  # the recipe's decay start and floor are linear-only
+    assert opts.preset == "recipe" and opts.lr_schedule == schedule
+    assert (opts.lr_decay_start, opts.lr_final) == (0.0, 0.0)
+    given = parse(["--lr-schedule", schedule, "--lr-final", "0.5"])  # given: kept, then refused by train
+    assert given.lr_final == 0.5
+
+
 def test_an_old_run_json_options_dict_is_read():
     """run.json as written before the options dataclass: a plain dict, lists, no learner field."""
     old = {"backend": "cpu", "num_envs": 2, "trajectories": "line_x", "trajectory_names": ["line_x"],
