@@ -304,9 +304,9 @@ class TrainOptions:
         return out
 
     def learning_rate_at(self, env_steps: int, elapsed_s: float) -> float:
-        """The ``linear`` schedule's rate after ``env_steps`` in all and ``elapsed_s`` on the schedule
-        clock (:meth:`schedule_clock`: this invocation's seconds, on from a resumed run's): ``learning_rate`` until the share ``lr_decay_start`` of the run is done (by
-        steps or by the time budget, whichever is further on), then falling linearly to
+        """The ``linear`` schedule's rate after ``env_steps`` in all and ``elapsed_s`` on the
+        :meth:`schedule_clock`: ``learning_rate`` until the share ``lr_decay_start`` of the run is done
+        (by steps or by the time budget, whichever is further on), then linearly down to
         ``lr_final * learning_rate`` at its end."""
         decayed = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
         return self.learning_rate * (1.0 - (1.0 - self.lr_final) * decayed)
