@@ -8,6 +8,10 @@
 #
 # TTQ_SEED "-" skips the time-to-quality stage; EVAL=0 skips the evaluation (run it on any CPU later). Each JAX process gets 8% of the GPU's memory, so that
 # up to 12 runs share one card, and MPS (where it starts) runs their small kernels at once.
+# Runs longer than one call: TIME_BUDGET=S sets the runs' --time-budget (the steps then drive the
+# schedules), the deadline stops them with SIGTERM (each writes its checkpoint), KEEP=1 packs each run
+# folder with its latest checkpoint into OUT/SWEEP_RUN.tgz, and RESUME_FROM=DIR (those files, brought
+# to the next call) unpacks them and continues each run (sweep.py --resume).
 set -u
 OUT=$(realpath "$1") TTQ_SEED=$2 DEADLINE=$3
 shift 3
@@ -24,6 +28,13 @@ if [ "${MPS:-1}" = 1 ] && command -v nvidia-cuda-mps-control >/dev/null; then
     echo quit | nvidia-cuda-mps-control; echo "MPS failed, off" >>"$OUT/machine.txt"
   fi
 fi
+resume=()
+if [ -n "${RESUME_FROM:-}" ]; then
+  for f in "$RESUME_FROM"/*.tgz; do tar xzf "$f" -C "$R" || exit 1; done
+  resume=(--resume)
+fi
+budget=()
+[ -n "${TIME_BUDGET:-}" ] && budget=(--time-budget "$TIME_BUDGET")
 if [ "$TTQ_SEED" != "-" ]; then
   timeout 240 python "$REPO/benchmarks/time_to_quality.py" --time-budget 120 --out "$R/ttq_s$TTQ_SEED" \
     --json "$OUT/ttq_s$TTQ_SEED.json" -- --seed "$TTQ_SEED" >"$R/ttq_s$TTQ_SEED.log" 2>&1
@@ -36,8 +47,9 @@ for spec in "$@"; do
   for c in "${part[@]:2}"; do configs+=(--config "$c"); done
   n=$(( $(wc -w <<<"${part[1]}") * ${#configs[@]} ))  # every run of the sweep at once
   # shellcheck disable=SC2086
-  timeout $((DEADLINE + 60)) python "$REPO/benchmarks/sweep.py" "$R/sweep$i" --seeds ${part[1]} \
-    --total-steps "${part[0]}" --parallel "$n" --deadline "$DEADLINE" "${configs[@]}" >"$OUT/sweep$i.log" 2>&1 &
+  timeout $((DEADLINE + 120)) python "$REPO/benchmarks/sweep.py" "$R/sweep$i" --seeds ${part[1]} \
+    --total-steps "${part[0]}" --parallel "$n" --deadline "$DEADLINE" "${budget[@]}" "${resume[@]}" \
+    "${configs[@]}" >>"$OUT/sweep$i.log" 2>&1 &
   i=$((i + 1))
 done
 wait
@@ -47,3 +59,9 @@ if [ "${EVAL:-1}" = 1 ]; then
     sh -c "timeout 150 python '$REPO/benchmarks/evaluate_runs.py' {} >{}/evaluate.log 2>&1; echo '{}: rc' \$?"
 fi
 tar czf "$OUT/runs.tgz" -C "$R" --exclude=checkpoints --exclude='jax_checkpoint*' --exclude='*tfevents*' .
+if [ "${KEEP:-0}" = 1 ]; then
+  for run in "$R"/sweep*/*/run.json; do
+    d=$(dirname "$run"); rel=${d#"$R"/}
+    tar czf "$OUT/${rel//\//_}.tgz" -C "$R" --exclude='*.prev.*' --exclude='*tfevents*' "$rel"
+  done
+fi

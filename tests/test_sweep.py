@@ -69,6 +69,31 @@ def test_sweep_trains_each_seed_to_the_step_count_and_evaluation_takes_the_media
         evaluate.main([str(tmp_path / "missing_run")])
 
 
+def test_a_sweep_stopped_at_its_deadline_checkpoints_and_the_same_sweep_with_resume_continues_it(tmp_path):
+    """A run longer than one machine's spell (benchmarks/gpu_session.sh KEEP=1, RESUME_FROM): the
+    deadline's SIGTERM leaves a checkpoint, and --resume goes on from its steps with the run's options."""
+    out = tmp_path / "sw"
+    args = [sys.executable, str(REPO / "benchmarks" / "sweep.py"), str(out), "--seeds", "1", "--total-steps",
+            "50000000", "--deadline", "35", "--time-budget", "9000", "--config", "long=--num-envs 16 --trajectories line_x"]
+    first = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert first.returncode == 0, first.stdout[-2000:] + first.stderr[-2000:]
+    stopped = json.loads((out / "sweep.json").read_text())["long_s1"]
+    assert stopped["returncode"] == 143 and stopped["policy"] and 0 < stopped["env_steps"] < 50_000_000
+    assert (out / "long_s1" / "jax_checkpoint.npz").is_file()
+    second = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert second.returncode == 0, second.stdout[-2000:] + second.stderr[-2000:]
+    assert "resume long_s1" in second.stdout
+    resumed = json.loads((out / "sweep.json").read_text())["long_s1"]
+    assert resumed["continues"] == stopped and resumed["env_steps"] > stopped["env_steps"]
+    first_part, second_part = json.loads((out / "long_s1" / "run.json").read_text())["segments"]
+    assert not first_part["resume"] and second_part["resume"]
+    assert second_part["start_steps"] == stopped["env_steps"]
+    assert json.loads((out / "long_s1" / "run.json").read_text())["options"]["seed"] == 1
+    assert "--time-budget must be positive" in subprocess.run(
+        args[:2] + [str(tmp_path / "x"), "--total-steps", "1", "--deadline", "9", "--time-budget", "0", "--config", "a="],
+        capture_output=True, text=True, timeout=60).stderr
+
+
 def test_sweep_refuses_a_folder_whose_sweep_json_it_cannot_read(tmp_path):
     (tmp_path / "sweep.json").write_text("{not json")
     res = subprocess.run([sys.executable, str(REPO / "benchmarks" / "sweep.py"), str(tmp_path), "--total-steps", "1",
