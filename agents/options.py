@@ -24,7 +24,6 @@ import argparse
 import ast
 import dataclasses
 import inspect
-import math
 import textwrap
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Mapping, Sequence
@@ -33,6 +32,7 @@ from quad_envs._cli import OneLineParser
 from quad_envs.agents.option_types import (dr_ranges, finite_float, layer_sizes, nonneg_float, nonneg_int,
                                            positive_float, positive_int, probability, reward_scales,
                                            run_span, share_before_end, speed_range_text, unit_float, vehicle_spec)
+from quad_envs.agents.schedules import TrainingSchedules
 from quad_envs.benchmark.policy_file import ACTIVATIONS, OBS_CLIP
 from quad_envs.task.config import CONFIG_SHORTCUTS, TaskConfig
 from quad_envs.task.randomization import DR_PRESETS
@@ -69,7 +69,7 @@ DEFAULT_INIT_OBS_COUNT = 1e9  # VecNormalize count given to a warm start's stati
 
 
 @dataclass(frozen=True)
-class TrainOptions:
+class TrainOptions(TrainingSchedules):
     """Every option of a training run. The defaults are the reference (report Table I) on 1000
     MJX envs; ``--preset reference_script`` changes the fields in :data:`PRESETS`."""
 
@@ -302,50 +302,6 @@ class TrainOptions:
             value = getattr(self, f.name)
             out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
-
-    def learning_rate_at(self, env_steps: int, elapsed_s: float) -> float:
-        """The ``linear`` schedule's rate after ``env_steps`` in all and ``elapsed_s`` on the
-        :meth:`schedule_clock`: ``learning_rate`` until the share ``lr_decay_start`` of the run is done
-        (by steps or by the time budget, whichever is further on), then linearly down to
-        ``lr_final * learning_rate`` at its end."""
-        decayed = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
-        return self.learning_rate * (1.0 - (1.0 - self.lr_final) * decayed)
-
-    def action_std_cap_at(self, env_steps: int, elapsed_s: float) -> float | None:
-        """``action_std_final``'s cap on the action std: the initial std until the share
-        ``lr_decay_start`` of the run, then log-linear to ``action_std_final`` at its end; None without it."""
-        if self.action_std_final is None:
-            return None
-        start = 0.0 if self.init_log_std is None else self.init_log_std
-        done = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
-        return math.exp(start + (math.log(self.action_std_final) - start) * done)
-
-    def progress(self, env_steps: int, elapsed_s: float) -> float:
-        """The share of the run done: of --total-steps, or of --time-budget when further on."""
-        done = env_steps / self.total_steps
-        if self.time_budget is not None:
-            done = max(done, elapsed_s / self.time_budget)
-        return done
-
-    def schedule_clock(self, elapsed_s: float, resumed_share: float = 0.0) -> float:
-        """The seconds the schedules read after ``elapsed_s`` of this invocation of a run resumed where
-        ``resumed_share`` of the time budget was done (:func:`quad_envs.agents.run_folder.resumed_time_share`):
-        the rest of the schedule spread over this invocation's budget, so the rate goes on from there."""
-        if self.time_budget is None:
-            return elapsed_s
-        return resumed_share * self.time_budget + (1.0 - resumed_share) * elapsed_s
-
-    def time_share(self, clock_s: float, resumed_share: float = 0.0) -> float:
-        """The time budget's share done at schedule clock ``clock_s``, which checkpoints keep."""
-        return resumed_share if self.time_budget is None else min(1.0, clock_s / self.time_budget)
-
-    def dr_level_at(self, env_steps: int, elapsed_s: float) -> float:
-        """The DR curriculum's level (0: --domain-randomization's ranges, 1: --dr-curriculum's)."""
-        return self._ramp(env_steps, elapsed_s, *self.dr_curriculum_span)
-
-    def _ramp(self, env_steps: int, elapsed_s: float, start: float, end: float) -> float:
-        """0 until the share ``start`` of the run, then linear to 1 at ``end``."""
-        return min(1.0, max(0.0, (self.progress(env_steps, elapsed_s) - start) / (end - start)))
 
     def env_kwargs(self) -> dict[str, Any]:
         """The env keywords of these options (:data:`ENV_OPTIONS`), the same for both learners and
