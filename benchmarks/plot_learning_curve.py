@@ -1,6 +1,6 @@
 """Learning curves of quadtrack-train runs from their progress.csv: tracking error, speed,
-completed fraction of ended episodes and episode return, against env steps (top row) and
-wall-clock minutes (bottom row).
+completed fraction of ended episodes, episode return and the policy's action std (log scale),
+against env steps (top row) and wall-clock minutes (bottom row).
 
 Reads both learners' progress.csv: Stable-Baselines3's (``time/total_timesteps``,
 ``quadtrack/tracking_error``, ...) and the JAX learner's (``env_steps``, ``wall_s``,
@@ -29,12 +29,14 @@ FORMATS = {
     "jax": {
         "steps": "env_steps", "wall_s": "wall_s",
         "panels": {"tracking_error": ("tracking_error",), "speed": ("speed",),
-                   "completed": ("completed_fraction",), "episode_return": ("episode_return",)},
+                   "completed": ("completed_fraction",), "episode_return": ("episode_return",),
+                   "action_std": ("std",)},
     },
     "sb3": {
         "steps": "time/total_timesteps", "wall_s": "time/time_elapsed",
         "panels": {"tracking_error": ("quadtrack/tracking_error",), "speed": ("quadtrack/speed",),
-                   "completed": ("quadtrack/completion_rate",), "episode_return": ("rollout/ep_rew_mean",)},
+                   "completed": ("quadtrack/completion_rate",), "episode_return": ("rollout/ep_rew_mean",),
+                   "action_std": ("train/std",)},
     },
 }
 PANELS = {  # name: (title, scale)
@@ -42,7 +44,9 @@ PANELS = {  # name: (title, scale)
     "speed": ("speed (m/s)", 1.0),
     "completed": ("completed fraction of ended episodes", 1.0),
     "episode_return": ("episode return", 1.0),
+    "action_std": ("action std, mean of the 4 (log)", 1.0),
 }
+LOG_PANELS = ("action_std",)  # drawn on a log scale
 X_AXES = {"steps": ("env steps (M)", 1e-6), "minutes": ("wall-clock time (min)", 1.0)}
 
 
@@ -200,6 +204,8 @@ def plot(runs: list[Run], out: Path, title: str | None = None, smooth: int = 1, 
                 grid, mean, lo, hi = stats
                 ax.fill_between(grid * xscale, lo, hi, color="0.5", alpha=0.25, lw=0, label="min-max")
                 ax.plot(grid * xscale, mean, color="black", lw=2.2, label=f"mean of {len(runs)}")
+            if panel in LOG_PANELS and any(run.points(axis, panel)[0].size for run in runs):
+                ax.set_yscale("log")
             ax.set_xlabel(xlabel)
             ax.set_title(ptitle, fontsize=10)
             ax.grid(alpha=0.3)

@@ -71,10 +71,12 @@ def test_reads_both_formats_skipping_nan_rows(tmp_path):
     x, y = jax.points("minutes", "completed")
     assert len(x) == 11 - 4 and np.isfinite(y).all()  # rows 1, 4, 7, 10 had no ended episode
     np.testing.assert_allclose(x, 0.1 * np.array([0, 2, 3, 5, 6, 8, 9]))  # 6 s a row, in minutes
+    assert jax.final()["action_std"] == 1.0 and len(jax.points("steps", "action_std")[0]) == 11
     sb3 = plc.read_run(sb3_run(tmp_path / "ppo" / "progress.csv"), label="sb3")
     assert sb3.fmt == "sb3" and sb3.label == "sb3"
     assert sb3.final()["tracking_error"] == pytest.approx(2.5) and sb3.final()["completed"] == pytest.approx(0.5)
     assert len(sb3.points("steps", "completed")[0]) == 5  # its empty first cell is skipped
+    assert not sb3.points("steps", "action_std")[0].size  # not in this file: NaN, drawn as "not logged"
 
 
 def test_resumed_run_clock_carries_on(tmp_path):
