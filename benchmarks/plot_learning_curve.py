@@ -197,14 +197,15 @@ def plot(runs: list[Run], out: Path, title: str | None = None, smooth: int = 1, 
                 if x.size:
                     ax.plot(x * xscale, y, lw=0.8 if several else 1.3, alpha=0.6 if several else 1.0,
                             color=colors[i % len(colors)], label=run.label)
-            if not any(run.points(axis, panel)[0].size for run in runs):
+            logged = any(run.points(axis, panel)[0].size for run in runs)
+            if not logged:
                 ax.text(0.5, 0.5, "not logged", transform=ax.transAxes, ha="center", color="0.5")
             stats = mean_curve(runs, axis, panel, smooth=smooth) if several and show_mean else None
             if stats is not None:
                 grid, mean, lo, hi = stats
                 ax.fill_between(grid * xscale, lo, hi, color="0.5", alpha=0.25, lw=0, label="min-max")
                 ax.plot(grid * xscale, mean, color="black", lw=2.2, label=f"mean of {len(runs)}")
-            if panel in LOG_PANELS and any(run.points(axis, panel)[0].size for run in runs):
+            if panel in LOG_PANELS and logged:
                 ax.set_yscale("log")
             ax.set_xlabel(xlabel)
             ax.set_title(ptitle, fontsize=10)

@@ -94,8 +94,9 @@ def main(argv=None) -> int:
             control = ["--total-steps", str(args.total_steps), "--time-budget", budget,
                        "--out", str(args.out / name), "--no-progress-bar", "--no-tensorboard"]
             resume = args.resume and (args.out / name / "run.json").is_file()
-            cmd = [sys.executable, "-m", "quad_envs.agents.train",
-                   *(["--resume"] if resume else [*extra, "--seed", str(seed)]), *control]
+            # a resumed run gets its config too: quadtrack-train warns of any option that differs from its record
+            cmd = [sys.executable, "-m", "quad_envs.agents.train", *(["--resume"] if resume else []),
+                   *extra, "--seed", str(seed), *control]
             logs[name] = open(args.out / f"{name}.log", "a" if resume else "w")
             running[name] = (subprocess.Popen(cmd, stdout=logs[name], stderr=subprocess.STDOUT), time.monotonic(), cmd)
             print(f"[sweep {time.monotonic() - t0:6.0f} s] {'resume' if resume else 'start'} {name}: "

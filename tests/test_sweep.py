@@ -83,12 +83,17 @@ def test_a_sweep_stopped_at_its_deadline_checkpoints_and_the_same_sweep_with_res
     second = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300, cwd=REPO)
     assert second.returncode == 0, second.stdout[-2000:] + second.stderr[-2000:]
     assert "resume long_s1" in second.stdout
+    assert "ignored" not in (out / "long_s1.log").read_text()  # its config, given again, matches its record
     resumed = json.loads((out / "sweep.json").read_text())["long_s1"]
     assert resumed["continues"] == stopped and resumed["env_steps"] > stopped["env_steps"]
     first_part, second_part = json.loads((out / "long_s1" / "run.json").read_text())["segments"]
     assert not first_part["resume"] and second_part["resume"]
     assert second_part["start_steps"] == stopped["env_steps"]
     assert json.loads((out / "long_s1" / "run.json").read_text())["options"]["seed"] == 1
+    changed = [a.replace("--trajectories line_x", "--trajectories line_x --gamma 0.9") for a in args]
+    third = subprocess.run(changed + ["--resume"], capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert third.returncode == 0, third.stdout[-2000:] + third.stderr[-2000:]
+    assert "--gamma 0.9 ignored" in (out / "long_s1.log").read_text()  # the run keeps its recorded options
     assert "--time-budget must be positive" in subprocess.run(
         args[:2] + [str(tmp_path / "x"), "--total-steps", "1", "--deadline", "9", "--time-budget", "0", "--config", "a="],
         capture_output=True, text=True, timeout=60).stderr
