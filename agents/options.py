@@ -245,6 +245,11 @@ class TrainOptions(TrainingSchedules):
     """anneal the action noise: from --lr-decay-start's share of the run, cap the std of the Gaussian actions
     at a value falling log-linearly from the initial std (--init-log-std) to STD at the end (by steps or by the
     time budget, as the LR); a learned std below the cap is kept"""
+    action_std_max: float | None = _opt(None, "JAX learner", type=unit_float, metavar="STD",
+                                        default_text="none, the learned std")
+    """a constant cap on the std of the Gaussian actions for the whole run (with --action-std-final, the lower
+    of the two caps holds); a learned std below it is kept. Against a std that grows under a constant LR:
+    the env clips actions to [-1, 1], so a large std costs the learner little while the benchmark flies the mean"""
     smooth_temporal: float = _opt(0.0, "JAX learner", type=nonneg_float, metavar="W")
     """CAPS temporal smoothness (Mysore et al. 2021): W x |mean(s_t+1) - mean(s_t)|^2 of the actor's mean actions
     over consecutive steps of an episode, added to the PPO loss; against a chattering policy"""

@@ -217,7 +217,7 @@ def with_learning_rate(runner: "Runner", lr: float) -> "Runner":
 
 
 def with_action_std_cap(runner: "Runner", cap: float) -> "Runner":
-    """``runner`` with the actor's log std lowered to at most ``log(cap)`` (``--action-std-final``)."""
+    """``runner`` with the actor's log std lowered to at most ``log(cap)`` (``--action-std-max``, ``--action-std-final``)."""
     params = dict(runner.params)
     params["log_std"] = jnp.minimum(params["log_std"], jnp.asarray(math.log(cap), params["log_std"].dtype))
     return runner._replace(params=params)

@@ -12,7 +12,7 @@ import math
 
 class TrainingSchedules:
     """Mixed into ``TrainOptions``: reads its fields ``total_steps``, ``time_budget``, ``learning_rate``,
-    ``lr_decay_start``, ``lr_final``, ``action_std_final``, ``init_log_std`` and ``dr_curriculum_span``."""
+    ``lr_decay_start``, ``lr_final``, ``action_std_final``, ``action_std_max``, ``init_log_std`` and ``dr_curriculum_span``."""
 
     def learning_rate_at(self, env_steps: int, elapsed_s: float) -> float:
         """The ``linear`` schedule's rate after ``env_steps`` in all and ``elapsed_s`` on the
@@ -23,13 +23,15 @@ class TrainingSchedules:
         return self.learning_rate * (1.0 - (1.0 - self.lr_final) * decayed)
 
     def action_std_cap_at(self, env_steps: int, elapsed_s: float) -> float | None:
-        """``action_std_final``'s cap on the action std: the initial std until the share
-        ``lr_decay_start`` of the run, then log-linear to ``action_std_final`` at its end; None without it."""
-        if self.action_std_final is None:
-            return None
-        start = 0.0 if self.init_log_std is None else self.init_log_std
-        done = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
-        return math.exp(start + (math.log(self.action_std_final) - start) * done)
+        """The cap on the action std: ``action_std_max`` and ``action_std_final``'s, the lower of the two.
+        ``action_std_final``'s is the initial std until the share ``lr_decay_start`` of the run, then
+        log-linear to ``action_std_final`` at its end. None without either."""
+        caps = [] if self.action_std_max is None else [self.action_std_max]
+        if self.action_std_final is not None:
+            start = 0.0 if self.init_log_std is None else self.init_log_std
+            done = self._ramp(env_steps, elapsed_s, self.lr_decay_start, 1.0)
+            caps.append(math.exp(start + (math.log(self.action_std_final) - start) * done))
+        return min(caps) if caps else None
 
     def progress(self, env_steps: int, elapsed_s: float) -> float:
         """The share of the run done: of --total-steps, or of --time-budget when further on."""

@@ -126,6 +126,8 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
         parser.error("--dr-curriculum moves the JAX learner's DR ranges during the run; it needs --learner jax")
     if opts.action_std_final is not None and opts.learner != "jax":
         parser.error("--action-std-final anneals the JAX learner's action noise; it needs --learner jax")
+    if opts.action_std_max is not None and opts.learner != "jax":
+        parser.error("--action-std-max caps the JAX learner's action noise; it needs --learner jax")
     if (opts.smooth_temporal or opts.smooth_spatial) and opts.learner != "jax":
         parser.error("--smooth-temporal and --smooth-spatial are terms of the JAX learner's loss; they need --learner jax")
     if opts.privileged_critic:

@@ -280,6 +280,10 @@ def test_the_action_noise_anneal_caps_the_std_log_linearly_and_keeps_a_lower_lea
     tail = dataclasses.replace(opts, lr_schedule="linear", lr_decay_start=0.5)  # held until the decay starts
     assert tail.action_std_cap_at(2 * STEPS_PER_UPDATE, 0.0) == pytest.approx(1.0)
     assert tail.action_std_cap_at(3 * STEPS_PER_UPDATE, 0.0) == pytest.approx(0.1)
+    held = dataclasses.replace(opts, action_std_final=None, action_std_max=0.25)  # constant for the whole run
+    assert [held.action_std_cap_at(k * STEPS_PER_UPDATE, 0.0) for k in (0, 4)] == [0.25, 0.25]
+    both = dataclasses.replace(opts, action_std_max=0.25)  # the lower of the two caps holds
+    assert [both.action_std_cap_at(k * STEPS_PER_UPDATE, 0.0) for k in (0, 2, 4)] == pytest.approx([0.25, 0.1, 0.01])
     ppo, _ = jax_learner.make_learner(opts, devices=1)
     runner = ppo.init(jax.random.PRNGKey(0))
     runner = runner._replace(params={**runner.params, "log_std": jnp.log(jnp.asarray([0.05, 0.5, 1.0, 2.0]))})

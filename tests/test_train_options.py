@@ -145,6 +145,8 @@ def test_an_old_run_json_options_dict_is_read():
     (["--privileged-critic", "--shared-trunk"], "it cannot share a trunk (--shared-trunk)"),
     (["--action-std-final", "0.05", "--preset", "reference"], "--action-std-final anneals the JAX learner's action noise"),
     (["--action-std-final", "0"], "--action-std-final: must be a positive finite number, got 0"),
+    (["--action-std-max", "0.3", "--preset", "reference"], "--action-std-max caps the JAX learner's action noise"),
+    (["--action-std-max", "nan"], "--action-std-max: must be a positive finite number, got nan"),
     (["--smooth-temporal", "0.1", "--preset", "reference"], "--smooth-temporal and --smooth-spatial are terms of the "
      "JAX learner's loss"),
     (["--smooth-spatial", "-1"], "--smooth-spatial: must be a finite number >= 0, got -1"),
