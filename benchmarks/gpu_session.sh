@@ -9,9 +9,11 @@
 # TTQ_SEED "-" skips the time-to-quality stage; EVAL=0 skips the evaluation (run it on any CPU later). Each JAX process gets 8% of the GPU's memory, so that
 # up to 12 runs share one card, and MPS (where it starts) runs their small kernels at once.
 # Runs longer than one call: TIME_BUDGET=S sets the runs' --time-budget (the steps then drive the
-# schedules), the deadline stops them with SIGTERM (each writes its checkpoint), KEEP=1 packs each run
-# folder with its latest checkpoint into OUT/SWEEP_RUN.tgz, and RESUME_FROM=DIR (those files, brought
-# to the next call) unpacks them and continues each run (sweep.py --resume).
+# schedules), the deadline stops them with SIGTERM (each writes its checkpoint), KEEP=1 packs every run
+# folder with its latest checkpoint into OUT/keep.tgz, and RESUME_FROM=DIR (that file, brought to the
+# next call) unpacks it and continues each run (sweep.py --resume).
+# OUT gets few files (a call brings back 8 at most): machine.txt, runs.tgz (every log, run folder and
+# result, no checkpoints), keep.tgz and ttq_sK.json.
 set -u
 OUT=$(realpath "$1") TTQ_SEED=$2 DEADLINE=$3
 shift 3
@@ -37,8 +39,9 @@ budget=()
 [ -n "${TIME_BUDGET:-}" ] && budget=(--time-budget "$TIME_BUDGET")
 if [ "$TTQ_SEED" != "-" ]; then
   timeout 240 python "$REPO/benchmarks/time_to_quality.py" --time-budget 120 --out "$R/ttq_s$TTQ_SEED" \
-    --json "$OUT/ttq_s$TTQ_SEED.json" -- --seed "$TTQ_SEED" >"$R/ttq_s$TTQ_SEED.log" 2>&1
+    --json "$R/ttq_s$TTQ_SEED.json" -- --seed "$TTQ_SEED" >"$R/ttq_s$TTQ_SEED.log" 2>&1
   echo "ttq: rc $?, $(tail -1 "$R/ttq_s$TTQ_SEED.log")"
+  cp "$R/ttq_s$TTQ_SEED.json" "$OUT/" 2>/dev/null
 fi
 i=0
 for spec in "$@"; do
@@ -49,19 +52,16 @@ for spec in "$@"; do
   # shellcheck disable=SC2086
   timeout $((DEADLINE + 120)) python "$REPO/benchmarks/sweep.py" "$R/sweep$i" --seeds ${part[1]} \
     --total-steps "${part[0]}" --parallel "$n" --deadline "$DEADLINE" "${budget[@]}" "${resume[@]}" \
-    "${configs[@]}" >>"$OUT/sweep$i.log" 2>&1 &
+    "${configs[@]}" >>"$R/sweep$i.log" 2>&1 &
   i=$((i + 1))
 done
 wait
-cat "$OUT"/sweep*.log 2>/dev/null
+cat "$R"/sweep*.log 2>/dev/null
 if [ "${EVAL:-1}" = 1 ]; then
   find "$R" -name policy.npz -printf '%h\n' | sort | JAX_PLATFORMS=cpu xargs -P 12 -I{} \
     sh -c "timeout 150 python '$REPO/benchmarks/evaluate_runs.py' {} >{}/evaluate.log 2>&1; echo '{}: rc' \$?"
 fi
 tar czf "$OUT/runs.tgz" -C "$R" --exclude=checkpoints --exclude='jax_checkpoint*' --exclude='*tfevents*' .
 if [ "${KEEP:-0}" = 1 ]; then
-  for run in "$R"/sweep*/*/run.json; do
-    d=$(dirname "$run"); rel=${d#"$R"/}
-    tar czf "$OUT/${rel//\//_}.tgz" -C "$R" --exclude='*.prev.*' --exclude='*tfevents*' "$rel"
-  done
+  (cd "$R" && tar czf "$OUT/keep.tgz" --exclude='*.prev.*' --exclude='*tfevents*' $(dirname sweep*/*/run.json))
 fi
