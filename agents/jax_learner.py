@@ -310,12 +310,12 @@ def train(options, out: str | os.PathLike, resume: bool = False, command=None, c
         run["init_policy"] = warm
     segments = run.get("segments") if isinstance(run.get("segments"), list) else []
     segment = {"index": len(segments), "started_at": now(), "command": list(command or sys.argv),
-               "resume": bool(resume), "start_steps": start_update * steps_per_update}
+               "resume": bool(resume), "start_steps": start_update * steps_per_update, "hardware": hardware()}
     run["segments"] = segments + [segment]
     n_dev = 1 if ppo.mesh is None else int(ppo.mesh.devices.size)
     devs = jax.local_devices()
     run.update(learner="jax", status="running", command=segment["command"], options=options.record(),
-               versions=versions(), hardware=hardware(),
+               versions=versions(), hardware=segment["hardware"],
                env_steps=start_update * steps_per_update)
     write_json(out / RUN_INFO, run)  # from now on the folder resumes (once a checkpoint is written)
 

@@ -293,7 +293,7 @@ def run_training(opts: TrainOptions, out: Path, resume: bool, t_invocation: floa
     s.base_env = build_vec_env(opts, seed)
     s.timer = StepTimer(s.base_env)
     model = _load_checkpoint(s, checkpoint, device, seed) if resume else _new_model(s, device, seed)
-    s.run["hardware"] = hardware(model.device)
+    s.run["hardware"] = s.segment["hardware"] = hardware(model.device)  # each segment's own: a run may move machines
     model.set_logger(make_logger(out, s.segment["index"], opts.tensorboard))
     s.next_checkpoint = (s.start_steps // opts.checkpoint_every + 1) * opts.checkpoint_every
 

@@ -89,6 +89,7 @@ def test_a_sweep_stopped_at_its_deadline_checkpoints_and_the_same_sweep_with_res
     first_part, second_part = json.loads((out / "long_s1" / "run.json").read_text())["segments"]
     assert not first_part["resume"] and second_part["resume"]
     assert second_part["start_steps"] == stopped["env_steps"]
+    assert first_part["hardware"]["cpu_count"] >= 1 and second_part["hardware"]["host"]  # a run may move machines
     assert json.loads((out / "long_s1" / "run.json").read_text())["options"]["seed"] == 1
     changed = [a.replace("--trajectories line_x", "--trajectories line_x --gamma 0.9") for a in args]
     third = subprocess.run(changed + ["--resume"], capture_output=True, text=True, timeout=300, cwd=REPO)
