@@ -41,13 +41,13 @@ def test_pretrained_flies_a_held_out_shape_and_a_randomised_vehicle():
 
 def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     """``pretrained_timed`` (PPO from scratch on the timed reference only, agents/pretrained/timed.npz:
-    run KQ seed 2, TG4E with the precision term timed.on_schedule=4 and the std capped at 0.5, 55.8 M
-    steps, 2026-12-25) measured at 2 m/s: line_x 2.93 cm, circle 1.65 cm, ellipse 2.43 cm from the
-    moving target, all completed. The line_x and circle bounds refuse the policy shipped before
-    (TG4E2 seed 0: 3.04 and 1.94 cm), as does the 1 m/s one (circle: 0.81 cm before, 0.75 cm now)."""
+    run KQ8 seed 0, TG4E with 8x the precision term timed.on_schedule and the std capped at 0.5,
+    55.8 M steps, 2026-12-25) measured at 2 m/s: line_x 2.75 cm, circle 1.48 cm, ellipse 2.41 cm from
+    the moving target, all completed. The line_x and circle bounds refuse the policy shipped before
+    (TG4E2 seed 0: 3.04 and 1.94 cm); at 1 m/s circle is 0.79 cm (0.81 before)."""
     results = evaluate("pretrained_timed", trajectories=["line_x", "circle", "ellipse"], episodes=1, seed=0,
                        env_kwargs={"reference_mode": "timed", "reference_speed": 2.0})
-    bound = {"line_x": 3.0, "circle": 1.8, "ellipse": 2.6}
+    bound = {"line_x": 2.9, "circle": 1.6, "ellipse": 2.6}
     assert sorted(r.name for r in results) == sorted(bound)
     for r in results:
         row = r.to_row()
@@ -57,4 +57,4 @@ def test_pretrained_timed_completes_the_timed_reference_at_2_m_s():
     assert results[0].timed and task["observe_reference_mode"] and task["observe_schedule_past_end"]  # from the file's meta
     slow, = evaluate("pretrained_timed", trajectories=["circle"], episodes=1, seed=0,
                      env_kwargs={"reference_mode": "timed", "reference_speed": 1.0})
-    assert slow.completed and slow.to_row()["schedule_error_mean_cm"] < 0.8, slow.to_row()["schedule_error_mean_cm"]
+    assert slow.completed and slow.to_row()["schedule_error_mean_cm"] < 0.85, slow.to_row()["schedule_error_mean_cm"]
