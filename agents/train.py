@@ -120,19 +120,18 @@ def _resolve_new(opts: TrainOptions, parser: argparse.ArgumentParser) -> TrainOp
         problem = warp_problem()
         if problem:
             parser.error(f"--mjx-impl warp: {problem}")
-    if opts.timed_fraction > 0 and opts.learner != "jax":
-        parser.error("--timed-fraction mixes reference modes in the JAX learner's batch; it needs --learner jax")
-    if opts.dr_curriculum is not None and opts.learner != "jax":
-        parser.error("--dr-curriculum moves the JAX learner's DR ranges during the run; it needs --learner jax")
-    if opts.action_std_final is not None and opts.learner != "jax":
-        parser.error("--action-std-final anneals the JAX learner's action noise; it needs --learner jax")
-    if opts.action_std_max is not None and opts.learner != "jax":
-        parser.error("--action-std-max caps the JAX learner's action noise; it needs --learner jax")
-    if (opts.smooth_temporal or opts.smooth_spatial) and opts.learner != "jax":
-        parser.error("--smooth-temporal and --smooth-spatial are terms of the JAX learner's loss; they need --learner jax")
+    if opts.learner != "jax":  # the options of the JAX learner alone
+        for given, problem in (
+                (opts.timed_fraction > 0, "--timed-fraction mixes reference modes in the JAX learner's batch; it needs"),
+                (opts.dr_curriculum is not None, "--dr-curriculum moves the JAX learner's DR ranges during the run; it needs"),
+                (opts.action_std_final is not None, "--action-std-final anneals the JAX learner's action noise; it needs"),
+                (opts.action_std_max is not None, "--action-std-max caps the JAX learner's action noise; it needs"),
+                (opts.smooth_temporal or opts.smooth_spatial,
+                 "--smooth-temporal and --smooth-spatial are terms of the JAX learner's loss; they need"),
+                (opts.privileged_critic, "--privileged-critic is an option of the JAX learner; it needs")):
+            if given:
+                parser.error(f"{problem} --learner jax")
     if opts.privileged_critic:
-        if opts.learner != "jax":
-            parser.error("--privileged-critic is an option of the JAX learner; it needs --learner jax")
         if opts.shared_trunk:
             parser.error("--privileged-critic gives the critic inputs the actor lacks; it cannot share a trunk "
                          "(--shared-trunk)")
